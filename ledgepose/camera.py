@@ -214,7 +214,7 @@ class Camera:
         return uv.numpy() if is_np else uv
 
     def unproject(self, uv: Any, depth: Any = 1.0) -> Any:
-        """Distorted pixels ``(N, 2)`` and depth along Z (scalar or ``(N,)``) -> points ``(N, 3)``."""
+        """Distorted pixels ``(N, 2)``, depth along Z (scalar or ``(N,)``) -> points ``(N, 3)``."""
         is_np = not isinstance(uv, torch.Tensor)
         t = torch.as_tensor(np.asarray(uv, np.float64) if is_np else uv)
         und = self.undistort_points(t)
@@ -230,8 +230,8 @@ def _read_opencv_storage(path: Path):
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
         ok = fs.isOpened()
-    except cv2.error as exc:
-        raise ValueError(f"calibration file {path} could not be parsed: {exc.msg}") from None
+    except Exception as exc:  # cv2.error, or SystemError from the parser on binary junk
+        raise ValueError(f"calibration file {path} could not be parsed: {exc}") from None
     if not ok:
         raise ValueError(f"calibration file {path} could not be opened by cv2.FileStorage")
 

@@ -8,7 +8,7 @@ any scalar frame to float32 [0, 1] by percentiles.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -33,17 +33,20 @@ _IRON_KNOTS = np.array([
     [0.75, 250, 150, 0], [0.90, 255, 220, 40], [1.00, 255, 255, 245]], np.float64)
 
 
-def counts_to_celsius(counts: np.ndarray, scale: float = 10.0, offset: float = 1000.0) -> np.ndarray:
+def counts_to_celsius(counts: np.ndarray, scale: float = 10.0,
+                      offset: float = 1000.0) -> np.ndarray:
     """Optris counts -> degrees C: ``T = (counts - offset) / scale`` (float32)."""
     return ((counts.astype(np.float32) - offset) / scale).astype(np.float32)
 
 
-def celsius_to_counts(t_c: np.ndarray, scale: float = 10.0, offset: float = 1000.0) -> np.ndarray:
+def celsius_to_counts(t_c: np.ndarray, scale: float = 10.0,
+                      offset: float = 1000.0) -> np.ndarray:
     """Degrees C -> Optris uint16 counts ``10 * T + 1000``, rounded and clipped to uint16."""
-    return np.clip(np.rint(np.asarray(t_c, np.float64) * scale + offset), 0, 65535).astype(np.uint16)
+    counts = np.rint(np.asarray(t_c, np.float64) * scale + offset)
+    return np.clip(counts, 0, 65535).astype(np.uint16)
 
 
-@lru_cache(maxsize=None)
+@cache
 def palette(name: str) -> np.ndarray:
     """The 256x3 uint8 **RGB** colour table of a named palette."""
     if name == "iron":
@@ -143,7 +146,8 @@ def to_scalar(frame: Any, name: str = "frame") -> np.ndarray:
         return frame
     if frame.dtype != np.uint8:
         raise TypeError(f"{name}: colour frames must be uint8 RGB, got {describe(frame)}")
-    if np.array_equal(frame[..., 0], frame[..., 1]) and np.array_equal(frame[..., 1], frame[..., 2]):
+    r, g, b = frame[..., 0], frame[..., 1], frame[..., 2]
+    if np.array_equal(r, g) and np.array_equal(g, b):
         return frame[..., 0].copy()
     return invert_palette(frame)[0]
 
