@@ -277,7 +277,7 @@ def landmark_loss(raw: torch.Tensor, boxes: torch.Tensor, classes: torch.Tensor,
     obj_mask[ar[has_obj], cell[has_obj], resp[has_obj]] = True
     m = has_obj.float()
     coord = (((pred_box[ar, resp] - target) ** 2).sum(-1) * m).sum()
-    obj = (((conf[obj_mask] - ious[ar, resp][has_obj]) ** 2)).sum()
+    obj = ((conf[obj_mask] - ious[ar, resp][has_obj]) ** 2).sum()
     noobj = (conf[~obj_mask] ** 2).sum()
     onehot = F.one_hot(classes.clamp(min=0), probs.shape[-1]).to(probs.dtype)
     cls = (((probs[ar, cell] - onehot) ** 2).sum(-1) * m).sum()

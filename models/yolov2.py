@@ -15,17 +15,17 @@ Beyond the paper: the two angle channels and the angle term of the loss.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
-from torch import nn
-
 from ledgepose.models.darknet19 import ConvBNLeaky, DarkNet19, DarkNet19Config, scaled_channels
+from torch import nn
 
 __all__ = [
     "YOLOv2", "YOLOv2Config", "LossConfig", "reorg", "decode", "nms", "batched_nms",
-    "postprocess", "yolo_loss", "encode_targets", "box_iou", "STRIDE", "DEFAULT_ANCHORS",
+    "postprocess", "yolo_loss", "DecodedYOLOv2", "angle_from_sc", "encode_targets", "box_iou",
+    "STRIDE", "DEFAULT_ANCHORS",
 ]
 
 STRIDE = 32
@@ -122,8 +122,8 @@ class DecodedYOLOv2(nn.Module):
         self.model = model
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        return decode(self.model(x), self.model.anchors, self.model.config.num_outputs - 5
-                      - (2 if self.model.config.angle else 0), angle=self.model.config.angle)
+        cfg = self.model.config
+        return decode(self.model(x), self.model.anchors, len(cfg.classes), angle=cfg.angle)
 
 
 def _split(raw: torch.Tensor, num_anchors: int) -> torch.Tensor:
@@ -174,7 +174,7 @@ def decode(raw: torch.Tensor, anchors: torch.Tensor, num_classes: int, angle: bo
     scores = torch.sigmoid(p[..., 4]) * cls_p
     if angle:
         s, c = p[..., 5 + num_classes], p[..., 6 + num_classes]
-        ang = torch.remainder(torch.rad2deg(torch.atan2(s, c)) / 2.0, 180.0)
+        ang = torch.remainder(torch.atan2(s, c) * (90.0 / math.pi), 180.0)
     else:
         ang = torch.zeros_like(scores)
     n = a * h * w
@@ -270,7 +270,6 @@ class LossConfig:
     prior_images: int = 12800
     prior_scale: float = 0.01
     rescore: bool = True
-    extra: dict = field(default_factory=dict, compare=False)
 
 
 def encode_targets(targets: torch.Tensor, anchors: torch.Tensor, grid_hw: tuple[int, int],
@@ -378,7 +377,9 @@ def yolo_loss(raw: torch.Tensor, targets: torch.Tensor, anchors: torch.Tensor,
         terms["cls"] = zero
     if angle:
         sc = pr[:, 5 + num_classes:7 + num_classes]
-        terms["angle"] = config.angle_scale * ((sc - enc["sc"]) ** 2).sum()
+        known = torch.isfinite(enc["sc"]).all(-1)  # labels without an angle are skipped
+        d_sc = (sc[known] - enc["sc"][known]) ** 2
+        terms["angle"] = config.angle_scale * d_sc.sum()
     total = sum(terms.values()) / bsz
     return total, {k: float(v.detach()) / bsz for k, v in terms.items()}
 

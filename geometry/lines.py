@@ -1,0 +1,68 @@
+"""Small numpy helpers for line segments ``(x1, y1, x2, y2)``: checks, angles, lengths, and a
+canonical endpoint order. Used by merge, search and the baselines.
+
+Angles follow the project convention ``atan2(dv, du) mod 180`` in ``[0, 180)`` (u right,
+v down).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ledgepose.checks import describe
+
+__all__ = ["as_segments", "segment_angles_deg", "segment_lengths", "canonicalize",
+           "angle_diff_deg"]
+
+
+def as_segments(segments: Any, name: str = "segments") -> np.ndarray:
+    """``segments`` as a float64 ``(N, 4)`` array; rows with a non-finite value are dropped.
+
+    Raises:
+        TypeError: not array-like / not numeric.
+        ValueError: wrong shape.
+    """
+    if hasattr(segments, "detach"):  # torch tensor
+        segments = segments.detach().cpu().numpy()
+    try:
+        arr = np.asarray(segments, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a numeric (N, 4) array, got {describe(segments)}") from None
+    if arr.size == 0:
+        return np.zeros((0, 4), np.float64)
+    if arr.ndim == 1 and arr.shape[0] == 4:
+        arr = arr[None]
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise ValueError(f"{name} must have shape (N, 4) (x1, y1, x2, y2), got shape {arr.shape}")
+    return arr[np.isfinite(arr).all(axis=1)]
+
+
+def segment_lengths(seg: np.ndarray) -> np.ndarray:
+    """Euclidean lengths, shape ``(N,)``."""
+    return np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+
+
+def segment_angles_deg(seg: np.ndarray) -> np.ndarray:
+    """Undirected angles ``atan2(dv, du) mod 180`` in ``[0, 180)``, shape ``(N,)``."""
+    ang = np.degrees(np.arctan2(seg[:, 3] - seg[:, 1], seg[:, 2] - seg[:, 0])) % 180.0
+    return np.where(ang >= 180.0, 0.0, ang)
+
+
+def angle_diff_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Smallest difference between undirected angles (degrees), in ``[0, 90]``; broadcasts."""
+    d = np.abs(np.asarray(a) - np.asarray(b)) % 180.0
+    return np.minimum(d, 180.0 - d)
+
+
+def canonicalize(seg: np.ndarray) -> np.ndarray:
+    """Swap endpoints so every direction ``p2 - p1`` has its angle in ``[0, 180)``.
+
+    That is ``dv > 0``, or ``dv == 0`` and ``du >= 0``. Returns a new array.
+    """
+    dx, dy = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
+    flip = (dy < 0) | ((dy == 0) & (dx < 0))
+    out = seg.copy()
+    out[flip] = seg[flip][:, [2, 3, 0, 1]]
+    return out

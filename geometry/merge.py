@@ -1,0 +1,196 @@
+"""Collinear merging of line segments (the paper's "merge of lines", section III-B).
+
+The paper: "We apply the Hough transformation to correct the discontinuities by merging the
+lines with their neighbors with the same orientation. The lines with the gap less than
+d_gap will be merged together, and those lines with the length less than d_length will be
+removed." It gives no tolerances and no procedure. Read as a Hough transform would group
+them: two segments belong to one line when their directions agree (``angle_tol_deg``), they
+lie on the same offset (every endpoint of the shorter within ``offset_tol_px`` of the
+longer's line, i.e. the same ``rho`` bin) and the gap between them along the common
+direction is below ``d_gap_px`` (overlapping pieces have a negative gap). Directions are
+undirected, so LSD's two reports of one edge (one per gradient polarity, opposite
+directions, a pixel apart) fall into one line.
+
+The groups are the connected components of that pairwise relation, so the result does not
+depend on the input order (unlike a greedy pass; :func:`merge_segments_greedy` is the
+literal-paper baseline). A component becomes one segment: the length-weighted mean
+direction (doubled-angle average) and offset, spanning the extreme endpoint projections.
+Merging repeats until no pair qualifies, so ``merge(merge(x)) == merge(x)``. Only then are
+lines shorter than ``d_length_px`` dropped (short pieces still help to bridge gaps).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ledgepose.geometry.lines import (
+    angle_diff_deg,
+    as_segments,
+    canonicalize,
+    segment_angles_deg,
+    segment_lengths,
+)
+
+__all__ = ["MergeConfig", "merge_segments", "merge_segments_greedy"]
+
+
+@dataclass(frozen=True)
+class MergeConfig:
+    """Settings of :func:`merge_segments`.
+
+    Attributes:
+        angle_tol_deg: largest direction difference of two pieces of one line.
+        offset_tol_px: largest distance of the shorter piece's endpoints from the longer
+            piece's line (keep below the narrowest ledge in pixels, or its edges merge).
+        d_gap_px: pieces whose gap along the line is below this are joined (paper: d_gap).
+        d_length_px: merged lines shorter than this are dropped (paper: d_length).
+        max_rounds: bound on the merge-until-stable loop.
+    """
+
+    angle_tol_deg: float = 3.0
+    offset_tol_px: float = 1.2
+    d_gap_px: float = 12.0
+    d_length_px: float = 10.0
+    max_rounds: int = 8
+
+
+def _pair_relation(seg: np.ndarray, cfg: MergeConfig) -> np.ndarray:
+    """Boolean ``(N, N)``: pieces ``i`` and ``j`` belong to one line (symmetric, no diagonal)."""
+    n = len(seg)
+    ang = segment_angles_deg(seg)
+    close = angle_diff_deg(ang[:, None], ang[None]) <= cfg.angle_tol_deg
+    i, j = np.nonzero(np.triu(close, 1))
+    rel = np.zeros((n, n), bool)
+    if len(i) == 0:
+        return rel
+    length = segment_lengths(seg)
+    # measure from the longer piece ("a") to the shorter ("b")
+    swap = length[j] > length[i]
+    a, b = np.where(swap, j, i), np.where(swap, i, j)
+    ax, ay = seg[a, 0], seg[a, 1]
+    tx, ty = (seg[a, 2] - ax) / length[a], (seg[a, 3] - ay) / length[a]
+    lat = np.maximum(np.abs((seg[b, 0] - ax) * ty - (seg[b, 1] - ay) * tx),
+                     np.abs((seg[b, 2] - ax) * ty - (seg[b, 3] - ay) * tx))
+    # common direction of the pair (sign-aligned sum), then the gap between the intervals
+    ux, uy = (seg[b, 2] - seg[b, 0]) / length[b], (seg[b, 3] - seg[b, 1]) / length[b]
+    sgn = np.where(tx * ux + ty * uy < 0, -1.0, 1.0)
+    cx, cy = tx + sgn * ux, ty + sgn * uy
+    cn = np.maximum(np.hypot(cx, cy), 1e-12)
+    cx, cy = cx / cn, cy / cn
+    pa1, pa2 = seg[a, 0] * cx + seg[a, 1] * cy, seg[a, 2] * cx + seg[a, 3] * cy
+    pb1, pb2 = seg[b, 0] * cx + seg[b, 1] * cy, seg[b, 2] * cx + seg[b, 3] * cy
+    gap = np.maximum(np.minimum(pb1, pb2) - np.maximum(pa1, pa2),
+                     np.minimum(pa1, pa2) - np.maximum(pb1, pb2))
+    ok = (lat <= cfg.offset_tol_px) & (gap < cfg.d_gap_px)
+    rel[i[ok], j[ok]] = True
+    rel[j[ok], i[ok]] = True
+    return rel
+
+
+def _components(rel: np.ndarray) -> np.ndarray:
+    """Connected-component labels (smallest member index) by min-label propagation."""
+    n = rel.shape[0]
+    labels = np.arange(n)
+    adj = rel | np.eye(n, dtype=bool)
+    while True:
+        new = np.where(adj, labels[None, :], n).min(axis=1)
+        new = new[new]  # pointer jumping: converges in O(log diameter) rounds
+        if np.array_equal(new, labels):
+            return labels
+        labels = new
+
+
+def _fit_groups(seg: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """One segment per label: length-weighted (theta, rho) and the extreme projections."""
+    uniq, inv = np.unique(labels, return_inverse=True)
+    out = np.empty((len(uniq), 4))
+    length = segment_lengths(seg)
+    ang2 = np.radians(2.0 * segment_angles_deg(seg))
+    c = np.bincount(inv, length * np.cos(ang2), len(uniq))
+    s = np.bincount(inv, length * np.sin(ang2), len(uniq))
+    th = 0.5 * np.arctan2(s, c)
+    t = np.stack([np.cos(th), np.sin(th)], 1)
+    nrm = np.stack([-t[:, 1], t[:, 0]], 1)
+    mid = 0.5 * (seg[:, :2] + seg[:, 2:])
+    wsum = np.maximum(np.bincount(inv, length, len(uniq)), 1e-12)
+    rho = np.bincount(inv, length * (mid * nrm[inv]).sum(1), len(uniq)) / wsum
+    a1, a2 = (seg[:, :2] * t[inv]).sum(1), (seg[:, 2:] * t[inv]).sum(1)
+    lo = np.full(len(uniq), np.inf)
+    hi = np.full(len(uniq), -np.inf)
+    np.minimum.at(lo, inv, np.minimum(a1, a2))
+    np.maximum.at(hi, inv, np.maximum(a1, a2))
+    out[:, :2] = lo[:, None] * t + rho[:, None] * nrm
+    out[:, 2:] = hi[:, None] * t + rho[:, None] * nrm
+    single = np.bincount(inv, minlength=len(uniq)) == 1
+    out[single] = seg[np.unique(labels, return_index=True)[1][single]]
+    return out
+
+
+def _sorted(seg: np.ndarray) -> np.ndarray:
+    """Canonical endpoint order and row order, so the result is independent of input order."""
+    seg = canonicalize(seg)
+    return seg[np.lexsort((seg[:, 3], seg[:, 2], seg[:, 1], seg[:, 0]))]
+
+
+def merge_segments(segments: Any, config: MergeConfig | None = None) -> np.ndarray:
+    """Merge collinear pieces into lines; drop lines shorter than ``d_length_px``.
+
+    Args:
+        segments: ``(N, 4)`` segments ``(x1, y1, x2, y2)``, pixels (rows with NaN are ignored).
+        config: :class:`MergeConfig`.
+
+    Returns:
+        ``(M, 4)`` float32 lines, M <= N, endpoints in canonical order (direction angle in
+        [0, 180)), rows sorted by descending length. Empty input gives ``(0, 4)``.
+
+    Example:
+        >>> merge_segments([[0, 0, 10, 0], [14, 0.3, 40, 0.3], [40, 20, 42, 20]]).round(1)
+        array([[ 0. ,  0.2, 40. ,  0.2]], dtype=float32)
+    """
+    cfg = config or MergeConfig()
+    seg = _sorted(as_segments(segments, "segments").astype(np.float32).astype(np.float64))
+    seg = seg[segment_lengths(seg) > 1e-6]
+    for _ in range(cfg.max_rounds):
+        if len(seg) < 2:
+            break
+        rel = _pair_relation(seg, cfg)
+        if not rel.any():
+            break
+        # float32-representable values throughout, so the final "no pair merges" check holds
+        # exactly for the float32 output (idempotence)
+        seg = _sorted(_fit_groups(seg, _components(rel)).astype(np.float32).astype(np.float64))
+    seg = seg[segment_lengths(seg) >= cfg.d_length_px]
+    order = np.argsort(-segment_lengths(seg), kind="stable")
+    return seg[order].astype(np.float32)
+
+
+def merge_segments_greedy(segments: Any, config: MergeConfig | None = None) -> np.ndarray:
+    """The paper read literally: one greedy pass, longest first.
+
+    Each segment (longest first) joins the first already-formed line with the same
+    orientation, offset and a gap below ``d_gap_px``, which is then extended to cover it;
+    otherwise it starts a new line. Lines shorter than ``d_length_px`` are dropped. The
+    result depends on the input order when lengths tie and is not idempotent.
+
+    Returns:
+        ``(M, 4)`` float32 lines.
+    """
+    cfg = config or MergeConfig()
+    seg = canonicalize(as_segments(segments, "segments"))
+    seg = seg[np.argsort(-segment_lengths(seg), kind="stable")]
+    lines: list[np.ndarray] = []
+    for s in seg:
+        for k, line in enumerate(lines):
+            if _pair_relation(np.stack([line, s]), cfg)[0, 1]:
+                t = (line[2:] - line[:2]) / max(np.hypot(*(line[2:] - line[:2])), 1e-12)
+                proj = [float(np.dot(p - line[:2], t)) for p in (line[:2], line[2:], s[:2], s[2:])]
+                lines[k] = np.concatenate([line[:2] + min(proj) * t, line[:2] + max(proj) * t])
+                break
+        else:
+            lines.append(s.copy())
+    out = np.array(lines, np.float64).reshape(-1, 4)
+    out = out[segment_lengths(out) >= cfg.d_length_px]
+    return canonicalize(out).astype(np.float32)

@@ -1,0 +1,245 @@
+"""Back-projection of the two ledge edges onto the ledge-top plane (torch, differentiable),
+with first-order uncertainties from the autograd Jacobian.
+
+Conventions: pixels u right, v down; camera frame X right, Y down, Z along the optical
+axis, metres. ``altitude_m`` is the distance from the camera centre to the ledge-top plane
+along the optical axis (a downward laser or sonar reading), so the optical axis meets the
+plane at ``O = (0, 0, altitude_m)``. Without ``attitude_deg`` the camera looks straight
+down (plane normal = +Z). ``attitude_deg = (roll, pitch)`` is the aircraft attitude (ZYX
+Euler angles of an FRD body, yaw irrelevant) for a camera mounted looking down with the
+image top toward the nose (camera X = body right, camera Y = body backward, camera Z =
+body down); the plane normal in the camera frame is then
+``n = (sin(roll) cos(pitch), sin(pitch), cos(roll) cos(pitch))``.
+
+The paper says only that orientation and position "could be calculated from camera
+matrix"; this is the ray-plane reading of that sentence.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from ledgepose.checks import check_positive, describe
+
+__all__ = ["BackProjection", "back_project", "plane_normal", "undistort_pixels"]
+
+
+@dataclass(frozen=True)
+class BackProjection:
+    """Result of :func:`back_project` (0-d tensors unless noted; differentiable in the lines).
+
+    Attributes:
+        orientation_deg: long-axis angle in undistorted pixels, ``atan2(dv, du) mod 180``.
+        width_px: perpendicular separation in undistorted pixels, at the overlap middle.
+        yaw_deg: the axis on the plane, ``atan2(dY, dX) mod 180``.
+        width_m: perpendicular distance between the edges on the plane.
+        center_m: ``(3,)`` point of the centre line nearest to where the optical axis meets
+            the plane.
+        edges_undistorted: ``(2, 4)`` the edges in undistorted pixels.
+        edges_m: ``(2, 2, 3)`` the edge endpoints on the plane.
+        sigma_orientation_deg, sigma_width_m: 1-sigma from ``J Sigma J^T`` (``None`` when no
+            pixel noise was given).
+    """
+
+    orientation_deg: torch.Tensor
+    width_px: torch.Tensor
+    yaw_deg: torch.Tensor
+    width_m: torch.Tensor
+    center_m: torch.Tensor
+    edges_undistorted: torch.Tensor
+    edges_m: torch.Tensor
+    sigma_orientation_deg: float | None = None
+    sigma_width_m: float | None = None
+
+
+def plane_normal(attitude_deg: Any, dtype: torch.dtype = torch.float64) -> torch.Tensor:
+    """Unit normal of the level plane in the camera frame for ``(roll, pitch)`` degrees."""
+    if attitude_deg is None:
+        return torch.tensor([0.0, 0.0, 1.0], dtype=dtype)
+    try:
+        roll, pitch = (float(a) for a in attitude_deg)
+    except (TypeError, ValueError):
+        raise TypeError(f"attitude_deg must be (roll, pitch) in degrees, got "
+                        f"{describe(attitude_deg)}") from None
+    if not (math.isfinite(roll) and math.isfinite(pitch)) or max(abs(roll), abs(pitch)) >= 80:
+        raise ValueError(f"attitude_deg must be finite with |roll|, |pitch| < 80, got "
+                         f"({roll}, {pitch})")
+    r, p = math.radians(roll), math.radians(pitch)
+    return torch.tensor([math.sin(r) * math.cos(p), math.sin(p), math.cos(r) * math.cos(p)],
+                        dtype=dtype)
+
+
+def _lines_tensor(lines: Any) -> torch.Tensor:
+    t = lines if isinstance(lines, torch.Tensor) else torch.as_tensor(
+        np.asarray(lines, dtype=np.float64))
+    if t.shape != (2, 4):
+        raise ValueError(f"lines must have shape (2, 4) (the two edges), got {describe(lines)}")
+    if not t.is_floating_point():
+        t = t.double()
+    if not torch.isfinite(t).all():
+        raise ValueError("lines must be finite, got NaN/inf")
+    return t
+
+
+def _geometry(und: torch.Tensor, camera: Any, altitude_m: float, normal: torch.Tensor
+              ) -> dict[str, torch.Tensor]:
+    """Everything from undistorted pixel endpoints ``und`` (2, 4)."""
+    p = und.reshape(2, 2, 2)
+    d2 = p[:, 1] - p[:, 0]
+    sgn = torch.where((d2[0] * d2[1]).sum() < 0, -1.0, 1.0).to(und.dtype)
+    t2 = d2[0] / d2[0].norm() + sgn * d2[1] / d2[1].norm()
+    orient = torch.rad2deg(torch.atan2(t2[1], t2[0])) % 180.0
+    t2 = t2 / t2.norm()
+    n2 = torch.stack([-t2[1], t2[0]])
+    mid = p.mean(dim=1)
+    width_px = _sep(p, t2, n2, mid.mean(0))
+    rays = torch.cat([(p[..., 0:1] - camera.cx) / camera.fx, (p[..., 1:2] - camera.cy) / camera.fy,
+                      torch.ones_like(p[..., :1])], dim=-1)                     # (2, 2, 3)
+    depth = altitude_m * normal[2] / (rays * normal).sum(-1, keepdim=True)
+    pts = rays * depth                                                          # (2, 2, 3)
+    d3 = pts[:, 1] - pts[:, 0]
+    t3 = d3[0] / d3[0].norm() + sgn * d3[1] / d3[1].norm()
+    t3 = t3 / t3.norm()
+    m3 = torch.linalg.cross(normal, t3)
+    c0 = pts.mean(dim=(0, 1))
+    q = _at_station(pts, t3, c0)                                                # (2, 3)
+    width_m = ((q[1] - q[0]) * m3).sum().abs()
+    qc = q.mean(0)
+    o = torch.tensor([0.0, 0.0, altitude_m], dtype=und.dtype)
+    center = qc + t3 * ((o - qc) * t3).sum()
+    yaw = torch.rad2deg(torch.atan2(t3[1], t3[0])) % 180.0
+    return {"orientation_deg": orient, "width_px": width_px, "yaw_deg": yaw, "width_m": width_m,
+            "center_m": center, "edges_m": pts}
+
+
+def _at_station(pts: torch.Tensor, t: torch.Tensor, c0: torch.Tensor) -> torch.Tensor:
+    """Where each edge line crosses the plane through ``c0`` perpendicular to ``t``."""
+    d = pts[:, 1] - pts[:, 0]
+    s = ((c0 - pts[:, 0]) * t).sum(-1) / (d * t).sum(-1)
+    return pts[:, 0] + s[:, None] * d
+
+
+def _sep(p: torch.Tensor, t: torch.Tensor, n: torch.Tensor, c0: torch.Tensor) -> torch.Tensor:
+    q = _at_station(p, t, c0)
+    return ((q[1] - q[0]) * n).sum().abs()
+
+
+class _Undistort(torch.autograd.Function):
+    """Distorted -> ideal pixels with OpenCV's iterative solver; the backward pass uses the
+    analytic Jacobian of the distortion model (implicit function theorem), so it is exact
+    to first order and far cheaper than unrolling an iterative solver in torch."""
+
+    @staticmethod
+    def forward(ctx: Any, uv: torch.Tensor, camera: Any) -> torch.Tensor:  # type: ignore[override]
+        import cv2
+
+        pts = uv.detach().cpu().double().numpy().reshape(-1, 1, 2)
+        dist = np.asarray(camera.dist, np.float64)
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 60, 1e-13)
+        und = cv2.undistortPoints(pts, camera.K, dist, None, None, camera.K, crit).reshape(-1, 2)
+        ctx.jac = _distortion_jacobian(und, camera)                                 # (N, 2, 2)
+        return torch.as_tensor(und, dtype=uv.dtype)
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor, None]:  # type: ignore[override]
+        jinv_t = np.linalg.inv(ctx.jac).transpose(0, 2, 1)
+        g = np.einsum("nij,nj->ni", jinv_t, grad.detach().double().numpy())
+        return torch.as_tensor(g, dtype=grad.dtype), None
+
+
+def _distortion_jacobian(und: np.ndarray, camera: Any) -> np.ndarray:
+    """d(distorted px) / d(ideal px) of the OpenCV model (k1, k2, p1, p2, k3, k4, k5, k6)."""
+    d = np.zeros(8)
+    d[: len(camera.dist)] = camera.dist
+    k1, k2, p1, p2, k3, k4, k5, k6 = d
+    x = (und[:, 0] - camera.cx) / camera.fx
+    y = (und[:, 1] - camera.cy) / camera.fy
+    r2 = x * x + y * y
+    num = 1 + k1 * r2 + k2 * r2 ** 2 + k3 * r2 ** 3
+    den = 1 + k4 * r2 + k5 * r2 ** 2 + k6 * r2 ** 3
+    rad = num / den
+    g = ((k1 + 2 * k2 * r2 + 3 * k3 * r2 ** 2) * den
+         - num * (k4 + 2 * k5 * r2 + 3 * k6 * r2 ** 2)) / den ** 2
+    j = np.empty((len(x), 2, 2))
+    j[:, 0, 0] = rad + 2 * g * x * x + 2 * p1 * y + 6 * p2 * x
+    j[:, 0, 1] = 2 * g * x * y + 2 * p1 * x + 2 * p2 * y
+    j[:, 1, 0] = 2 * g * x * y + 2 * p1 * x + 2 * p2 * y
+    j[:, 1, 1] = rad + 2 * g * y * y + 6 * p1 * y + 2 * p2 * x
+    j[:, 0, 1] *= camera.fx / camera.fy
+    j[:, 1, 0] *= camera.fy / camera.fx
+    return j
+
+
+def undistort_pixels(uv: torch.Tensor, camera: Any) -> torch.Tensor:
+    """Distorted pixels ``(N, 2)`` -> ideal pixels, differentiable (see :class:`_Undistort`).
+
+    A camera without distortion returns ``uv`` itself (no copy, graph kept).
+    """
+    if not camera.has_distortion or uv.shape[0] == 0:
+        return uv
+    return _Undistort.apply(uv, camera)
+
+
+def back_project(lines: Any, camera: Any, altitude_m: float | None = None,
+                 attitude_deg: Any = None, *, undistorted: bool = False,
+                 sigma_px: Any = None) -> BackProjection:
+    """Ledge pose from its two edge lines.
+
+    Args:
+        lines: ``(2, 4)`` the two edges ``(u1, v1, u2, v2)`` (numpy or torch; gradients flow
+            to a tensor input), raw (distorted) pixels unless ``undistorted``.
+        camera: :class:`ledgepose.Camera` (intrinsics + distortion).
+        altitude_m: camera-to-plane distance along the optical axis (see module doc).
+        attitude_deg: optional ``(roll, pitch)`` degrees; default: looking straight down.
+        undistorted: the lines are already in undistorted pixels.
+        sigma_px: 1-sigma perpendicular noise of each edge endpoint, pixels: a scalar or one
+            value per edge ``(2,)``; the endpoints are taken as independent. Enables
+            ``sigma_orientation_deg`` and ``sigma_width_m`` (``J Sigma J^T`` with the
+            autograd Jacobian of the outputs w.r.t. the 8 endpoint coordinates).
+
+    Returns:
+        :class:`BackProjection`.
+
+    Example:
+        >>> from ledgepose.camera import Camera
+        >>> cam = Camera(fx=300.0, fy=300.0, cx=100.0, cy=100.0, width=201, height=201)
+        >>> bp = back_project([[0, 90, 200, 90], [0, 110, 200, 110]], cam, altitude_m=3.0)
+        >>> round(float(bp.width_m), 6), round(float(bp.orientation_deg), 6)
+        (0.2, 0.0)
+    """
+    h = check_positive(altitude_m, "altitude_m")
+    t = _lines_tensor(lines)
+    normal = plane_normal(attitude_deg, t.dtype)
+    want_sigma = sigma_px is not None
+    x = t if (t.requires_grad or not want_sigma) else t.detach().clone().requires_grad_(True)
+    grad_mode = torch.enable_grad() if (want_sigma or t.requires_grad) else torch.no_grad()
+    with grad_mode:
+        und = x if undistorted else undistort_pixels(x.reshape(4, 2), camera).reshape(2, 4)
+        out = _geometry(und, camera, h, normal)
+        sig_o = sig_w = None
+        if want_sigma:
+            sig_o, sig_w = _sigmas(x, out, sigma_px)
+    return BackProjection(out["orientation_deg"], out["width_px"], out["yaw_deg"],
+                          out["width_m"], out["center_m"], und, out["edges_m"], sig_o, sig_w)
+
+
+def _sigmas(x: torch.Tensor, out: dict[str, torch.Tensor], sigma_px: Any) -> tuple[float, float]:
+    """First-order propagation of perpendicular endpoint noise to orientation and width."""
+    sig = torch.as_tensor(np.broadcast_to(np.asarray(sigma_px, np.float64), (2,)).copy())
+    jo, = torch.autograd.grad(out["orientation_deg"], x, retain_graph=True)
+    jw, = torch.autograd.grad(out["width_m"], x, retain_graph=True)
+    p = x.detach().double().reshape(2, 2, 2)
+    d = p[:, 1] - p[:, 0]
+    nrm = torch.stack([-d[:, 1], d[:, 0]], -1) / d.norm(dim=-1, keepdim=True)    # (2, 2)
+
+    # endpoint noise along each edge's normal: var = sum_e sigma_e^2 (J_e . n_e)^2
+    def var(j: torch.Tensor) -> float:
+        proj = (j.double().reshape(2, 2, 2) * nrm[:, None]).sum(-1)               # (edge, end)
+        return float(((proj ** 2) * (sig[:, None] ** 2)).sum())
+
+    return math.sqrt(var(jo)), math.sqrt(var(jw))

@@ -1,0 +1,422 @@
+"""Ledge search: the best pair of near-parallel lines (the paper's Algorithm 1, plus an image
+score that rejects parallel pipes, seams, roof edges and shadows).
+
+Algorithm 1 as printed is garbled (its line 5 repeats the angle test and the branches are
+swapped). Reconstructed, it reads: for every two lines, compute their angle difference
+``delta`` in [0, 90] deg; if ``delta < delta_max`` compute their distance ``d`` in the image;
+if ``d`` lies inside the expected width range the pair is a candidate, otherwise not;
+choose the longest candidate; its orientation is the ledge orientation. We add the test the
+paper leaves implicit -- the two lines must overlap along their common axis (two collinear
+pieces of a far edge are not a ledge) -- and define "distance" as the perpendicular offset
+of the midpoints along the pair's common normal.
+
+The paper admits this "is not able to reject strong outliers" with "similar shapes".
+Pipes, seams and roof or shadow edges run parallel to a ledge at similar separations, so
+the candidates here are ranked by what the image says between and beside the two lines.
+The score is a product of factors in [0, 1]:
+
+``contrast``
+    Profiles across the pair are sampled at ``n_along`` stations along the overlap:
+    inside the strip, and in a band beyond each edge. At every station both contrasts
+    ``inside - side_a`` and ``inside - side_b`` must have the pair's sign (the strip is
+    warmer, or cooler, than *both* sides, so the two edges have opposite polarity). A step
+    edge with a shadow or a roof border (one side brighter, one darker) fails this; two
+    seams on a plain roof (the "strip" equals its sides) have no contrast. The factor is
+    ``support * c / (c + contrast_scale)`` with ``support`` the fraction of stations that
+    pass and ``c`` the median of ``min(contrast_a, contrast_b)``.
+``homogeneity``
+    ``c / (c + k * spread)`` where ``spread`` is the mean standard deviation of the samples
+    across the strip at each station plus half the standard deviation of the station means
+    along it: a ledge top is one surface; the span from a ledge edge over the roof to a
+    pipe, or the gap between two pipes, is not.
+``sides``
+    ``0.5 + 0.5 * tanh(|side_a - side_b| / c)``: a ledge separates the roof from the far
+    ground, so its sides usually differ; a pipe lies on one roof (weak factor, >= 0.5).
+``centrality``
+    With a ``box`` (the detector's, same pixel frame): the centre line of a ledge passes
+    through the centre of its box, so ``exp(-0.5 (d / s)^2)`` with ``d`` the distance from
+    the box centre to the pair's centre line and ``s = centrality_frac`` x the box's
+    half-extent across the pair (plus half the width).
+``coverage``
+    ``sqrt(min(1, overlap / chord))``: a ledge crosses its box; ``chord`` is the length of
+    the box's centre line in the pair's direction.
+``width``
+    A weak log-normal prior around the centre of the width range.
+``prior``
+    With ``prior_deg`` (e.g. a detector's angle head): ``exp(-0.5 (dtheta / prior_sigma)^2)``.
+
+Without an image only the geometric factors are used, and with neither box nor image the
+score is the literal "longest pair" (sum of the overlap-clipped lengths).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ledgepose.checks import as_numpy_frame, describe
+from ledgepose.geometry.lines import angle_diff_deg, as_segments, segment_angles_deg
+
+__all__ = ["SearchConfig", "LedgePair", "find_ledge", "find_ledge_longest", "pixel_width_range",
+           "pair_geometry"]
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Settings of :func:`find_ledge`.
+
+    Attributes:
+        delta_max_deg: largest angle difference of the two edges (paper: delta_max).
+        min_overlap_frac: overlap along the axis / the shorter line, at least.
+        width_range_px: separation range when no range is passed in (no camera/altitude).
+        ledge_width_range_m: metric width range, turned into pixels with a camera + altitude.
+        max_candidates: candidates scored on the image (best geometric pre-score first).
+        n_along: profile stations along the overlap.
+        n_across: samples across the strip at each station.
+        edge_margin_px: samples keep this far from each edge (blur).
+        side_band_px: (min, max) depth of the bands beyond each edge; ``0.6 * width`` inside it.
+        contrast_scale: contrast (normalised image units) at which the contrast factor is 1/2.
+        station_min_contrast: a station passes when ``min(contrast_a, contrast_b)`` exceeds it.
+        homogeneity_k: weight of the in-strip spread against the contrast.
+        centrality_frac: width of the centrality factor as a fraction of the box half-extent.
+        width_sigma_log: sigma of the log-width prior (natural log units).
+        prior_sigma_deg: sigma of the angle prior.
+        use_image: score with the image when one is given.
+    """
+
+    delta_max_deg: float = 4.0
+    min_overlap_frac: float = 0.5
+    width_range_px: tuple[float, float] = (3.0, 120.0)
+    ledge_width_range_m: tuple[float, float] = (0.08, 0.6)
+    max_candidates: int = 48
+    n_along: int = 12
+    n_across: int = 5
+    edge_margin_px: float = 1.5
+    side_band_px: tuple[float, float] = (2.0, 8.0)
+    contrast_scale: float = 0.05
+    station_min_contrast: float = 0.02
+    homogeneity_k: float = 2.0
+    centrality_frac: float = 0.35
+    width_sigma_log: float = 1.0
+    prior_sigma_deg: float = 10.0
+    use_image: bool = True
+
+
+@dataclass(frozen=True)
+class LedgePair:
+    """The chosen pair of edges.
+
+    Attributes:
+        edges: ``(2, 4)`` float64, the two lines clipped to their common overlap, same
+            direction (angle in [0, 180)), ordered along the pair normal ``n = (-t_y, t_x)``.
+        index: indices of the two lines in the input array.
+        score: combined score in [0, 1] (or the summed length for the literal search).
+        width_px: perpendicular separation at the middle of the overlap, pixels.
+        orientation_deg: mean direction, ``atan2(dv, du) mod 180``.
+        polarity: +1 strip brighter than both sides, -1 darker, 0 not measured.
+        terms: the score factors of the chosen pair.
+        n_candidates: pairs that passed Algorithm 1.
+    """
+
+    edges: np.ndarray
+    index: tuple[int, int]
+    score: float
+    width_px: float
+    orientation_deg: float
+    polarity: int = 0
+    terms: dict[str, float] = field(default_factory=dict)
+    n_candidates: int = 0
+
+
+def pixel_width_range(camera: Any, altitude_m: float,
+                      width_range_m: tuple[float, float] = (0.08, 0.6),
+                      slack: float = 0.2) -> tuple[float, float]:
+    """Expected ledge width in pixels for a nadir camera at ``altitude_m``.
+
+    ``w_px = f * w_m / altitude``, with ``f`` the smaller / larger focal length for the lower
+    / upper bound and ``slack`` (fraction) for tilt, distortion and the altitude reading.
+    """
+    f_lo, f_hi = min(camera.fx, camera.fy), max(camera.fx, camera.fy)
+    lo = f_lo * width_range_m[0] / altitude_m * (1.0 - slack)
+    hi = f_hi * width_range_m[1] / altitude_m * (1.0 + slack)
+    return float(lo), float(hi)
+
+
+@dataclass(frozen=True)
+class _Pairs:
+    """Geometry of candidate pairs (all arrays ``(C,)`` unless noted)."""
+
+    i: np.ndarray
+    j: np.ndarray
+    t: np.ndarray        # (C, 2) common unit direction
+    rho_i: np.ndarray    # offset of line i along n at the overlap middle
+    rho_j: np.ndarray
+    slope_i: np.ndarray  # d rho / d s of line i
+    slope_j: np.ndarray
+    s0: np.ndarray       # overlap interval along t
+    s1: np.ndarray
+    width: np.ndarray
+    overlap: np.ndarray
+
+
+def pair_geometry(lines: np.ndarray, delta_max_deg: float,
+                  width_range_px: tuple[float, float], min_overlap_frac: float) -> _Pairs:
+    """All pairs passing Algorithm 1 (angle, separation, overlap), vectorised."""
+    ang = segment_angles_deg(lines)
+    i, j = np.nonzero(np.triu(angle_diff_deg(ang[:, None], ang[None]) < delta_max_deg, 1))
+    d = lines[:, 2:] - lines[:, :2]
+    length = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
+    u = d / length[:, None]
+    sgn = np.where((u[i] * u[j]).sum(1) < 0, -1.0, 1.0)
+    t = u[i] + sgn[:, None] * u[j]
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+    nrm = np.stack([-t[:, 1], t[:, 0]], 1)
+
+    def interval(k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a, b = (lines[k, :2] * t).sum(1), (lines[k, 2:] * t).sum(1)
+        return np.minimum(a, b), np.maximum(a, b)
+
+    lo_i, hi_i = interval(i)
+    lo_j, hi_j = interval(j)
+    s0, s1 = np.maximum(lo_i, lo_j), np.minimum(hi_i, hi_j)
+    overlap = s1 - s0
+    sm = 0.5 * (s0 + s1)
+
+    def offset(k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        slope = (u[k] * nrm).sum(1) / np.where(np.abs((u[k] * t).sum(1)) < 1e-9, 1e-9,
+                                               (u[k] * t).sum(1))
+        mid = 0.5 * (lines[k, :2] + lines[k, 2:])
+        rho_mid, s_mid = (mid * nrm).sum(1), (mid * t).sum(1)
+        return rho_mid + slope * (sm - s_mid), slope
+
+    rho_i, slope_i = offset(i)
+    rho_j, slope_j = offset(j)
+    width = np.abs(rho_j - rho_i)
+    short = np.minimum(length[i], length[j])
+    ok = (width >= width_range_px[0]) & (width <= width_range_px[1])
+    ok &= overlap >= min_overlap_frac * short
+    sel = np.nonzero(ok)[0]
+    return _Pairs(i[sel], j[sel], t[sel], rho_i[sel], rho_j[sel], slope_i[sel], slope_j[sel],
+                  s0[sel], s1[sel], width[sel], overlap[sel])
+
+
+def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bilinear samples of ``img`` at float coords; second output marks samples inside."""
+    h, w = img.shape
+    inside = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+    xc, yc = np.clip(x, 0, w - 1.001), np.clip(y, 0, h - 1.001)
+    x0, y0 = xc.astype(np.intp), yc.astype(np.intp)
+    fx, fy = xc - x0, yc - y0
+    flat = img.ravel()
+    k = y0 * w + x0
+    v = (flat[k] * (1 - fx) * (1 - fy) + flat[k + 1] * fx * (1 - fy)
+         + flat[k + w] * (1 - fx) * fy + flat[k + w + 1] * fx * fy)
+    return v, inside
+
+
+def _masked_median(v: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """Lower median over the last axis of the entries where ``m``; NaN where none."""
+    srt = np.sort(np.where(m, v, np.inf), axis=-1)
+    cnt = m.sum(-1)
+    med = np.take_along_axis(srt, np.maximum((cnt - 1) // 2, 0)[..., None], -1)[..., 0]
+    return np.where(cnt > 0, med, np.nan)
+
+
+def _image_terms(img: np.ndarray, p: _Pairs, cfg: SearchConfig) -> dict[str, np.ndarray]:
+    """Profile statistics of every candidate: contrast/support, homogeneity, sides."""
+    k = cfg.n_along
+    frac = (np.arange(k) + 0.5) / k
+    s = p.s0[:, None] + (p.s1 - p.s0)[:, None] * (0.05 + 0.9 * frac)[None]          # (C, K)
+    sm = 0.5 * (p.s0 + p.s1)[:, None]
+    ri = p.rho_i[:, None] + p.slope_i[:, None] * (s - sm)
+    rj = p.rho_j[:, None] + p.slope_j[:, None] * (s - sm)
+    ra, rb = np.minimum(ri, rj), np.maximum(ri, rj)
+    w = rb - ra
+    e = np.minimum(cfg.edge_margin_px, 0.25 * w)
+    band = np.clip(0.6 * w, *cfg.side_band_px)
+    q = np.array([0.0, 0.5, 1.0])
+    qi = np.linspace(0.0, 1.0, cfg.n_across)
+    inner = ra[..., None] + e[..., None] + (w - 2 * e)[..., None] * (0.1 + 0.8 * qi)
+    side_a = ra[..., None] - cfg.edge_margin_px - band[..., None] * (0.25 + 0.75 * q)
+    side_b = rb[..., None] + cfg.edge_margin_px + band[..., None] * (0.25 + 0.75 * q)
+    rho = np.concatenate([inner, side_a, side_b], axis=-1)                          # (C, K, S)
+    t, nrm = p.t, np.stack([-p.t[:, 1], p.t[:, 0]], 1)
+    x = s[..., None] * t[:, 0, None, None] + rho * nrm[:, 0, None, None]
+    y = s[..., None] * t[:, 1, None, None] + rho * nrm[:, 1, None, None]
+    v, m = _bilinear(img, x, y)
+    ni = cfg.n_across
+    vin, va, vb = v[..., :ni], v[..., ni:ni + 3], v[..., ni + 3:]
+    station = m.all(axis=-1)                                                        # (C, K)
+    ca = vin.mean(-1) - va.mean(-1)
+    cb = vin.mean(-1) - vb.mean(-1)
+    pol = np.sign(_masked_median(ca + cb, station))
+    pol = np.where(np.isnan(pol) | (pol == 0), 1.0, pol)
+    cmin = np.minimum(pol[:, None] * ca, pol[:, None] * cb)
+    n_ok = np.maximum(station.sum(1), 1)
+    support = ((cmin > cfg.station_min_contrast) & station).sum(1) / n_ok
+    c = np.nan_to_num(_masked_median(cmin, station), nan=0.0).clip(min=0.0)
+    # spread across the strip at each station (a ledge top is one surface), then along it
+    spread_st = np.where(station, vin.std(-1), 0.0).sum(1) / n_ok
+    mean_in = np.where(station, vin.mean(-1), 0.0)
+    mu = mean_in.sum(1) / n_ok
+    spread_al = np.sqrt(np.where(station, (mean_in - mu[:, None]) ** 2, 0.0).sum(1) / n_ok)
+    spread = spread_st + 0.5 * spread_al
+    side_diff = np.abs(np.nan_to_num(_masked_median(va.mean(-1) - vb.mean(-1), station)))
+    contrast = support * c / (c + cfg.contrast_scale)
+    homog = c / (c + cfg.homogeneity_k * spread + 1e-9)
+    sides = 0.5 + 0.5 * np.tanh(side_diff / (c + 1e-3))
+    return {"contrast": contrast, "homogeneity": homog, "sides": sides, "polarity": pol,
+            "support": support, "c": c}
+
+
+def _box_terms(box: tuple[float, ...], p: _Pairs) -> dict[str, np.ndarray]:
+    """Centrality and coverage of each pair relative to the box (same pixel frame)."""
+    cx, cy = 0.5 * (box[0] + box[2]), 0.5 * (box[1] + box[3])
+    bw, bh = box[2] - box[0], box[3] - box[1]
+    nrm = np.stack([-p.t[:, 1], p.t[:, 0]], 1)
+    rho_c = 0.5 * (p.rho_i + p.rho_j)
+    d = np.abs(cx * nrm[:, 0] + cy * nrm[:, 1] - rho_c)
+    half_ext = 0.5 * (np.abs(nrm[:, 0]) * bw + np.abs(nrm[:, 1]) * bh)
+    chord = np.minimum(bw / np.maximum(np.abs(p.t[:, 0]), 1e-9),
+                       bh / np.maximum(np.abs(p.t[:, 1]), 1e-9))
+    return {"d_center": d, "half_ext": half_ext, "coverage": np.sqrt(np.clip(p.overlap / chord, 0, 1))}
+
+
+def _clip_edges(lines: np.ndarray, p: _Pairs, k: int) -> np.ndarray:
+    """The two lines of pair ``k`` as segments over the common overlap, ordered along n."""
+    t = p.t[k]
+    nrm = np.array([-t[1], t[0]])
+    sm = 0.5 * (p.s0[k] + p.s1[k])
+    out = []
+    for rho, slope in sorted([(p.rho_i[k], p.slope_i[k]), (p.rho_j[k], p.slope_j[k])]):
+        a = p.s0[k] * t + (rho + slope * (p.s0[k] - sm)) * nrm
+        b = p.s1[k] * t + (rho + slope * (p.s1[k] - sm)) * nrm
+        out.append(np.concatenate([a, b]))
+    edges = np.array(out)
+    if np.degrees(np.arctan2(t[1], t[0])) % 360.0 >= 180.0:
+        edges = edges[:, [2, 3, 0, 1]]
+    return edges
+
+
+def _check_range(width_range_px: Any) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in width_range_px)
+    except (TypeError, ValueError):
+        raise TypeError(f"width_range_px must be two numbers (lo, hi), got "
+                        f"{describe(width_range_px)}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
+        raise ValueError(f"width_range_px must satisfy 0 <= lo < hi, got ({lo}, {hi})")
+    return lo, hi
+
+
+def find_ledge(lines: Any, config: SearchConfig | None = None,
+               width_range_px: tuple[float, float] | None = None, prior_deg: float | None = None,
+               *, image: Any = None, box: Any = None) -> LedgePair | None:
+    """Find the ledge as the best-scoring pair of near-parallel lines.
+
+    Args:
+        lines: ``(N, 4)`` lines ``(x1, y1, x2, y2)`` (e.g. from :func:`merge_segments`).
+        config: :class:`SearchConfig`.
+        width_range_px: allowed separation (pixels); default ``config.width_range_px``.
+        prior_deg: expected orientation (deg, [0, 180)) or ``None``.
+        image: optional ``(H, W)`` image in the same pixel frame as ``lines``, float in
+            [0, 1] (e.g. the normalised crop); enables the image factors.
+        box: optional ``(x1, y1, x2, y2)`` region that holds the ledge (same frame); enables
+            centrality and coverage.
+
+    Returns:
+        :class:`LedgePair`, or ``None`` when no pair passes Algorithm 1 or every candidate
+        scores 0 (nothing found is not an error).
+    """
+    cfg = config or SearchConfig()
+    lines = as_segments(lines, "lines")
+    rng = _check_range(cfg.width_range_px if width_range_px is None else width_range_px)
+    if len(lines) < 2:
+        return None
+    p = pair_geometry(lines, cfg.delta_max_deg, rng, cfg.min_overlap_frac)
+    if len(p.i) == 0:
+        return None
+    n_cand = len(p.i)
+    score = np.ones(n_cand)
+    terms: dict[str, np.ndarray] = {}
+    if box is not None:
+        from ledgepose.geometry.segments import normalize_roi
+
+        bt = _box_terms(normalize_roi(box, "box"), p)
+        sig = cfg.centrality_frac * bt["half_ext"] + 0.5 * p.width + 1.0
+        terms["centrality"] = np.exp(-0.5 * (bt["d_center"] / sig) ** 2)
+        terms["coverage"] = bt["coverage"]
+    if prior_deg is not None:
+        dth = angle_diff_deg(np.degrees(np.arctan2(p.t[:, 1], p.t[:, 0])), float(prior_deg))
+        terms["prior"] = np.exp(-0.5 * (dth / cfg.prior_sigma_deg) ** 2)
+    w0 = np.sqrt(max(rng[0], 1.0) * rng[1])
+    terms["width"] = np.exp(-0.5 * (np.log(p.width / w0) / cfg.width_sigma_log) ** 2)
+    for v in terms.values():
+        score = score * v
+    if image is not None and cfg.use_image:
+        img = _as_unit_image(image)
+        keep = np.argsort(-score * p.overlap, kind="stable")[: cfg.max_candidates]
+        p = _subset(p, keep)
+        score = score[keep]
+        terms = {k: v[keep] for k, v in terms.items()}
+        it = _image_terms(img, p, cfg)
+        score = score * it["contrast"] * it["homogeneity"] * it["sides"]
+        terms.update(it)
+    elif box is None:
+        score = p.overlap * 2.0  # literal: longest pair
+    best = int(np.argmax(score))
+    if not score[best] > 0:
+        return None
+    return _result(lines, p, best, float(score[best]), terms, n_cand)
+
+
+def _subset(p: _Pairs, keep: np.ndarray) -> _Pairs:
+    return _Pairs(*(getattr(p, f)[keep] for f in p.__dataclass_fields__))
+
+
+def _as_unit_image(image: Any) -> np.ndarray:
+    img = as_numpy_frame(image, "image")
+    if img.ndim != 2:
+        raise ValueError(f"image must be a single-channel (H, W) array, got shape {img.shape}")
+    img = img.astype(np.float32)
+    if img.min() < 0.0 or img.max() > 1.0:
+        from ledgepose.io import robust_normalize
+
+        img = robust_normalize(img)
+    return np.nan_to_num(img, nan=0.0)
+
+
+def _result(lines: np.ndarray, p: _Pairs, k: int, score: float,
+            terms: dict[str, np.ndarray], n_cand: int) -> LedgePair:
+    edges = _clip_edges(lines, p, k)
+    pol = int(terms["polarity"][k]) if "polarity" in terms else 0
+    return LedgePair(
+        edges=edges, index=(int(p.i[k]), int(p.j[k])), score=score,
+        width_px=float(p.width[k]),
+        orientation_deg=float(np.degrees(np.arctan2(p.t[k, 1], p.t[k, 0])) % 180.0),
+        polarity=pol, terms={n: float(v[k]) for n, v in terms.items()}, n_candidates=n_cand)
+
+
+def find_ledge_longest(lines: Any, width_range_px: tuple[float, float],
+                       delta_max_deg: float = 4.0, min_overlap_frac: float = 0.0
+                       ) -> LedgePair | None:
+    """Algorithm 1 read literally: among the pairs with ``delta < delta_max`` and the
+    distance inside the range, the longest (sum of the two line lengths) wins.
+
+    The literal reading has no overlap test (``min_overlap_frac=0`` still requires the
+    two lines to overlap at least partly, or no width can be measured between them).
+    """
+    lines = as_segments(lines, "lines")
+    rng = _check_range(width_range_px)
+    if len(lines) < 2:
+        return None
+    p = pair_geometry(lines, delta_max_deg, rng, min_overlap_frac)
+    p = _subset(p, np.nonzero(p.overlap > 0)[0])
+    if len(p.i) == 0:
+        return None
+    length = np.hypot(lines[:, 2] - lines[:, 0], lines[:, 3] - lines[:, 1])
+    total = length[p.i] + length[p.j]
+    best = int(np.argmax(total))
+    return _result(lines, p, best, float(total[best]), {}, len(p.i))

@@ -1,0 +1,203 @@
+"""``ledgepose bench pipeline``: the estimator end to end on rendered 382x288 frames.
+
+One run renders ``--n`` ledge frames and ``--negatives`` frames without a ledge (fixed seeds,
+the same frames for every runtime), then, for onnxruntime and for torch eager in turn, in a
+fresh process each (so peak RSS is per runtime) with ``--threads`` threads (default 2 = this
+machine's cores):
+
+- frames/s (frames / sum of per-frame latencies, one frame at a time, as on the UAV), p50 and
+  p99 latency (ms), peak RSS (MiB), mean ms per stage (``LedgePoseEstimator.last_timings``);
+- success rate on the ledge frames: a pose with orientation error < 2 deg and width error
+  < 10 % (metric, with the true camera and altitude); false poses on the negatives.
+
+Latency is from a frame in memory (uint16 counts) to the pose; file decoding is not in it.
+Prints a table and writes JSON (``--out``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["cli", "render_bench_set", "measure", "summarize", "format_table"]
+
+_PRESETS_382 = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80")
+_ORIENT_TOL_DEG = 2.0
+_WIDTH_TOL = 0.10
+
+
+def render_bench_set(n: int, negatives: int, seed: int) -> dict[str, Any]:
+    """Rendered frames and their truth: ``frames (N, 288, 382) uint16``, per-frame camera
+    dicts, altitudes, true orientation/width (NaN for negatives) and a positive mask."""
+    from ledgepose.synth.thermal import render_scene
+
+    frames, cams, alts, orient, width, pos = [], [], [], [], [], []
+    for i in range(n + negatives):
+        negative = i >= n
+        scene = render_scene(seed + i, preset=_PRESETS_382[i % 3], negative=negative)
+        frames.append(scene.frame)
+        cams.append(scene.camera.to_dict())
+        alts.append(float(scene.altitude_m))
+        led = scene.ledge
+        orient.append(math.nan if led is None else float(led.orientation_deg))
+        width.append(math.nan if led is None else float(led.width_m))
+        pos.append(led is not None)
+    return {"frames": np.stack(frames), "cameras": cams, "altitude_m": np.array(alts),
+            "orientation_deg": np.array(orient), "width_m": np.array(width),
+            "positive": np.array(pos)}
+
+
+def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
+           factory: str | None) -> dict[str, Any]:
+    """Runs in a fresh process: load the estimator, time every frame, report."""
+    os.environ["LEDGEPOSE_THREADS"] = str(threads)
+    import resource
+
+    import cv2
+    import torch
+
+    from ledgepose.camera import Camera
+
+    torch.set_num_threads(threads)
+    cv2.setNumThreads(threads)
+    data = np.load(npz)
+    frames = data["frames"]
+    info = json.loads(Path(meta).read_text())
+    cams = [Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
+            for c in info["cameras"]]
+    t0 = time.perf_counter()
+    est = _make_estimator(runtime, threads, factory)
+    load_s = time.perf_counter() - t0
+    for i in range(min(warmup, len(frames))):
+        est(frames[i], camera=cams[i], altitude_m=info["altitude_m"][i])
+    lat, stages, poses = [], [], []
+    for i, frame in enumerate(frames):
+        t = time.perf_counter()
+        pose = est(frame, camera=cams[i], altitude_m=info["altitude_m"][i])
+        lat.append(1e3 * (time.perf_counter() - t))
+        stages.append(dict(est.last_timings))
+        poses.append(None if pose is None else [pose.orientation_deg, pose.width_m])
+    rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    keys = sorted({k for s in stages for k in s})
+    return {"runtime": runtime, "latency_ms": lat, "poses": poses, "load_s": load_s,
+            "peak_rss_mib": rss_kib / 1024.0,
+            "stage_ms": {k: float(np.mean([s.get(k, 0.0) for s in stages])) for k in keys}}
+
+
+def _make_estimator(runtime: str, threads: int, factory: str | None) -> Any:
+    if factory:
+        import importlib
+
+        module, _, name = factory.partition(":")
+        return getattr(importlib.import_module(module), name)(runtime=runtime, threads=threads)
+    from ledgepose.batch import default_estimator
+
+    return default_estimator(runtime=runtime, threads=threads)
+
+
+def measure(runtime: str, npz: str, meta: str, threads: int = 2, warmup: int = 10,
+            factory: str | None = None) -> dict[str, Any]:
+    """:func:`_child` in a fresh (spawned) process, so that peak RSS is this runtime's own."""
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(1) as pool:
+        return pool.apply(_child, (runtime, npz, meta, threads, warmup, factory))
+
+
+def summarize(raw: dict[str, Any], truth: dict[str, Any]) -> dict[str, Any]:
+    """Speed and accuracy numbers of one runtime's raw measurement."""
+    lat = np.asarray(raw["latency_ms"])
+    pos = np.asarray(truth["positive"], bool)
+    ok = []
+    for i in np.nonzero(pos)[0]:
+        p = raw["poses"][i]
+        if p is None or p[1] is None:
+            ok.append(False)
+            continue
+        d = abs(p[0] - truth["orientation_deg"][i]) % 180.0
+        werr = abs(p[1] - truth["width_m"][i]) / truth["width_m"][i]
+        ok.append(min(d, 180.0 - d) < _ORIENT_TOL_DEG and werr < _WIDTH_TOL)
+    false = [raw["poses"][i] is not None for i in np.nonzero(~pos)[0]]
+    return {
+        "runtime": raw["runtime"], "frames": int(lat.size),
+        "frames_per_s": float(1e3 * lat.size / lat.sum()),
+        "p50_ms": float(np.percentile(lat, 50)), "p99_ms": float(np.percentile(lat, 99)),
+        "peak_rss_mib": float(raw["peak_rss_mib"]), "load_s": float(raw["load_s"]),
+        "success_rate": float(np.mean(ok)) if ok else math.nan, "positives": int(pos.sum()),
+        "false_pose_rate": float(np.mean(false)) if false else math.nan,
+        "negatives": int((~pos).sum()), "stage_ms": raw["stage_ms"],
+    }
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """Markdown table: one row per runtime, then the per-stage breakdown."""
+    head = ("| runtime | frames/s | p50 ms | p99 ms | peak RSS MiB | success | false poses |\n"
+            "|---|---|---|---|---|---|---|")
+    lines = [head]
+    for r in rows:
+        lines.append(f"| {r['runtime']} | {r['frames_per_s']:.1f} | {r['p50_ms']:.1f} | "
+                     f"{r['p99_ms']:.1f} | {r['peak_rss_mib']:.0f} | "
+                     f"{100 * r['success_rate']:.1f}% ({r['positives']}) | "
+                     f"{100 * r['false_pose_rate']:.1f}% ({r['negatives']}) |")
+    stages = [k for k in ("preprocess", "detector", "segments", "merge", "search", "refine",
+                          "projection", "geometry", "total") if k in rows[0]["stage_ms"]]
+    lines += ["", "| ms per frame | " + " | ".join(stages) + " |",
+              "|---|" + "---|" * len(stages)]
+    for r in rows:
+        lines.append(f"| {r['runtime']} | "
+                     + " | ".join(f"{r['stage_ms'][k]:.2f}" for k in stages) + " |")
+    return "\n".join(lines)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ledgepose bench pipeline", description=__doc__.split("\n")[0])
+    p.add_argument("--n", type=int, default=300, help="rendered frames with a ledge")
+    p.add_argument("--negatives", type=int, default=100, help="rendered frames without one")
+    p.add_argument("--seed", type=int, default=900_000, help="first render seed")
+    p.add_argument("--threads", type=int, default=2, help="threads per runtime (cores)")
+    p.add_argument("--warmup", type=int, default=10, help="untimed frames first")
+    p.add_argument("--runtimes", default="onnx,torch", help="comma list of onnx, torch")
+    p.add_argument("--out", default="bench_pipeline.json", help="JSON results file")
+    p.add_argument("--estimator", default=None, metavar="MODULE:FACTORY",
+                   help="advanced: estimator factory (default: the shipped model)")
+    return p
+
+
+def cli(argv: list[str]) -> int:
+    """Entry point of ``ledgepose bench pipeline``."""
+    args = _parser().parse_args(argv)
+    runtimes = [r.strip() for r in args.runtimes.split(",") if r.strip()]
+    if not runtimes or any(r not in ("onnx", "torch") for r in runtimes) or args.n < 1 \
+            or args.negatives < 0 or args.threads < 1:
+        print("ledgepose bench pipeline: bad --runtimes/--n/--negatives/--threads",
+              file=sys.stderr)
+        return 2
+    truth = render_bench_set(args.n, args.negatives, args.seed)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        npz, meta = os.path.join(tmp, "frames.npz"), os.path.join(tmp, "meta.json")
+        np.savez(npz, frames=truth["frames"])
+        Path(meta).write_text(json.dumps({"cameras": truth["cameras"],
+                                          "altitude_m": truth["altitude_m"].tolist()}))
+        for rt in runtimes:
+            rows.append(summarize(measure(rt, npz, meta, args.threads, args.warmup,
+                                          args.estimator), truth))
+    print(format_table(rows))
+    result = {"bench": "pipeline", "frame_size": [382, 288], "threads": args.threads,
+              "seed": args.seed, "n": args.n, "negatives": args.negatives,
+              "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()},
+              "criteria": {"orientation_deg": _ORIENT_TOL_DEG, "width_rel": _WIDTH_TOL},
+              "results": rows}
+    Path(args.out).write_text(json.dumps(result, indent=2))
+    print(f"\nwritten: {args.out}")
+    return 0

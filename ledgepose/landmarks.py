@@ -1,0 +1,306 @@
+"""The RGB landing-landmark detector: shipped weights, torch or onnxruntime, one landmark per
+frame.
+
+Weights are data: ``models/weights/landmarks_manifest.json`` lists each shipped network (file,
+sha256, network config, input size, classes, score threshold, training recipe, measured
+metrics) and names a ``default``. Files are read with ``torch.load(weights_only=True)`` after
+their sha256 is checked.
+
+Boxes: ``(x1, y1, x2, y2)`` float pixels of the input image; a box in network units
+``[0, 1]`` maps to pixels as ``x * width``, ``y * height`` (the same mapping the training
+labels use). The frame is resized to 224 x 224 without keeping the aspect ratio, as in the
+paper.
+
+Example:
+    >>> import numpy as np, ledgepose as lp
+    >>> det = lp.LandmarkDetector.from_pretrained()
+    >>> det(np.zeros((480, 640, 3), np.uint8)) is None  # a black frame holds no landmark
+    True
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+
+from ledgepose.checks import as_numpy_frame, describe
+from ledgepose.models.landmark_net import (
+    LandmarkNet,
+    LandmarkNetConfig,
+    decode_landmarks,
+    fuse_bn,
+)
+from ledgepose.types import LANDMARK_CLASSES, Landmark
+
+__all__ = [
+    "LandmarkDetector", "WEIGHTS_DIR", "MANIFEST", "sha256_file", "load_weights",
+    "export_weights", "read_manifest", "cli_export",
+]
+
+WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "models" / "weights"
+MANIFEST = WEIGHTS_DIR / "landmarks_manifest.json"
+DEFAULT_SCORE_THRESHOLD = 0.25
+
+
+def _weights_dir() -> Path:
+    """``models/weights`` of the installed package (editable or not)."""
+    import ledgepose.models
+
+    return Path(ledgepose.models.__file__).resolve().parent / "weights"
+
+
+def sha256_file(path: str | Path) -> str:
+    """Hex sha256 of a file."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def read_manifest(path: str | Path | None = None) -> dict[str, Any]:
+    """The landmark weights manifest (``{"default": name, "models": {name: entry}}``)."""
+    path = Path(path) if path else _weights_dir() / MANIFEST.name
+    if not path.is_file():
+        raise ValueError(f"landmark weights manifest not found: {path}")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"landmark weights manifest {path} is not valid JSON: {exc}") from None
+    if not isinstance(data, dict) or "models" not in data or "default" not in data:
+        raise ValueError(f"landmark weights manifest {path} lacks 'default' / 'models'")
+    return data
+
+
+def load_weights(path: str | Path, sha256: str | None = None
+                 ) -> tuple[dict[str, torch.Tensor], LandmarkNetConfig]:
+    """Read a weights file (``{"model": state_dict, "config": dict}``), checking its sha256.
+
+    Raises:
+        ValueError: missing file, sha256 mismatch, or a file that is not a weights file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"landmark weights not found: {path}")
+    if sha256 is not None and sha256_file(path) != sha256:
+        raise ValueError(f"landmark weights {path} are corrupt: sha256 {sha256_file(path)} does "
+                         f"not match the manifest's {sha256}")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for a bad file
+        raise ValueError(f"could not read landmark weights {path}: {exc}") from None
+    if not isinstance(blob, dict) or "model" not in blob or "config" not in blob:
+        raise ValueError(f"{path} is not a landmark weights file (needs 'model' and 'config')")
+    return blob["model"], LandmarkNetConfig(**blob["config"])
+
+
+def export_weights(checkpoint: str | Path, out_path: str | Path, name: str | None = None,
+                   recipe: dict[str, Any] | None = None, metrics: dict[str, Any] | None = None,
+                   manifest: str | Path | None = None, make_default: bool = True) -> Path:
+    """Turn a training checkpoint into a shipped weights file and record it in the manifest.
+
+    Args:
+        checkpoint: a ``best.pt`` / ``last.pt`` written by ``ledgepose train landmarks``.
+        out_path: the ``.pt`` to write (``{"model", "config"}`` only, float32).
+        name: manifest key (default: the file stem).
+        recipe, metrics: stored in the manifest entry (metrics default: the checkpoint's).
+        manifest: manifest path (default: ``landmarks_manifest.json`` beside ``out_path``).
+        make_default: make this entry the manifest's ``default``.
+
+    Returns:
+        ``out_path``.
+    """
+    ck = torch.load(checkpoint, map_location="cpu", weights_only=True)
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: v.float() if v.is_floating_point() else v for k, v in ck["model"].items()
+             if k != "n_averaged"}
+    torch.save({"model": state, "config": ck["config"]}, out)
+    man_path = Path(manifest) if manifest else out.parent / MANIFEST.name
+    data = json.loads(man_path.read_text()) if man_path.is_file() else {"models": {}}
+    key = name or out.stem
+    data["models"][key] = {
+        "file": out.name, "sha256": sha256_file(out), "bytes": out.stat().st_size,
+        "config": ck["config"], "input_px": ck["config"]["input_px"],
+        "classes": list(LANDMARK_CLASSES), "score_threshold": DEFAULT_SCORE_THRESHOLD,
+        "parameters": int(sum(v.numel() for k, v in state.items() if "running" not in k
+                              and "num_batches" not in k)),
+        "recipe": recipe or {}, "metrics": metrics if metrics is not None else ck.get("metrics"),
+        "epoch": ck.get("epoch"),
+    }
+    if make_default or "default" not in data:
+        data["default"] = key
+    man_path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    return out
+
+
+class LandmarkDetector:
+    """One landing landmark per RGB frame.
+
+    Args:
+        model: a trained :class:`LandmarkNet` (BatchNorm is folded in place).
+        runtime: ``"torch"`` or ``"onnx"`` (onnxruntime, exported once into a cache file).
+        score_threshold: a best class score below it gives ``None``.
+        threads: CPU threads (torch intra-op, or onnxruntime intra-op); ``None``: leave torch's
+            setting, 2 for onnxruntime.
+        onnx_path: an exported model to use for ``runtime="onnx"`` (default: export ``model``).
+    """
+
+    def __init__(self, model: LandmarkNet, runtime: str = "torch",
+                 score_threshold: float = DEFAULT_SCORE_THRESHOLD, threads: int | None = None,
+                 onnx_path: str | Path | None = None) -> None:
+        if runtime not in ("torch", "onnx"):
+            raise ValueError(f"runtime must be 'torch' or 'onnx', got {runtime!r}")
+        if not 0 <= float(score_threshold) <= 1:
+            raise ValueError(f"score_threshold must be in [0, 1], got {score_threshold}")
+        self.model = fuse_bn(model).eval()
+        self.runtime = runtime
+        self.score_threshold = float(score_threshold)
+        self.input_px = model.config.input_px
+        self._runner = None
+        if threads is not None and runtime == "torch":
+            torch.set_num_threads(int(threads))
+        if runtime == "onnx":
+            from ledgepose.export import OnnxRunner
+
+            path = Path(onnx_path) if onnx_path else self._export_cached()
+            self._runner = OnnxRunner(path, threads=threads, optimization="all")
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def from_pretrained(cls, name: str | None = None, runtime: str = "torch",
+                        score_threshold: float | None = None, threads: int | None = None,
+                        manifest: str | Path | None = None) -> LandmarkDetector:
+        """The shipped detector (CPU, no network access).
+
+        Args:
+            name: a manifest entry (default: the manifest's ``default``).
+            runtime: ``"torch"`` or ``"onnx"``.
+            score_threshold: override the manifest's threshold.
+            threads: CPU threads (see the class).
+            manifest: another manifest file (its weights are looked up beside it).
+
+        Raises:
+            ValueError: unknown name, missing or corrupt weights (the path is named).
+        """
+        data = read_manifest(manifest)
+        name = name or data["default"]
+        if name not in data["models"]:
+            raise ValueError(f"unknown landmark model {name!r}; the manifest has "
+                             f"{sorted(data['models'])}")
+        entry = data["models"][name]
+        base = Path(manifest).parent if manifest else _weights_dir()
+        state, config = load_weights(base / entry["file"], entry["sha256"])
+        model = LandmarkNet(config)
+        model.load_state_dict(state)
+        thr = entry.get("score_threshold", DEFAULT_SCORE_THRESHOLD)
+        det = cls(model, runtime=runtime, threads=threads,
+                  score_threshold=thr if score_threshold is None else score_threshold)
+        det.name, det.sha256 = name, entry["sha256"]
+        return det
+
+    def _export_cached(self) -> Path:
+        from ledgepose.export import export_onnx
+
+        digest = hashlib.sha256()
+        for v in self.model.state_dict().values():
+            digest.update(v.detach().cpu().numpy().tobytes())
+        cache = Path(tempfile.gettempdir()) / "ledgepose"
+        path = cache / f"landmarks-{digest.hexdigest()[:16]}.onnx"
+        if not path.is_file():
+            tmp = path.with_suffix(f".{os.getpid()}.tmp.onnx")
+            export_onnx(self.model, tmp, (1, 3, self.input_px, self.input_px),
+                        metadata={"classes": list(LANDMARK_CLASSES)})
+            tmp.replace(path)
+        return path
+
+    # ---------------------------------------------------------------- inference
+    def preprocess(self, rgb: Any, name: str = "rgb") -> np.ndarray:
+        """HxWx3 uint8 RGB -> ``(3, S, S)`` float32 in [0, 1] (resized, aspect not kept)."""
+        frame = as_numpy_frame(rgb, name)
+        if frame.ndim != 3:
+            raise ValueError(f"{name} must be an RGB image of shape (H, W, 3), got "
+                             f"{describe(frame)}")
+        if frame.dtype != np.uint8:
+            raise TypeError(f"{name} must be uint8 RGB, got {describe(frame)}")
+        h, w = frame.shape[:2]
+        s = self.input_px
+        interp = cv2.INTER_AREA if (w > s or h > s) else cv2.INTER_LINEAR
+        small = cv2.resize(np.ascontiguousarray(frame), (s, s), interpolation=interp)
+        return np.ascontiguousarray(small.transpose(2, 0, 1), np.float32) * (1.0 / 255)
+
+    def raw(self, batch: np.ndarray) -> torch.Tensor:
+        """Network output ``(B, 7, 7, 15)`` for a preprocessed ``(B, 3, S, S)`` float32 batch."""
+        if self._runner is not None:
+            return torch.from_numpy(self._runner(batch)[0])
+        with torch.inference_mode():
+            return self.model(torch.from_numpy(batch))
+
+    def batch(self, frames: Sequence[Any]) -> list[Landmark | None]:
+        """Detect in several frames (any sizes) in one network call."""
+        if len(frames) == 0:
+            return []
+        x = np.stack([self.preprocess(f, f"frames[{i}]") for i, f in enumerate(frames)])
+        boxes, scores, class_scores = decode_landmarks(self.raw(x))
+        out = []
+        for i, f in enumerate(frames):
+            h, w = np.shape(f)[:2]
+            out.append(self._landmark(boxes[i], float(scores[i]), class_scores[i], w, h))
+        return out
+
+    def __call__(self, rgb: Any) -> Landmark | None:
+        """Detect the landmark in one HxWx3 uint8 RGB frame of any size.
+
+        Returns:
+            :class:`ledgepose.Landmark` (``box`` in the frame's pixels) or ``None`` when the
+            best class score is below ``score_threshold``.
+
+        Raises:
+            TypeError: not an array / tensor, or not uint8.
+            ValueError: not of shape (H, W, 3), or empty.
+        """
+        return self.batch([rgb])[0]
+
+    def _landmark(self, box: torch.Tensor, score: float, class_scores: torch.Tensor,
+                  w: int, h: int) -> Landmark | None:
+        if score < self.score_threshold:
+            return None
+        x1, y1, x2, y2 = (float(v) for v in box * torch.tensor([w, h, w, h]))
+        cls = int(class_scores.argmax())
+        return Landmark(label=LANDMARK_CLASSES[cls], box=(x1, y1, x2, y2), score=score,
+                        class_scores={c: float(s) for c, s in zip(LANDMARK_CLASSES,
+                                                                  class_scores.tolist(),
+                                                                  strict=True)},
+                        center_px=((x1 + x2) / 2, (y1 + y2) / 2))
+
+
+def cli_export(argv: list[str]) -> int:
+    """``ledgepose export landmarks --onnx F [--name NAME]``: the shipped network to ONNX."""
+    from ledgepose.export import export_onnx
+
+    p = argparse.ArgumentParser(prog="ledgepose export landmarks",
+                                description="Export the landmark network to ONNX.")
+    p.add_argument("--onnx", required=True, help="output .onnx file")
+    p.add_argument("--name", default=None, help="manifest entry (default: the default one)")
+    args = p.parse_args(argv)
+    try:
+        det = LandmarkDetector.from_pretrained(args.name)
+    except ValueError as exc:
+        print(f"ledgepose export landmarks: {exc}")
+        return 1
+    path = export_onnx(det.model, args.onnx, (1, 3, det.input_px, det.input_px),
+                       metadata={"classes": list(LANDMARK_CLASSES), "name": det.name,
+                                 "weights_sha256": det.sha256, "input": "RGB [0, 1] NCHW",
+                                 "output": "(B, 7, 7, 15) raw; see ledgepose.models.landmark_net"})
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,348 @@
+"""``LedgePoseEstimator``: the detector and the geometry stage composed, one frame end to end.
+
+Per frame::
+
+    frame -> one scalar channel (uint16 counts | uint8 | float degC | palette RGB; numpy or
+             torch) -> detector (boxes + axis-angle prior, best first)
+          -> for the best few boxes: ledgepose.geometry.estimate(frame, box, camera,
+             altitude_m, attitude_deg, prior_deg=detection.angle_deg), which searches the
+             box grown by a margin (GeometryConfig.crop_margin_*)
+          -> score = detector score x geometry score; the best pose (or all of them)
+
+The pipeline composes the stages; it re-implements none of them. Its default geometry config
+(:func:`default_geometry_config`) searches a wider margin around the box than geometry's own
+default: a detector box is a regression, and an edge on or just outside the box border would
+otherwise be cut by the crop (LSD also needs a few pixels of context either side of an edge).
+The detector box itself (not the grown crop) goes to the pair search, which scores how well
+a pair explains the box.
+
+Timing: every call fills :attr:`LedgePoseEstimator.last_timings`, milliseconds per stage
+(``preprocess``, ``detector``, ``segments``, ``merge``, ``search``, ``refine``,
+``projection``, ``geometry`` (all geometry stages), ``total``). For :meth:`batch` the values
+are per frame (means over the frames of the call).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, Protocol
+
+import numpy as np
+
+from ledgepose.camera import Camera
+from ledgepose.checks import as_numpy_frame, check_positive, describe
+from ledgepose.io import to_scalar
+from ledgepose.types import Detection, LedgePose
+
+__all__ = [
+    "PipelineConfig", "LedgePoseEstimator", "PipelineDebug", "STAGES", "same_ledge",
+    "default_geometry_config",
+]
+
+# Stage names of ``last_timings`` (ms), in pipeline order.
+STAGES: tuple[str, ...] = (
+    "preprocess", "detector", "segments", "merge", "search", "refine", "projection",
+)
+_GEOMETRY_STAGES = STAGES[2:]
+
+
+class _Detector(Protocol):
+    def __call__(self, frame: np.ndarray) -> list[Detection]: ...
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Settings of :class:`LedgePoseEstimator`.
+
+    Attributes:
+        max_candidates: detections (best first) handed to the geometry stage per frame; the
+            best combined score wins. More candidates recover from a wrong top box at the
+            cost of one geometry pass each.
+        min_detection_score: detections below this score are not searched.
+        min_score: poses whose combined score (detector x geometry) is below this are
+            dropped (``None`` is returned instead).
+        use_angle_prior: pass the detector's axis angle to the pair search as ``prior_deg``.
+        dedup_angle_deg, dedup_offset_frac: with ``all=True``, two poses closer than this in
+            angle and whose centre lines are closer than ``dedup_offset_frac`` x width are
+            the same ledge (seen from two overlapping boxes); the better one is kept.
+    """
+
+    max_candidates: int = 2
+    min_detection_score: float = 0.0
+    min_score: float = 0.0
+    use_angle_prior: bool = True
+    dedup_angle_deg: float = 8.0
+    dedup_offset_frac: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.max_candidates, int) and self.max_candidates >= 1):
+            raise ValueError(f"max_candidates must be an integer >= 1, got {self.max_candidates!r}")
+        for key in ("min_detection_score", "min_score"):
+            v = getattr(self, key)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"{key} must lie in [0, 1], got {v}")
+
+
+@dataclass
+class PipelineDebug:
+    """What one frame went through (``return_debug=True``).
+
+    Attributes:
+        frame: the scalar frame the stages saw, ``(H, W)``.
+        detections: every detection of the frame, best first.
+        crops: the searched crop per candidate (``(x0, y0, x1, y1)`` raw pixels, the box
+            grown by the margin), from geometry's debug.
+        geometry: geometry's debug per candidate (``None`` where it gave none).
+        poses: the pose per candidate (``None`` where geometry found nothing), combined score.
+        chosen: index into the candidates of the returned pose, or ``None``.
+        timings_ms: milliseconds per stage for this frame.
+    """
+
+    frame: np.ndarray
+    detections: list[Detection]
+    crops: list[tuple[float, float, float, float]] = field(default_factory=list)
+    geometry: list[Any] = field(default_factory=list)
+    poses: list[LedgePose | None] = field(default_factory=list)
+    chosen: int | None = None
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+def default_geometry_config(margin_frac: float = 0.2, margin_px: float = 6.0) -> Any:
+    """Geometry settings for detector boxes: geometry's defaults with a wider crop margin."""
+    from ledgepose.geometry import GeometryConfig
+
+    return GeometryConfig(crop_margin_frac=margin_frac, crop_margin_px=margin_px)
+
+
+def same_ledge(a: LedgePose, b: LedgePose, angle_deg: float = 8.0,
+               offset_frac: float = 1.0) -> bool:
+    """Whether two poses describe the same ledge: close axis angles, and the centre of ``b``'s
+    edge pair lies within ``offset_frac`` x width of ``a``'s centre line (undistorted px)."""
+    d = abs(a.orientation_deg - b.orientation_deg) % 180.0
+    if min(d, 180.0 - d) > angle_deg:
+        return False
+    ca = np.asarray(a.edges, np.float64).reshape(4, 2).mean(0)
+    cb = np.asarray(b.edges, np.float64).reshape(4, 2).mean(0)
+    t = math.radians(a.orientation_deg)
+    normal = np.array([-math.sin(t), math.cos(t)])
+    offset = abs(float((cb - ca) @ normal))
+    return offset <= offset_frac * max(a.width_px, b.width_px, 2.0)
+
+
+def _as_scalar(frame: Any, name: str) -> np.ndarray:
+    return to_scalar(as_numpy_frame(frame, name), name)
+
+
+def _check_camera(camera: Camera | None, shape: tuple[int, int]) -> None:
+    if camera is None:
+        return
+    if not isinstance(camera, Camera):
+        raise TypeError(f"camera must be a ledgepose.Camera or None, got {describe(camera)}")
+    if (camera.height, camera.width) != tuple(shape):
+        raise ValueError(
+            f"camera is {camera.width}x{camera.height} but the frame is {shape[1]}x{shape[0]} "
+            "(W x H); use Camera.scaled() or the calibration of this sensor")
+
+
+def _geometry_timings(debug: Any) -> dict[str, float]:
+    """Stage timings (ms) that geometry's debug carries (``timings_ms``), if any."""
+    t = debug.get("timings_ms") if isinstance(debug, dict) else getattr(debug, "timings_ms", None)
+    return {k: float(v) for k, v in (t or {}).items()}
+
+
+class LedgePoseEstimator:
+    """Ledge pose from one thermal frame: detector boxes, then the geometry stage in each box.
+
+    Args:
+        detector: a callable ``frame (H, W) -> list[Detection]`` best first, optionally with
+            ``batch(frames) -> list[list[Detection]]`` (e.g. :class:`ledgepose.LedgeDetector`).
+        geometry_config: passed to :func:`ledgepose.geometry.estimate` as ``config``;
+            default :func:`default_geometry_config` (a wider crop margin).
+        config: pipeline settings (:class:`PipelineConfig`).
+
+    Example:
+        >>> est = LedgePoseEstimator.from_pretrained()            # doctest: +SKIP
+        >>> pose = est(frame, camera=Camera.preset("optris-pi450-o53"), altitude_m=3.0)
+    """
+
+    def __init__(self, detector: _Detector | Callable[[np.ndarray], list[Detection]],
+                 geometry_config: Any = None, config: PipelineConfig | None = None) -> None:
+        if not callable(detector):
+            raise TypeError(f"detector must be callable frame -> list[Detection], "
+                            f"got {describe(detector)}")
+        self.detector = detector
+        self.geometry_config = geometry_config if geometry_config is not None \
+            else default_geometry_config()
+        self.config = config or PipelineConfig()
+        self.last_timings: dict[str, float] = {}
+
+    @classmethod
+    def from_pretrained(cls, runtime: str = "onnx", geometry_config: Any = None,
+                        config: PipelineConfig | None = None,
+                        **detector_kwargs: Any) -> LedgePoseEstimator:
+        """The shipped detector (``runtime="onnx"`` onnxruntime or ``"torch"`` eager, CPU, no
+        network) composed with the geometry stage. ``detector_kwargs`` go to
+        :meth:`ledgepose.LedgeDetector.from_pretrained` (e.g. ``threads``)."""
+        if runtime not in ("onnx", "torch"):
+            raise ValueError(f"runtime must be 'onnx' or 'torch', got {runtime!r}")
+        from ledgepose.detector import LedgeDetector
+
+        det = LedgeDetector.from_pretrained(runtime=runtime, **detector_kwargs)
+        return cls(det, geometry_config=geometry_config, config=config)
+
+    # ------------------------------------------------------------------ one frame
+    def __call__(self, frame: Any, camera: Camera | None = None, altitude_m: float | None = None,
+                 attitude_deg: tuple[float, float] | None = None, all: bool = False,
+                 return_debug: bool = False) -> Any:
+        """Estimate the ledge pose in one frame.
+
+        Args:
+            frame: ``(H, W)`` uint16 radiometric counts, uint8, float degrees C, or
+                ``(H, W, 3)`` uint8 palette RGB; numpy array or torch tensor.
+            camera: intrinsics of the frame (same size); ``None`` gives pixel results only.
+            altitude_m: camera-to-ledge-plane distance along the optical axis, metres.
+            attitude_deg: ``(roll, pitch)`` of the camera, degrees; ``None`` = nadir.
+            all: return every ledge found (a list, best first, maybe empty) instead of the
+                best one.
+            return_debug: also return a :class:`PipelineDebug`.
+
+        Returns:
+            The best :class:`LedgePose`, or ``None`` when no ledge is seen (not an error);
+            with ``all=True`` a list. ``(result, debug)`` with ``return_debug=True``.
+            ``pose.box`` is the detector's box, ``pose.score`` the detector score x the
+            geometry score.
+
+        Raises:
+            TypeError, ValueError: a frame of the wrong type, shape or dtype, all NaN; a
+                camera of another size; a non-positive altitude.
+        """
+        t0 = time.perf_counter()
+        scalar = _as_scalar(frame, "frame")
+        check_positive(altitude_m, "altitude_m", allow_none=True)
+        _check_camera(camera, scalar.shape)
+        t1 = time.perf_counter()
+        detections = list(self.detector(scalar))
+        t2 = time.perf_counter()
+        debug = PipelineDebug(frame=scalar, detections=detections)
+        result = self._geometry(scalar, detections, camera, altitude_m, attitude_deg, all, debug)
+        pre_s, det_s = self._split_detector_time(t1 - t0, t2 - t1)
+        timings = self._timings(debug, pre_s, det_s, time.perf_counter() - t0)
+        debug.timings_ms = timings
+        self.last_timings = timings
+        return (result, debug) if return_debug else result
+
+    def batch(self, frames: Sequence[Any], camera: Camera | None = None,
+              altitude_m: float | Sequence[float | None] | None = None,
+              attitude_deg: tuple[float, float] | None = None, all: bool = False,
+              batch_size: int = 8) -> list[Any]:
+        """:meth:`__call__` over many frames, with the detector run on batches of frames.
+
+        Args:
+            frames: a sequence of frames (as in :meth:`__call__`); a ``(B, H, W)`` array works.
+            altitude_m: one altitude for all frames, or one per frame (``None`` entries allowed).
+            batch_size: frames per detector batch.
+
+        Returns:
+            One result per frame, in order (``LedgePose | None``, or lists with ``all=True``).
+        """
+        n = len(frames)
+        alts = list(altitude_m) if isinstance(altitude_m, (list, tuple, np.ndarray)) \
+            else [altitude_m] * n
+        if len(alts) != n:
+            raise ValueError(f"altitude_m has {len(alts)} values for {n} frames")
+        totals = dict.fromkeys((*STAGES, "geometry", "total"), 0.0)
+        out: list[Any] = []
+        for start in range(0, n, max(1, int(batch_size))):
+            chunk = range(start, min(n, start + max(1, int(batch_size))))
+            t0 = time.perf_counter()
+            scalars = [_as_scalar(frames[i], f"frames[{i}]") for i in chunk]
+            for i, s in zip(chunk, scalars, strict=True):
+                check_positive(alts[i], f"altitude_m[{i}]", allow_none=True)
+                _check_camera(camera, s.shape)
+            t1 = time.perf_counter()
+            dets = self._detect_batch(scalars)
+            t2 = time.perf_counter()
+            pre_s, det_s = self._split_detector_time(t1 - t0, t2 - t1)
+            for k, i in enumerate(chunk):
+                g0 = time.perf_counter()
+                debug = PipelineDebug(frame=scalars[k], detections=list(dets[k]))
+                out.append(self._geometry(scalars[k], debug.detections, camera, alts[i],
+                                          attitude_deg, all, debug))
+                share = 1.0 / len(chunk)
+                t = self._timings(debug, pre_s * share, det_s * share,
+                                  (pre_s + det_s) * share + time.perf_counter() - g0)
+                for key in totals:
+                    totals[key] += t.get(key, 0.0)
+        self.last_timings = {k: v / max(n, 1) for k, v in totals.items()}
+        return out
+
+    # ------------------------------------------------------------------ internals
+    def _split_detector_time(self, pre_s: float, det_s: float) -> tuple[float, float]:
+        """Move the detector's own preprocessing (normalise + letterbox, when it reports it in
+        ``last_timings['preprocess']`` ms) from the detector stage to the preprocess stage."""
+        own = getattr(self.detector, "last_timings", None)
+        if isinstance(own, dict) and "preprocess" in own:
+            moved = min(max(float(own["preprocess"]) / 1e3, 0.0), det_s)
+            return pre_s + moved, det_s - moved
+        return pre_s, det_s
+
+    def _detect_batch(self, frames: list[np.ndarray]) -> list[list[Detection]]:
+        run = getattr(self.detector, "batch", None)
+        if run is None:
+            return [list(self.detector(f)) for f in frames]
+        dets = run(frames)
+        if len(dets) != len(frames):
+            raise RuntimeError(f"detector.batch returned {len(dets)} results for "
+                               f"{len(frames)} frames")
+        return [list(d) for d in dets]
+
+    def _geometry(self, frame: np.ndarray, detections: list[Detection], camera: Camera | None,
+                  altitude_m: float | None, attitude_deg: Any, all: bool,
+                  debug: PipelineDebug) -> Any:
+        from ledgepose.geometry import estimate
+
+        cfg = self.config
+        candidates = [d for d in detections if d.score >= cfg.min_detection_score]
+        if not all:
+            candidates = candidates[: cfg.max_candidates]
+        for det in candidates:
+            prior = det.angle_deg if cfg.use_angle_prior else None
+            pose, gdebug = estimate(frame, det.box, camera=camera, altitude_m=altitude_m,
+                                    attitude_deg=attitude_deg, config=self.geometry_config,
+                                    prior_deg=prior, return_debug=True)
+            if pose is not None:
+                pose = replace(pose, score=float(det.score) * float(pose.score))
+                if pose.score < cfg.min_score:
+                    pose = None
+            debug.crops.append(gdebug.get("crop_box") if isinstance(gdebug, dict) else None)
+            debug.geometry.append(gdebug)
+            debug.poses.append(pose)
+        found = [(p.score, i) for i, p in enumerate(debug.poses) if p is not None]
+        found.sort(key=lambda si: -si[0])
+        if not all:
+            debug.chosen = found[0][1] if found else None
+            return debug.poses[debug.chosen] if found else None
+        kept: list[LedgePose] = []
+        for _, i in found:
+            p = debug.poses[i]
+            if not any(same_ledge(q, p, cfg.dedup_angle_deg, cfg.dedup_offset_frac)
+                       for q in kept):
+                kept.append(p)
+        debug.chosen = found[0][1] if found else None
+        return kept
+
+    @staticmethod
+    def _timings(debug: PipelineDebug, pre_s: float, det_s: float,
+                 total_s: float) -> dict[str, float]:
+        t = dict.fromkeys(STAGES, 0.0)
+        t["preprocess"], t["detector"] = 1e3 * pre_s, 1e3 * det_s
+        for gdebug in debug.geometry:
+            for key, ms in _geometry_timings(gdebug).items():
+                if key in _GEOMETRY_STAGES:
+                    t[key] += ms
+        t["total"] = 1e3 * total_s
+        t["geometry"] = t["total"] - t["preprocess"] - t["detector"]
+        return t

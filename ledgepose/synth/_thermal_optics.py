@@ -1,0 +1,230 @@
+"""Optics and sensor of the thermal scene renderer: lens distortion sampling, per-pixel rays,
+and the microbolometer chain (blur, vignetting, fixed-pattern and temporal noise, 14-bit ADC,
+Optris counts).
+
+Conventions: pixels u right, v down, pixel centres at integers; normalised ray coordinates
+``x = X / Z``, ``y = Y / Z`` in the camera frame (X right, Y down, Z optical axis). Distortion
+is the OpenCV model ``(k1, k2, p1, p2, k3)``, the same one :class:`ledgepose.Camera` uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ledgepose.camera import Camera
+from ledgepose.io import celsius_to_counts
+
+__all__ = ["Rays", "distort_normalized", "pixel_rays", "sample_camera", "apply_sensor",
+           "undistort_pixels"]
+
+_COARSE_STEP_PX = 8
+
+
+def distort_normalized(xy: np.ndarray, dist: tuple[float, ...]) -> np.ndarray:
+    """Apply OpenCV distortion to normalised coordinates. Shape ``(N, 2)`` -> ``(N, 2)``."""
+    k1, k2, p1, p2, k3 = (tuple(dist) + (0.0,) * 5)[:5]
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return np.stack([xd, yd], -1)
+
+
+def undistort_pixels(uv: np.ndarray, camera: Camera) -> np.ndarray:
+    """Distorted pixels ``(N, 2)`` -> normalised undistorted coordinates ``(N, 2)`` float64."""
+    uv = np.ascontiguousarray(np.asarray(uv, np.float64).reshape(-1, 1, 2))
+    if not camera.has_distortion:
+        out = (uv[:, 0] - [camera.cx, camera.cy]) / [camera.fx, camera.fy]
+        return out
+    crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 30, 1e-11)
+    d = np.asarray(camera.dist, np.float64)
+    return cv2.undistortPoints(uv, camera.K, d, criteria=crit)[:, 0].astype(np.float64)
+
+
+@dataclass(frozen=True)
+class Rays:
+    """Per-pixel undistorted rays of one camera.
+
+    Attributes:
+        x, y: ``(H, W)`` float32 normalised ray coordinates of each pixel centre.
+        jac: ``(4, h, w)`` float32 ``dx/du, dx/dv, dy/du, dy/dv`` on the coarse grid (or
+            ``(4, 1, 1)`` constants without distortion); only used to turn a distance on a
+            plane into pixels for the width of the coverage ramps.
+        r_valid: undistorted normalised radius beyond which points are certainly outside the
+            frame (a little beyond the frame corners); guards against the fold of strong
+            barrel distortion when projecting geometry.
+        border_uv, border_xy: ``(N, 2)`` points on the frame border (every 0.5 px, distorted
+            pixels) and their undistorted normalised coordinates.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    jac: np.ndarray
+    r_valid: float
+    border_uv: np.ndarray
+    border_xy: np.ndarray
+
+    def grad_norm(self, dir_x: float, dir_y: float) -> np.ndarray:
+        """``|d(x*dir_x + y*dir_y)/d(u, v)|`` per pixel, float32 ``(H, W)``."""
+        gu = self.jac[0] * dir_x + self.jac[2] * dir_y
+        gv = self.jac[1] * dir_x + self.jac[3] * dir_y
+        g = np.sqrt(gu * gu + gv * gv).astype(np.float32)
+        h, w = self.x.shape
+        if g.shape[1:] == (1, 1) or g.shape == (1, 1):
+            return np.full((h, w), g.ravel()[0], np.float32)
+        mu, mv = _coarse_maps(w, h)
+        return cv2.remap(g, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+_MAPS: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _coarse_maps(w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
+    """Full-resolution remap coordinates into the coarse grid (origin at -2 steps)."""
+    if (w, h) not in _MAPS:
+        s = _COARSE_STEP_PX
+        u = (np.arange(w, dtype=np.float32) + 2 * s) / s
+        v = (np.arange(h, dtype=np.float32) + 2 * s) / s
+        _MAPS[(w, h)] = (np.ascontiguousarray(np.broadcast_to(u, (h, w))),
+                         np.ascontiguousarray(np.broadcast_to(v[:, None], (h, w))))
+    return _MAPS[(w, h)]
+
+
+def _frame_border(w: int, h: int, step: float = 0.5) -> np.ndarray:
+    su = np.arange(-0.5, w - 0.5 + 1e-9, step)
+    sv = np.arange(-0.5, h - 0.5 + 1e-9, step)
+    return np.concatenate([
+        np.stack([su, np.full_like(su, -0.5)], -1), np.stack([su, np.full_like(su, h - 0.5)], -1),
+        np.stack([np.full_like(sv, -0.5), sv], -1), np.stack([np.full_like(sv, w - 0.5), sv], -1)])
+
+
+def pixel_rays(camera: Camera) -> Rays:
+    """Undistorted normalised ray of every pixel centre of ``camera``.
+
+    Without distortion this is exact and closed-form. With distortion, rays are computed by
+    OpenCV's iterative undistortion on a coarse grid (every 8 px) and interpolated bicubically
+    (error well below 0.01 px for the smooth lens models sampled here; tested).
+    """
+    w, h = camera.width, camera.height
+    border = _frame_border(w, h)
+    border_xy = undistort_pixels(border, camera)
+    if not camera.has_distortion:
+        u = np.arange(w, dtype=np.float32)
+        v = np.arange(h, dtype=np.float32)
+        x = np.broadcast_to((u - camera.cx) / camera.fx, (h, w)).astype(np.float32)
+        y = np.broadcast_to(((v - camera.cy) / camera.fy)[:, None], (h, w)).astype(np.float32)
+        jac = np.array([1.0 / camera.fx, 0.0, 0.0, 1.0 / camera.fy],
+                       np.float32).reshape(4, 1, 1)
+    else:
+        s = _COARSE_STEP_PX
+        gu = np.arange(-2 * s, w + 3 * s, s, dtype=np.float64)
+        gv = np.arange(-2 * s, h + 3 * s, s, dtype=np.float64)
+        guu, gvv = np.meshgrid(gu, gv)
+        xy = undistort_pixels(np.stack([guu.ravel(), gvv.ravel()], -1), camera)
+        coarse = xy.reshape(len(gv), len(gu), 2).astype(np.float32)
+        mu, mv = _coarse_maps(w, h)
+        x = cv2.remap(coarse[..., 0], mu, mv, cv2.INTER_CUBIC)
+        y = cv2.remap(coarse[..., 1], mu, mv, cv2.INTER_CUBIC)
+        cx, cy = coarse[..., 0], coarse[..., 1]
+        jac = np.stack([np.gradient(cx, axis=1), np.gradient(cx, axis=0),
+                        np.gradient(cy, axis=1), np.gradient(cy, axis=0)]) / s
+        jac = jac.astype(np.float32)
+    r_border = float(np.hypot(border_xy[:, 0], border_xy[:, 1]).max())
+    return Rays(x, y, jac, 1.05 * r_border, border, border_xy)
+
+
+def _distortion_is_monotonic(camera: Camera, dist: tuple[float, ...]) -> bool:
+    """The radial map must increase well past the frame corner (no fold inside the frame)."""
+    w, h = camera.width, camera.height
+    r_corner = np.hypot(max(camera.cx + 0.5, w - 0.5 - camera.cx) / camera.fx,
+                        max(camera.cy + 0.5, h - 0.5 - camera.cy) / camera.fy)
+    r = np.linspace(0.0, 2.5 * r_corner, 600)
+    rd = np.hypot(*distort_normalized(np.stack([r, np.zeros_like(r)], -1), dist).T)
+    reach = np.nonzero(rd >= 1.15 * r_corner)[0]
+    if len(reach) == 0:
+        return False
+    slope = np.diff(rd[: reach[0] + 1]) / np.diff(r[: reach[0] + 1])
+    return bool(slope.min() > 0.35)
+
+
+def sample_camera(rng: np.random.Generator, preset: str, config: Any) -> Camera:
+    """The true camera of one scene: preset intrinsics, jittered, plus a random lens distortion.
+
+    ``k1`` is drawn from ``config.k1_range_wide`` for lenses whose corner ray is wider than
+    ~24 deg off-axis, else from ``config.k1_range_narrow``; small ``k2, p1, p2`` are added.
+    The draw is shrunk until the radial map does not fold inside the frame.
+    """
+    cam = Camera.preset(preset)
+    j = config.intrinsics_jitter_frac
+    f = 1.0 + rng.uniform(-j, j)
+    cam = replace(cam, fx=cam.fx * f, fy=cam.fy * f * (1.0 + rng.uniform(-j, j) / 4),
+                  cx=cam.cx + rng.uniform(-1, 1) * config.principal_jitter_px,
+                  cy=cam.cy + rng.uniform(-1, 1) * config.principal_jitter_px)
+    draws = rng.uniform(size=2), rng.normal(size=3)
+    if not config.distortion:
+        return cam
+    r_corner = np.hypot(cam.width / 2 / cam.fx, cam.height / 2 / cam.fy)
+    lo, hi = config.k1_range_wide if r_corner > 0.45 else config.k1_range_narrow
+    k1 = lo + (hi - lo) * draws[0][0]
+    k2 = 0.1 * abs(k1) * draws[1][0]
+    p1, p2 = 4e-4 * draws[1][1], 4e-4 * draws[1][2]
+    for _ in range(20):
+        dist = (k1, k2, p1, p2, 0.0)
+        if _distortion_is_monotonic(cam, dist):
+            return replace(cam, dist=dist)
+        k1, k2 = 0.8 * k1, 0.8 * k2
+    return cam
+
+
+@dataclass(frozen=True)
+class SensorDraw:
+    blur_sigma_px: float
+    vignetting_k: float
+    fpn_col_k: float
+    netd_k: float
+
+
+def apply_sensor(temp_c: np.ndarray, rng: np.random.Generator, config: Any
+                 ) -> tuple[np.ndarray, SensorDraw]:
+    """Blur, vignetting, column/row fixed-pattern noise, temporal noise, 14-bit ADC, counts.
+
+    Args:
+        temp_c: ``(H, W)`` float32 scene temperature (degrees C) at the detector.
+        config: the scene config (ranges of the sensor parameters).
+
+    Returns:
+        ``(counts (H, W) uint16 = 10 * T + 1000, the drawn sensor parameters)``.
+    """
+    h, w = temp_c.shape
+    draw = SensorDraw(float(rng.uniform(*config.blur_sigma_px_range)),
+                      float(rng.uniform(*config.vignetting_k_range)),
+                      float(rng.uniform(*config.fpn_column_k_range)),
+                      float(rng.uniform(*config.netd_k_range)))
+    t = cv2.GaussianBlur(temp_c, (0, 0), draw.blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
+    t += draw.vignetting_k * _radius2(h, w)
+    t += (rng.standard_normal(w, dtype=np.float32) * draw.fpn_col_k)[None, :]
+    t += (rng.standard_normal(h, dtype=np.float32) * (0.3 * draw.fpn_col_k))[:, None]
+    t += rng.standard_normal((h, w), dtype=np.float32) * draw.netd_k
+    t_min, t_max = config.adc_range_c
+    lsb = (t_max - t_min) / (2**14 - 1)
+    t = np.clip(np.rint((t - np.float32(t_min)) * np.float32(1 / lsb)), 0, 2**14 - 1)
+    t = t * np.float32(lsb) + np.float32(t_min)
+    return celsius_to_counts(t), draw
+
+
+_R2_CACHE: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _radius2(h: int, w: int) -> np.ndarray:
+    """Squared radius from the frame centre, 1 at the corners (cached per size)."""
+    if (h, w) not in _R2_CACHE:
+        v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+        r2 = ((u - (w - 1) / 2) ** 2 + (v - (h - 1) / 2) ** 2) / (((w - 1) / 2) ** 2 +
+                                                                ((h - 1) / 2) ** 2)
+        _R2_CACHE[(h, w)] = r2.astype(np.float32)
+    return _R2_CACHE[(h, w)]

@@ -1,0 +1,325 @@
+"""Training of the landmark network (``ledgepose train landmarks``).
+
+Data: a labelImg folder (``images/`` with ``labels/*.txt`` YOLO or ``annotations/*.xml`` VOC
+beside it, as ``ledgepose synth landmarks`` writes); an image without a label (or an empty one)
+is a negative, e.g. the fake. Images are resized to the network input (the paper: "we first
+resize the input image into 224 x 224", aspect not kept) and held in memory as uint8.
+
+Augmentation (kornia, per batch): the paper's "exposure, saturation and hue" jitter done as
+darknet does it (value and saturation scaled by a factor in ``[1/f, f]``, hue shifted; as one
+colour matrix per image), plus flips and transposition with their boxes, Gaussian blur
+(``kornia.filters``) and sensor noise.
+
+Optimiser: AdamW with a cosine schedule and a linear warm-up, and an exponential moving average
+of the weights that is the model validated and saved. The paper uses plain SGD; AdamW converges
+in the CPU time available here. The schedule runs on ``max(step / steps, elapsed / budget)`` so
+that a time budget (``--max-minutes``) ends the run with a fully decayed learning rate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from ledgepose.models.landmark_net import (
+    DEFAULT_CONFIG,
+    PAPER_CONFIG,
+    LandmarkNet,
+    LandmarkNetConfig,
+    box_iou,
+    decode_landmarks,
+    landmark_loss,
+)
+from ledgepose.types import LANDMARK_CLASSES
+
+__all__ = ["TrainConfig", "load_folder", "augment_batch", "evaluate", "train", "cli"]
+
+_IMAGE_EXT = (".jpg", ".jpeg", ".png", ".bmp")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training recipe.
+
+    Args:
+        epochs: passes over the training set (upper bound when ``max_minutes`` is set).
+        batch_size: images per step.
+        lr: peak learning rate (AdamW); weight_decay: AdamW decay.
+        warmup_steps: linear warm-up length.
+        ema_decay: decay of the weight average that is validated and saved.
+        max_minutes: wall-clock budget (``None``: none).
+        exposure, saturation: HSV jitter factors ``f`` (scale in ``[1/f, f]``), darknet's 1.5.
+        hue: hue shift range in turns (darknet: 0.1).
+        score_threshold: below it a prediction counts as "no landmark" in validation.
+        seed: torch / numpy seed.
+    """
+
+    epochs: int = 30
+    batch_size: int = 32
+    lr: float = 2e-3
+    weight_decay: float = 5e-4
+    warmup_steps: int = 300
+    ema_decay: float = 0.998
+    max_minutes: float | None = None
+    exposure: float = 1.5
+    saturation: float = 1.5
+    hue: float = 0.1
+    score_threshold: float = 0.25
+    seed: int = 0
+
+
+# ----------------------------------------------------------------------------- data
+def load_folder(folder: str | Path, size_px: int = 224, limit: int | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Load a labelImg folder into memory.
+
+    Returns:
+        ``images (N, 3, S, S)`` uint8 RGB, ``boxes (N, 4)`` float32 xyxy in image units [0, 1]
+        (zeros for negatives), ``classes (N,)`` int64 (``-1``: no landmark).
+
+    Raises:
+        ValueError: the folder has no images, or a label file is malformed (named).
+    """
+    from ledgepose.data import read_labels
+
+    root = Path(folder)
+    img_dir = root / "images" if (root / "images").is_dir() else root
+    paths = sorted(p for p in img_dir.iterdir() if p.suffix.lower() in _IMAGE_EXT)[:limit]
+    if not paths:
+        raise ValueError(f"no images ({', '.join(_IMAGE_EXT)}) found in {img_dir}")
+    images = np.empty((len(paths), size_px, size_px, 3), np.uint8)
+    boxes = np.zeros((len(paths), 4), np.float32)
+    classes = np.full(len(paths), -1, np.int64)
+    for i, path in enumerate(paths):
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ValueError(f"could not read image {path}")
+        h, w = bgr.shape[:2]
+        images[i] = cv2.resize(bgr, (size_px, size_px), interpolation=cv2.INTER_AREA)[..., ::-1]
+        b, c = read_labels(path, w, h, LANDMARK_CLASSES)
+        if len(c):
+            boxes[i] = np.clip(b[0] / np.array([w, h, w, h], np.float32), 0, 1)
+            classes[i] = c[0]
+    return (torch.from_numpy(images).permute(0, 3, 1, 2).contiguous(), torch.from_numpy(boxes),
+            torch.from_numpy(classes))
+
+
+# ----------------------------------------------------------------------------- augmentation
+_RGB_TO_YIQ = torch.tensor([[0.299, 0.587, 0.114], [0.596, -0.274, -0.322],
+                            [0.211, -0.523, 0.312]])
+
+
+def _colour_jitter(x: torch.Tensor, cfg: TrainConfig, gen: torch.Generator) -> torch.Tensor:
+    """darknet's exposure / saturation / hue jitter on ``(B, 3, H, W)`` RGB in [0, 1].
+
+    One 3x3 colour matrix per image: exposure scales all channels (exactly HSV's value scale),
+    saturation scales the chroma and hue rotates it in YIQ space (a linear stand-in for the HSV
+    scale / shift that is 100x cheaper than kornia's HSV round trip on this CPU).
+    """
+    b = x.shape[0]
+
+    def factor(f: float) -> torch.Tensor:
+        return torch.exp((torch.rand(b, generator=gen) * 2 - 1) * math.log(f))
+
+    theta = (torch.rand(b, generator=gen) * 2 - 1) * cfg.hue * 2 * math.pi
+    sat, exp = factor(cfg.saturation), factor(cfg.exposure)
+    c, s = torch.cos(theta) * sat, torch.sin(theta) * sat
+    mid = torch.zeros(b, 3, 3)
+    mid[:, 0, 0] = 1
+    mid[:, 1, 1], mid[:, 1, 2], mid[:, 2, 1], mid[:, 2, 2] = c, -s, s, c
+    m = torch.linalg.inv(_RGB_TO_YIQ) @ mid @ _RGB_TO_YIQ * exp.view(b, 1, 1)
+    return torch.einsum("bij,bjhw->bihw", m, x).clamp(0, 1)
+
+
+def _flip_turn(x: torch.Tensor, boxes: torch.Tensor, gen: torch.Generator
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Random horizontal / vertical flips and transposition (square inputs), boxes moved along.
+
+    Every landmark design is mirror-symmetric, so labels are unchanged; the fake stays
+    asymmetric under any flip. Returns new tensors.
+    """
+    x, boxes = x.clone(), boxes.clone()
+    draws = torch.rand(x.shape[0], 3, generator=gen) < 0.5
+    for i, (hf, vf, tr) in enumerate(draws.tolist()):
+        img, (x1, y1, x2, y2) = x[i], boxes[i].tolist()
+        if hf:
+            img, (x1, x2) = img.flip(-1), (1 - x2, 1 - x1)
+        if vf:
+            img, (y1, y2) = img.flip(-2), (1 - y2, 1 - y1)
+        if tr:
+            img, (x1, y1, x2, y2) = img.transpose(-1, -2), (y1, x1, y2, x2)
+        if hf or vf or tr:
+            x[i] = img.clone()
+        boxes[i] = torch.tensor([x1, y1, x2, y2])
+    return x, boxes
+
+
+def _blur_noise(x: torch.Tensor, gen: torch.Generator, p: float = 0.25) -> torch.Tensor:
+    """Gaussian blur (one sigma in [0.3, 1.2] px per batch) on a random quarter of the images
+    and Gaussian noise (sigma up to 0.03) on another (in place; only the chosen ones cost)."""
+    from kornia.filters import gaussian_blur2d
+
+    pick = (torch.rand(x.shape[0], generator=gen) < p).nonzero().flatten()
+    if len(pick):
+        sigma = 0.3 + 0.9 * float(torch.rand(1, generator=gen))
+        x[pick] = gaussian_blur2d(x[pick], (5, 5), (sigma, sigma))
+    pick = (torch.rand(x.shape[0], generator=gen) < p).nonzero().flatten()
+    if len(pick):
+        std = 0.03 * torch.rand(len(pick), 1, 1, 1, generator=gen)
+        x[pick] += std * torch.randn(x[pick].shape, generator=gen)
+    return x.clamp_(0, 1)
+
+
+def augment_batch(images_u8: torch.Tensor, boxes: torch.Tensor, cfg: TrainConfig,
+                  gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """uint8 ``(B, 3, S, S)`` + boxes ``(B, 4)`` -> augmented float ``(B, 3, S, S)`` in [0, 1]
+    and the moved boxes."""
+    x, boxes = _flip_turn(images_u8, boxes, gen)
+    x = x.float().div_(255)
+    x = _colour_jitter(x, cfg, gen)
+    x = _blur_noise(x, gen)
+    return x.contiguous(), boxes
+
+
+# ----------------------------------------------------------------------------- evaluation
+@torch.inference_mode()
+def evaluate(model: torch.nn.Module, images_u8: torch.Tensor, boxes: torch.Tensor,
+             classes: torch.Tensor, score_threshold: float = 0.25, batch_size: int = 128
+             ) -> dict[str, float]:
+    """Accuracy (label right and IoU >= 0.5, score above threshold) on landmark frames, mean
+    IoU, and the rejection rate (score below threshold) on frames without a landmark."""
+    model.eval()
+    outs = []
+    for i in range(0, len(images_u8), batch_size):
+        outs.append(decode_landmarks(model(images_u8[i:i + batch_size].float() / 255)))
+    pb = torch.cat([o[0] for o in outs])
+    ps = torch.cat([o[1] for o in outs])
+    pc = torch.cat([o[2] for o in outs]).argmax(-1)
+    pos = classes >= 0
+    iou = box_iou(pb, boxes)
+    ok = pos & (pc == classes) & (iou >= 0.5) & (ps >= score_threshold)
+    res = {"accuracy": float(ok[pos].float().mean()) if pos.any() else float("nan"),
+           "mean_iou": float(iou[pos].mean()) if pos.any() else float("nan")}
+    res["rejection"] = float((ps[~pos] < score_threshold).float().mean()) if (~pos).any() else 1.0
+    return res
+
+
+# ----------------------------------------------------------------------------- training
+def _lr_factor(progress: float, step: int, warmup: int) -> float:
+    warm = min(1.0, (step + 1) / max(1, warmup))
+    return warm * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
+
+
+def _save(path: Path, ema: torch.nn.Module, net_cfg: LandmarkNetConfig, epoch: int,
+          metrics: dict) -> None:
+    state = {"model": ema.state_dict(), "config": asdict(net_cfg), "epoch": epoch,
+             "metrics": metrics}
+    tmp = path.with_suffix(".tmp")
+    torch.save(state, tmp)
+    tmp.replace(path)
+
+
+def train(train_data: tuple, val_data: tuple, net_cfg: LandmarkNetConfig, cfg: TrainConfig,
+          out_dir: str | Path, log=print) -> tuple[LandmarkNet, dict]:
+    """Train; returns the EMA model and its best validation metrics.
+
+    Writes ``last.pt`` each epoch and ``best.pt`` on the best validation accuracy (ties: IoU)
+    to ``out_dir``; each holds ``{"model", "config", "epoch", "metrics"}``.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    images, boxes, classes = train_data
+    model = LandmarkNet(net_cfg)
+    ema = torch.optim.swa_utils.AveragedModel(
+        model, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(cfg.ema_decay),
+        use_buffers=True)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps_per_epoch = len(images) // cfg.batch_size
+    total = steps_per_epoch * cfg.epochs
+    budget_s = cfg.max_minutes * 60 if cfg.max_minutes else float("inf")
+    t0, step, best, best_key = time.time(), 0, {}, (-1.0, -1.0)
+    for epoch in range(cfg.epochs):
+        model.train()
+        perm = torch.randperm(len(images), generator=gen)
+        for i in range(steps_per_epoch):
+            idx = perm[i * cfg.batch_size:(i + 1) * cfg.batch_size]
+            x, b = augment_batch(images[idx], boxes[idx], cfg, gen)
+            progress = max(step / total, (time.time() - t0) / budget_s)
+            for g in opt.param_groups:
+                g["lr"] = cfg.lr * _lr_factor(progress, step, cfg.warmup_steps)
+            parts = landmark_loss(model(x), b, classes[idx])
+            opt.zero_grad(set_to_none=True)
+            parts["loss"].backward()
+            opt.step()
+            ema.update_parameters(model)
+            step += 1
+            if step % 50 == 0:
+                el = time.time() - t0
+                log(f"epoch {epoch} step {step}/{total} loss {parts['loss'].item():.4f} "
+                    + " ".join(f"{k} {v.item():.3f}" for k, v in parts.items() if k != "loss")
+                    + f" lr {opt.param_groups[0]['lr']:.2e} {step * cfg.batch_size / el:.1f} img/s"
+                    f" elapsed {el / 60:.1f} min")
+            if progress >= 1.0:
+                break
+        metrics = evaluate(ema.module, *val_data, score_threshold=cfg.score_threshold)
+        metrics.update(epoch=epoch, step=step, minutes=(time.time() - t0) / 60)
+        log("val " + json.dumps(metrics))
+        _save(out / "last.pt", ema.module, net_cfg, epoch, metrics)
+        key = (metrics["accuracy"], metrics["mean_iou"])
+        if key > best_key:
+            best_key, best = key, metrics
+            _save(out / "best.pt", ema.module, net_cfg, epoch, metrics)
+        if progress >= 1.0:
+            break
+    return ema.module, best
+
+
+def cli(argv: list[str]) -> int:
+    """``ledgepose train landmarks --data DIR --val DIR --out RUN [--fc N | --paper] ...``."""
+    p = argparse.ArgumentParser(prog="ledgepose train landmarks",
+                                description="Train the RGB landing-landmark network.")
+    p.add_argument("--data", required=True, help="training folder (labelImg layout)")
+    p.add_argument("--val", required=True, help="validation folder (labelImg layout)")
+    p.add_argument("--out", required=True, help="run folder for checkpoints")
+    p.add_argument("--fc", type=int, default=DEFAULT_CONFIG.fc_features, help="FC1 width")
+    p.add_argument("--paper", action="store_true", help="the paper's FC-4096 configuration")
+    p.add_argument("--epochs", type=int, default=TrainConfig.epochs)
+    p.add_argument("--batch-size", type=int, default=TrainConfig.batch_size)
+    p.add_argument("--lr", type=float, default=TrainConfig.lr)
+    p.add_argument("--max-minutes", type=float, default=None)
+    p.add_argument("--limit", type=int, default=None, help="use only the first N images")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--weights-out", default=None,
+                   help="also write the best model as shipped weights (.pt) + manifest entry")
+    args = p.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    net_cfg = PAPER_CONFIG if args.paper else LandmarkNetConfig(fc_features=args.fc)
+    cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
+                      max_minutes=args.max_minutes, seed=args.seed)
+    t0 = time.time()
+    train_data = load_folder(args.data, net_cfg.input_px, args.limit)
+    val_data = load_folder(args.val, net_cfg.input_px)
+    print(f"loaded {len(train_data[0])} training and {len(val_data[0])} validation images "
+          f"in {time.time() - t0:.0f} s; config {asdict(net_cfg)}; recipe {asdict(cfg)}",
+          flush=True)
+    _, best = train(train_data, val_data, net_cfg, cfg, args.out,
+                    log=lambda s: print(s, flush=True))
+    print("best " + json.dumps(best), flush=True)
+    if args.weights_out:
+        from ledgepose.landmarks import export_weights
+
+        recipe = {**asdict(cfg), "train_images": len(train_data[0]), "data": str(args.data)}
+        path = export_weights(Path(args.out) / "best.pt", args.weights_out, recipe=recipe)
+        print(f"wrote {path}", flush=True)
+    return 0

@@ -1,0 +1,335 @@
+"""``ledgepose batch`` / ``detect`` / ``demo``: rows, bad files, SIGKILL + resume, workers, CSV,
+altitude file, exit codes.
+
+The machinery tests use ``tests/ledge_doubles.py``'s oracle detector (the true box of each
+rendered frame) in front of the real geometry stage, so that they test the batch machinery and
+not detection quality; ``test_demo_*`` runs the shipped model on the bundled sample.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import ledgepose as lp
+from ledgepose.batch import (
+    cli_batch,
+    cli_demo,
+    cli_detect,
+    list_frames,
+    load_rows,
+    read_altitude_file,
+    sample_dir,
+)
+from ledgepose.io import counts_to_celsius, read_frame
+from ledgepose.pipeline import LedgePoseEstimator
+
+TESTS = Path(__file__).resolve().parent
+sys.path.insert(0, str(TESTS))
+from ledge_doubles import OracleDetector, frame_key, oracle_entry, sample_scenes  # noqa: E402
+
+ORACLE = "ledge_doubles:oracle_estimator"
+PRESET = "optris-pi450-o53"
+GOOD = ["a_00.png", "a_01.tiff", "a_02.png", "sub/b_00.png", "sub/b_01.png",
+        "sub/deeper/c_00.png", "sub/deeper/c_01.png"]  # the 7 sample positives
+BAD = {"empty.png": "empty", "sub/truncated.png": "decode", "notes.png": "decode",
+       "nan.npy": "finite"}
+NEG = "sub/neg_00.png"
+DEGC = "sub/degc_00.npy"
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory) -> dict:
+    """A folder of good frames (PNG, TIFF, degC NPY, subfolders; the bundled sample frames),
+    one negative, bad files, a text file that is not a frame; the oracle table and the truth
+    per path."""
+    root = tmp_path_factory.mktemp("flight")
+    scenes = sample_scenes()
+    positives = [s for s in scenes if s.ledge is not None]
+    table, truth = {}, {}
+    for k, rel in enumerate([*GOOD, DEGC]):
+        scene = positives[k % len(positives)]
+        path = root / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if rel.endswith(".npy"):
+            degc = counts_to_celsius(scene.frame)
+            np.save(path, degc)
+            table[frame_key(degc)] = oracle_entry(scene)
+        else:
+            assert cv2.imwrite(str(path), scene.frame)
+            table[frame_key(scene.frame)] = oracle_entry(scene)
+        truth[rel] = scene
+    neg = next(s for s in scenes if s.ledge is None)
+    cv2.imwrite(str(root / NEG), neg.frame)
+    truth[NEG] = neg
+    (root / "empty.png").write_bytes(b"")
+    full = (root / "a_00.png").read_bytes()
+    (root / "sub/truncated.png").write_bytes(full[: len(full) // 3])
+    (root / "notes.png").write_text("this is not an image\n")
+    np.save(root / "nan.npy", np.full((288, 382), np.nan, np.float32))
+    (root / "readme.txt").write_text("not a frame: ignored\n")
+    oracle = root.parent / f"{root.name}_oracle.json"
+    oracle.write_text(json.dumps(table))
+    est = LedgePoseEstimator(OracleDetector(table))
+    expected = {rel: est(read_frame(root / rel)) for rel in truth}
+    assert expected[NEG] is None and sum(p is not None for p in expected.values()) >= 6
+    return {"root": root, "oracle": oracle, "truth": truth, "expected": expected}
+
+
+@pytest.fixture()
+def oracle_env(flight, monkeypatch):
+    monkeypatch.setenv("LEDGEPOSE_ORACLE", str(flight["oracle"]))
+    monkeypatch.setenv("LEDGEPOSE_ORACLE_DELAY_S", "0")
+    monkeypatch.syspath_prepend(str(TESTS))
+    return flight
+
+
+def _all_files() -> list[str]:
+    return sorted([*GOOD, DEGC, NEG, *BAD])
+
+
+def _check_rows(rows: list[dict], flight: dict) -> None:
+    """Every listed file exactly once, in sorted order, and each row right for its file."""
+    assert [r["path"] for r in rows] == _all_files()
+    for r in rows:
+        assert set(r) == {"path", "error", "pose"}
+        if r["path"] in BAD:
+            assert r["error"] and r["pose"] is None
+            assert BAD[r["path"]] in r["error"].lower(), r["error"]
+            continue
+        assert r["error"] is None
+        want = flight["expected"][r["path"]]  # the oracle estimator run on this very file
+        assert (r["pose"] is None) == (want is None), r["path"]
+        if want is not None:
+            assert r["pose"]["orientation_deg"] == pytest.approx(want.orientation_deg, abs=1e-6)
+            assert r["pose"]["width_px"] == pytest.approx(want.width_px, abs=1e-6)
+
+
+def _lines_are_json(path: Path) -> list[dict]:
+    data = path.read_bytes()
+    assert data.endswith(b"\n")
+    return [json.loads(line) for line in data.decode().splitlines()]
+
+
+def test_list_frames_recursive_sorted_filtered(flight, tmp_path):
+    files = list_frames(flight["root"])
+    assert files == _all_files()
+    assert "readme.txt" not in files
+    over = flight["root"] / "sub" / "ov"
+    over.mkdir(exist_ok=True)
+    (over / "x.png").write_bytes(b"")
+    try:
+        assert "sub/ov/x.png" in list_frames(flight["root"])
+        assert "sub/ov/x.png" not in list_frames(flight["root"], exclude=[over])
+    finally:
+        (over / "x.png").unlink()
+        over.rmdir()
+
+
+def test_batch_rows_errors_and_exit_code(oracle_env, tmp_path, capsys):
+    out = tmp_path / "r.jsonl"
+    code = cli_batch([str(oracle_env["root"]), "--out", str(out), "--estimator", ORACLE,
+                      "--quiet"])
+    assert code == 1  # some files failed
+    rows = _lines_are_json(out)
+    _check_rows(rows, oracle_env)
+    err = capsys.readouterr().err
+    assert f"done {len(rows)} files" in err and f"{len(BAD)} failed" in err
+    assert "1 no ledge" in err and "frames/s" in err
+
+
+def test_batch_all_good_exits_zero_and_refuses_to_clobber(oracle_env, tmp_path):
+    root = tmp_path / "good"
+    root.mkdir()
+    for rel in GOOD[:2]:
+        (root / rel).write_bytes((oracle_env["root"] / rel).read_bytes())
+    out = tmp_path / "g.jsonl"
+    args = [str(root), "--out", str(out), "--estimator", ORACLE, "--quiet"]
+    assert cli_batch(args) == 0
+    before = out.read_bytes()
+    assert cli_batch(args) == 2  # would overwrite results: usage error, file untouched
+    assert out.read_bytes() == before
+    assert cli_batch([*args, "--overwrite"]) == 0
+    assert out.read_bytes() == before
+
+
+def _spawn_batch(flight: dict, out: Path, *extra: str, delay: float) -> subprocess.Popen:
+    env = dict(os.environ, LEDGEPOSE_ORACLE=str(flight["oracle"]),
+               LEDGEPOSE_ORACLE_DELAY_S=str(delay),
+               PYTHONPATH=os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-m", "ledgepose.cli", "batch", str(flight["root"]), "--out",
+           str(out), "--estimator", ORACLE, "--quiet", *extra]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def test_sigkill_mid_run_then_resume(flight, tmp_path):
+    out = tmp_path / "k.jsonl"
+    proc = _spawn_batch(flight, out, delay=0.4)
+    deadline = time.time() + 60
+    while time.time() < deadline and proc.poll() is None:
+        if out.exists() and out.read_bytes().count(b"\n") >= 3:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, proc.communicate()[1].decode()[-2000:]
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(10)
+    partial = _lines_are_json(out)  # what a kill leaves: complete, valid lines only
+    assert 3 <= len(partial) < len(_all_files())
+    # A torn tail as a crash during a write on another filesystem could leave it:
+    with open(out, "ab") as fh:
+        fh.write(b'{"path": "sub/b_0')
+    proc = _spawn_batch(flight, out, "--resume", delay=0.0)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err.decode()[-2000:]
+    rows = _lines_are_json(out)
+    _check_rows(rows, flight)  # each file exactly once: nothing duplicated, nothing lost
+    assert rows[: len(partial)] == partial
+    assert b"already done" in err
+    # A second resume has nothing left to do and keeps the file as it is.
+    before = out.read_bytes()
+    proc = _spawn_batch(flight, out, "--resume", delay=0.0)
+    proc.communicate(timeout=120)
+    assert proc.returncode == 1 and out.read_bytes() == before
+
+
+def test_load_rows_repairs_a_torn_tail(tmp_path):
+    out = tmp_path / "t.jsonl"
+    good = b'{"path": "a.png", "error": null, "pose": null}\n'
+    out.write_bytes(good + b'{"path": "b.png", "err')
+    rows = load_rows(out)
+    assert rows == [{"path": "a.png", "error": None, "pose": None}]
+    assert out.read_bytes() == good
+
+
+def test_workers_keep_input_order(oracle_env, tmp_path):
+    one, two = tmp_path / "w1.jsonl", tmp_path / "w2.jsonl"
+    base = ["--estimator", ORACLE, "--quiet"]
+    assert cli_batch([str(oracle_env["root"]), "--out", str(one), *base]) == 1
+    assert cli_batch([str(oracle_env["root"]), "--out", str(two), "--workers", "2", *base]) == 1
+    r1, r2 = _lines_are_json(one), _lines_are_json(two)
+    _check_rows(r2, oracle_env)
+    assert [r["path"] for r in r1] == [r["path"] for r in r2]
+    for a, b in zip(r1, r2, strict=True):
+        assert (a["pose"] is None) == (b["pose"] is None) and a["error"] == b["error"]
+        if a["pose"]:
+            assert a["pose"]["orientation_deg"] == pytest.approx(b["pose"]["orientation_deg"],
+                                                                 abs=1e-6)
+
+
+def test_csv_altitude_file_and_camera(oracle_env, tmp_path):
+    truth = oracle_env["truth"]
+    alt = tmp_path / "alt.csv"
+    rows_csv = ["file,altitude_m"]
+    with_alt = [r for r in GOOD if r != "sub/b_01.png"]
+    for rel in with_alt:  # bare names at the top level, relative paths below
+        name = rel if "/" in rel else Path(rel).name
+        rows_csv.append(f"{name},{truth[rel].altitude_m}")
+    alt.write_text("\n".join(rows_csv) + "\n")
+    assert read_altitude_file(alt)["a_00.png"] == pytest.approx(truth["a_00.png"].altitude_m)
+    out, csv_path = tmp_path / "c.jsonl", tmp_path / "c.csv"
+    code = cli_batch([str(oracle_env["root"]), "--out", str(out), "--csv", str(csv_path),
+                      "--camera", PRESET, "--altitude-file", str(alt), "--estimator", ORACLE,
+                      "--quiet"])
+    assert code == 1
+    rows = {r["path"]: r for r in _lines_are_json(out)}
+    est = LedgePoseEstimator(OracleDetector(json.loads(oracle_env["oracle"].read_text())))
+    cam = lp.Camera.preset(PRESET)
+    for rel in with_alt:  # each frame got its own altitude
+        want = est(read_frame(oracle_env["root"] / rel), camera=cam,
+                   altitude_m=truth[rel].altitude_m)
+        got = rows[rel]["pose"]
+        assert (got is None) == (want is None), rel
+        if want is not None:
+            assert got["width_m"] == pytest.approx(want.width_m, rel=1e-9), rel
+            assert got["center_m"][2] == pytest.approx(truth[rel].altitude_m, rel=1e-6)
+    assert rows["sub/b_01.png"]["pose"]["width_m"] is None  # no altitude for it: pixels only
+    assert rows["sub/b_01.png"]["pose"]["width_px"] > 0
+    with open(csv_path, newline="") as fh:
+        table = list(csv.DictReader(fh))
+    assert [t["path"] for t in table] == _all_files()
+    by = {t["path"]: t for t in table}
+    assert float(by["a_02.png"]["width_m"]) == pytest.approx(rows["a_02.png"]["pose"]["width_m"])
+    assert by["empty.png"]["error"] and by["empty.png"]["width_m"] == ""
+
+
+def test_overlays_written(oracle_env, tmp_path):
+    over = tmp_path / "ov"
+    cli_batch([str(oracle_env["root"]), "--out", str(tmp_path / "o.jsonl"), "--overlays",
+               str(over), "--estimator", ORACLE, "--quiet", "--camera", PRESET,
+               "--altitude", "3"])
+    img = cv2.imread(str(over / "sub/deeper/c_00.png"))
+    assert img is not None and img.shape == (576, 764, 3)
+    assert not (over / "empty.png").exists()
+
+
+@pytest.mark.parametrize("args", [
+    ["/definitely/not/here", "--out", "x.jsonl"],
+    ["{root}", "--out", "{tmp}/x.jsonl", "--altitude", "-3"],
+    ["{root}", "--out", "{tmp}/x.jsonl", "--altitude", "3", "--altitude-file", "a.csv"],
+    ["{root}", "--out", "{tmp}/x.jsonl", "--camera", "no-such-camera"],
+    ["{root}", "--out", "{tmp}/x.jsonl", "--altitude-file", "{tmp}/missing.csv"],
+    ["{root}", "--out", "{tmp}/x.jsonl", "--workers", "0"],
+    ["{root}"],
+])
+def test_usage_errors_exit_2(oracle_env, tmp_path, args):
+    argv = [a.format(root=oracle_env["root"], tmp=tmp_path) for a in args]
+    assert cli_batch([*argv, "--estimator", ORACLE, "--quiet"]) == 2
+    assert not (tmp_path / "x.jsonl").exists()
+
+
+def test_detect_prints_pose_json(oracle_env, tmp_path, capsys):
+    rel = "a_02.png"
+    overlay = tmp_path / "d.png"
+    code = cli_detect([str(oracle_env["root"] / rel), "--overlay", str(overlay), "--camera",
+                       PRESET, "--altitude", str(oracle_env["truth"][rel].altitude_m),
+                       "--estimator", ORACLE])
+    assert code == 0
+    pose = json.loads(capsys.readouterr().out)
+    led = oracle_env["truth"][rel].ledge
+    assert pose["width_m"] == pytest.approx(led.width_m, rel=0.15)
+    assert cv2.imread(str(overlay)) is not None
+    assert cli_detect([str(oracle_env["root"] / "empty.png"), "--estimator", ORACLE]) == 1
+    assert cli_detect([str(oracle_env["root"] / NEG), "--estimator", ORACLE]) == 0
+    assert json.loads(capsys.readouterr().out) is None
+
+
+def test_sample_is_package_data_and_small():
+    root = sample_dir()
+    frames = list_frames(root)
+    assert len(frames) >= 5 and all(f.endswith(".png") for f in frames)
+    assert sum(p.stat().st_size for p in root.rglob("*") if p.is_file()) < 1_000_000
+    for rel in frames:
+        frame = cv2.imread(str(root / rel), cv2.IMREAD_UNCHANGED)
+        assert frame.dtype == np.uint16 and frame.shape == (288, 382)
+        assert (root / rel).with_suffix(".json").is_file()
+    assert (root / "calib.yaml").is_file() and (root / "altitude.csv").is_file()
+
+
+def test_demo_runs_the_shipped_model(tmp_path, capsys):
+    out = tmp_path / "demo"
+    code = cli_demo(["--out", str(out), "--quiet"])
+    assert code == 0
+    rows = _lines_are_json(out / "results.jsonl")
+    assert len(rows) == len(list_frames(sample_dir()))
+    assert all(r["error"] is None for r in rows)
+    hits = 0
+    for r in rows:
+        truth = json.loads((sample_dir() / r["path"]).with_suffix(".json").read_text())["ledge"]
+        if truth is None or r["pose"] is None:
+            hits += truth is None and r["pose"] is None
+            continue
+        d = abs(r["pose"]["orientation_deg"] - truth["orientation_deg"]) % 180
+        hits += min(d, 180 - d) < 2.0 and abs(r["pose"]["width_m"] / truth["width_m"] - 1) < 0.1
+    assert hits >= len(rows) - 1, capsys.readouterr().out
+    assert len(list((out / "overlays").glob("*.png"))) == len(rows)
+    assert "orient" in capsys.readouterr().out

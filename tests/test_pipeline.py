@@ -1,0 +1,249 @@
+"""LedgePoseEstimator: composition (prior, margin, score), all=True, batch(), frame forms, bad
+input, timings; and the shipped model end to end on rendered frames (onnx and torch)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import ledgepose as lp
+from ledgepose import geometry
+from ledgepose.io import celsius_to_counts, counts_to_celsius, palette
+from ledgepose.pipeline import (
+    STAGES,
+    LedgePoseEstimator,
+    PipelineConfig,
+    default_geometry_config,
+    same_ledge,
+)
+from ledgepose.synth.thermal import render_scene
+from ledgepose.types import Detection
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from ledge_doubles import OracleDetector, frame_key, oracle_entry, sample_scenes  # noqa: E402
+
+PRESET = "optris-pi450-o53"
+
+
+def _angle_err(a: float, b: float) -> float:
+    d = abs(a - b) % 180.0
+    return min(d, 180.0 - d)
+
+
+@pytest.fixture(scope="module")
+def sample():
+    return sample_scenes()
+
+
+@pytest.fixture(scope="module")
+def scenes(sample):
+    """The bundled sample's frames with a ledge (rendered, truth known)."""
+    return [s for s in sample if s.ledge is not None]
+
+
+@pytest.fixture(scope="module")
+def negatives(sample):
+    return [s for s in sample if s.ledge is None]
+
+
+def _oracle(scenes, score: float = 1.0) -> OracleDetector:
+    return OracleDetector({frame_key(s.frame): oracle_entry(s) for s in scenes}, score=score)
+
+
+def test_config_checks():
+    with pytest.raises(ValueError, match="max_candidates"):
+        PipelineConfig(max_candidates=0)
+    with pytest.raises(ValueError, match="min_score"):
+        PipelineConfig(min_score=1.5)
+
+
+def test_composition_prior_margin_and_score(scenes, monkeypatch):
+    """The pipeline hands geometry the detector's box, a config with a wider crop margin and
+    the angle prior; the score is detector x geometry; the pose is geometry's otherwise."""
+    scene = scenes[0]
+    calls = []
+    real = geometry.estimate
+
+    def spy(frame, box, **kw):
+        calls.append((tuple(box), kw))
+        return real(frame, box, **kw)
+
+    monkeypatch.setattr(geometry, "estimate", spy)
+    est = LedgePoseEstimator(_oracle(scenes, score=0.5))
+    pose, debug = est(scene.frame, camera=scene.camera, altitude_m=scene.altitude_m,
+                      return_debug=True)
+    (box, kw), = calls
+    assert box == tuple(scene.ledge.box) and pose.box == box
+    assert kw["prior_deg"] == pytest.approx(scene.ledge.orientation_deg)
+    assert kw["config"] == default_geometry_config()
+    assert kw["config"].crop_margin_frac > geometry.GeometryConfig().crop_margin_frac
+    x0, y0, x1, y1 = debug.crops[0]  # the searched crop holds the box and a margin
+    assert x0 <= max(box[0], 0) and x1 >= min(box[2], 381) and y0 <= max(box[1], 0)
+    ref = real(scene.frame, box, camera=scene.camera, altitude_m=scene.altitude_m,
+               config=kw["config"], prior_deg=scene.ledge.orientation_deg)
+    assert pose.score == pytest.approx(0.5 * ref.score)
+    assert pose.orientation_deg == pytest.approx(ref.orientation_deg)
+    assert pose.width_m == pytest.approx(ref.width_m)
+    calls.clear()
+    LedgePoseEstimator(_oracle(scenes), config=PipelineConfig(use_angle_prior=False))(
+        scene.frame)
+    assert calls[0][1]["prior_deg"] is None
+
+
+def test_oracle_boxes_give_accurate_poses(scenes):
+    est = LedgePoseEstimator(_oracle(scenes))
+    good = 0
+    for s in scenes:
+        pose = est(s.frame, camera=s.camera, altitude_m=s.altitude_m)
+        assert pose is None or isinstance(pose, lp.LedgePose)
+        good += (pose is not None and _angle_err(pose.orientation_deg, s.ledge.orientation_deg)
+                 < 2.0 and abs(pose.width_m / s.ledge.width_m - 1) < 0.1)
+    assert good >= len(scenes) - 1
+
+
+def test_no_detection_is_none_not_error(scenes, negatives):
+    est = LedgePoseEstimator(_oracle(scenes))
+    neg = negatives[0].frame
+    assert est(neg) is None
+    assert est(neg, all=True) == []
+    pose, debug = est(neg, return_debug=True)
+    assert pose is None and debug.detections == [] and debug.chosen is None
+
+
+def test_all_returns_each_ledge_once(scenes):
+    """Two overlapping boxes on one ledge are one ledge; a box on nothing adds none."""
+    s = scenes[1]
+    x1, y1, x2, y2 = s.ledge.box
+
+    class Two:
+        def __call__(self, frame):
+            return [Detection((x1, y1, x2, y2), 0.9, "ledge", s.ledge.orientation_deg),
+                    Detection((x1 + 2, y1 + 2, x2 + 2, y2 + 2), 0.6, "ledge",
+                              s.ledge.orientation_deg)]
+
+    est = LedgePoseEstimator(Two())
+    poses = est(s.frame, all=True)
+    assert len(poses) == 1 and poses[0].score <= 0.9
+    best, debug = est(s.frame, return_debug=True)
+    assert best == poses[0] and len(debug.crops) == 2
+    assert same_ledge(best, best)
+
+
+def test_batch_matches_single_frames_and_batches_the_detector(scenes, negatives):
+    frames = [s.frame for s in [*scenes[:4], negatives[0]]]
+    alts = [s.altitude_m for s in [*scenes[:4], negatives[0]]]
+    det = _oracle(scenes)
+    est = LedgePoseEstimator(det)
+    cam = scenes[0].camera
+    out = est.batch(frames, camera=cam, altitude_m=alts, batch_size=2)
+    assert det.batch_calls == 3 and len(out) == 5 and out[-1] is None
+    for f, a, p in zip(frames, alts, out, strict=True):
+        q = est(f, camera=cam, altitude_m=a)
+        assert (p is None) == (q is None)
+        if p is not None:
+            assert p.orientation_deg == pytest.approx(q.orientation_deg)
+            assert p.width_m == pytest.approx(q.width_m)
+    assert set(STAGES) <= set(est.last_timings)
+    with pytest.raises(ValueError, match="altitude_m"):
+        est.batch(frames, altitude_m=[3.0])
+
+
+def test_frame_forms_agree(scenes):
+    """uint16 counts, float degC, torch tensors, uint8 and palette RGB: same ledge."""
+    s = scenes[2]
+    ref = oracle_entry(s)
+    degc = counts_to_celsius(s.frame)
+
+    class Box:
+        def __call__(self, frame):
+            return [Detection(tuple(ref["box"]), 1.0, "ledge", ref["angle_deg"])]
+
+    est = LedgePoseEstimator(Box())
+    norm = lp.io.robust_normalize(s.frame)
+    u8 = (norm * 255).astype(np.uint8)
+    forms = {"uint16": s.frame, "degC": degc, "torch": torch.from_numpy(degc),
+             "torch_chw": torch.from_numpy(degc)[None], "uint8": u8,
+             "iron": palette("iron")[u8]}
+    base = est(s.frame, camera=s.camera, altitude_m=s.altitude_m)
+    assert base is not None
+    for name, frame in forms.items():
+        pose = est(frame, camera=s.camera, altitude_m=s.altitude_m)
+        assert pose is not None, name
+        assert _angle_err(pose.orientation_deg, base.orientation_deg) < 1.0, name
+        assert pose.width_m == pytest.approx(base.width_m, rel=0.05), name
+    assert np.array_equal(celsius_to_counts(degc), s.frame)
+
+
+@pytest.mark.parametrize("frame, exc, match", [
+    ("not a frame", TypeError, "frame"),
+    (np.zeros((2, 3, 4, 5), np.uint16), ValueError, "shape"),
+    (np.zeros((288, 382, 4), np.uint8), ValueError, "shape"),
+    (np.full((288, 382), np.nan, np.float32), ValueError, "finite"),
+    (np.zeros((288, 382), np.bool_), TypeError, "dtype"),
+    (np.zeros((0, 382), np.uint16), ValueError, "empty"),
+])
+def test_bad_frames_raise_naming_the_argument(scenes, frame, exc, match):
+    est = LedgePoseEstimator(_oracle(scenes))
+    with pytest.raises(exc, match=match):
+        est(frame)
+
+
+def test_bad_camera_and_altitude(scenes):
+    s = scenes[0]
+    est = LedgePoseEstimator(_oracle(scenes))
+    with pytest.raises(ValueError, match="camera is 160x120"):
+        est(s.frame, camera=lp.Camera.preset("flir-lepton-3.5"))
+    with pytest.raises(TypeError, match="camera"):
+        est(s.frame, camera="optris")
+    with pytest.raises(ValueError, match="altitude_m"):
+        est(s.frame, camera=s.camera, altitude_m=-2.0)
+    with pytest.raises(TypeError, match="detector"):
+        LedgePoseEstimator(detector=42)
+    with pytest.raises(ValueError, match="runtime"):
+        LedgePoseEstimator.from_pretrained(runtime="tensorrt")
+
+
+def test_timings_cover_every_stage(scenes):
+    est = LedgePoseEstimator(_oracle(scenes))
+    s = scenes[3]
+    est(s.frame, camera=s.camera, altitude_m=s.altitude_m)
+    t = est.last_timings
+    assert set(STAGES) | {"geometry", "total"} <= set(t)
+    assert all(v >= 0 for v in t.values())
+    assert t["total"] >= t["preprocess"] + t["detector"]
+    assert t["segments"] > 0 and t["search"] > 0  # geometry reports its own stage times
+    assert sum(t[k] for k in STAGES[2:]) <= t["geometry"] + 1e-6 + 0.05 * t["total"]
+
+
+# ------------------------------------------------------------------ the shipped model
+@pytest.fixture(scope="module")
+def shipped():
+    return {rt: LedgePoseEstimator.from_pretrained(runtime=rt) for rt in ("onnx", "torch")}
+
+
+def test_shipped_model_end_to_end(shipped):
+    scenes = [render_scene(7000 + i, preset=PRESET) for i in range(12)]
+    negs = [render_scene(7100 + i, preset=PRESET, negative=True) for i in range(6)]
+    est = shipped["onnx"]
+    ok = 0
+    for s in scenes:
+        pose = est(s.frame, camera=s.camera, altitude_m=s.altitude_m)
+        ok += (pose is not None and _angle_err(pose.orientation_deg, s.ledge.orientation_deg)
+               < 2.0 and abs(pose.width_m / s.ledge.width_m - 1) < 0.1)
+    assert ok >= 10, ok
+    assert sum(est(n.frame) is not None for n in negs) <= 1
+
+
+def test_onnx_and_torch_agree(shipped):
+    for i in range(4):
+        s = render_scene(7200 + i, preset=PRESET)
+        a = shipped["onnx"](s.frame, camera=s.camera, altitude_m=s.altitude_m)
+        b = shipped["torch"](s.frame, camera=s.camera, altitude_m=s.altitude_m)
+        assert (a is None) == (b is None)
+        if a is not None:
+            assert _angle_err(a.orientation_deg, b.orientation_deg) < 0.5
+            assert a.score == pytest.approx(b.score, abs=0.02)
