@@ -215,7 +215,7 @@ def _pose(box: tuple[float, ...], pair: LedgePair, und: torch.Tensor, sig: torch
     bp = back_project(und, camera, alt, attitude_deg, undistorted=True, sigma_px=sig.numpy())
     return LedgePose(
         box=tuple(box), score=float(pair.score), edges=edges,  # type: ignore[arg-type]
-        orientation_deg=float(bp.orientation_deg), width_px=float(bp.width_px),
-        width_m=float(bp.width_m), yaw_deg=float(bp.yaw_deg),
-        center_m=tuple(float(v) for v in bp.center_m),  # type: ignore[arg-type]
+        orientation_deg=bp.orientation_deg.item(), width_px=bp.width_px.item(),
+        width_m=bp.width_m.item(), yaw_deg=bp.yaw_deg.item(),
+        center_m=tuple(bp.center_m.detach().tolist()),  # type: ignore[arg-type]
         sigma_orientation_deg=bp.sigma_orientation_deg, sigma_width_m=bp.sigma_width_m)

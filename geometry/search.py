@@ -78,6 +78,8 @@ class SearchConfig:
         edge_margin_px: samples keep this far from each edge (blur).
         side_band_px: (min, max) depth of the bands beyond each edge; ``0.6 * width`` inside it.
         contrast_scale: contrast (normalised image units) at which the contrast factor is 1/2.
+        step_factor: contrast factor multiplier when the strip's value lies between those of
+            its sides (a step, same edge polarity) instead of above or below both.
         station_min_contrast: a station passes when ``min(contrast_a, contrast_b)`` exceeds it.
         homogeneity_k: weight of the in-strip spread against the contrast.
         centrality_frac: width of the centrality factor as a fraction of the box half-extent.
@@ -96,9 +98,10 @@ class SearchConfig:
     edge_margin_px: float = 1.5
     side_band_px: tuple[float, float] = (2.0, 8.0)
     contrast_scale: float = 0.05
+    step_factor: float = 0.7
     station_min_contrast: float = 0.02
     homogeneity_k: float = 2.0
-    centrality_frac: float = 0.35
+    centrality_frac: float = 0.1
     width_sigma_log: float = 1.0
     prior_sigma_deg: float = 10.0
     use_image: bool = True
@@ -172,6 +175,8 @@ def pair_geometry(lines: np.ndarray, delta_max_deg: float,
     sgn = np.where((u[i] * u[j]).sum(1) < 0, -1.0, 1.0)
     t = u[i] + sgn[:, None] * u[j]
     t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+    # canonical direction (angle in [0, 180)) so a pair's frame does not depend on its order
+    t *= np.where((t[:, 1] < 0) | ((t[:, 1] == 0) & (t[:, 0] < 0)), -1.0, 1.0)[:, None]
     nrm = np.stack([-t[:, 1], t[:, 0]], 1)
 
     def interval(k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -251,12 +256,17 @@ def _image_terms(img: np.ndarray, p: _Pairs, cfg: SearchConfig) -> dict[str, np.
     station = m.all(axis=-1)                                                        # (C, K)
     ca = vin.mean(-1) - va.mean(-1)
     cb = vin.mean(-1) - vb.mean(-1)
-    pol = np.sign(_masked_median(ca + cb, station))
-    pol = np.where(np.isnan(pol) | (pol == 0), 1.0, pol)
-    cmin = np.minimum(pol[:, None] * ca, pol[:, None] * cb)
+    # each side keeps one sign along the ledge; both signs equal = a bump (opposite edge
+    # polarity), unequal = a step (the strip's value lies between its sides)
+    sa = np.sign(np.nan_to_num(_masked_median(ca, station), nan=1.0))
+    sb = np.sign(np.nan_to_num(_masked_median(cb, station), nan=1.0))
+    sa, sb = np.where(sa == 0, 1.0, sa), np.where(sb == 0, 1.0, sb)
+    cmin = np.minimum(sa[:, None] * ca, sb[:, None] * cb)
     n_ok = np.maximum(station.sum(1), 1)
     support = ((cmin > cfg.station_min_contrast) & station).sum(1) / n_ok
     c = np.nan_to_num(_masked_median(cmin, station), nan=0.0).clip(min=0.0)
+    bump = sa == sb
+    pol = np.where(bump, sa, 0.0)
     # spread across the strip at each station (a ledge top is one surface), then along it
     spread_st = np.where(station, vin.std(-1), 0.0).sum(1) / n_ok
     mean_in = np.where(station, vin.mean(-1), 0.0)
@@ -264,7 +274,7 @@ def _image_terms(img: np.ndarray, p: _Pairs, cfg: SearchConfig) -> dict[str, np.
     spread_al = np.sqrt(np.where(station, (mean_in - mu[:, None]) ** 2, 0.0).sum(1) / n_ok)
     spread = spread_st + 0.5 * spread_al
     side_diff = np.abs(np.nan_to_num(_masked_median(va.mean(-1) - vb.mean(-1), station)))
-    contrast = support * c / (c + cfg.contrast_scale)
+    contrast = support * c / (c + cfg.contrast_scale) * np.where(bump, 1.0, cfg.step_factor)
     homog = c / (c + cfg.homogeneity_k * spread + 1e-9)
     sides = 0.5 + 0.5 * np.tanh(side_diff / (c + 1e-3))
     return {"contrast": contrast, "homogeneity": homog, "sides": sides, "polarity": pol,
@@ -294,10 +304,7 @@ def _clip_edges(lines: np.ndarray, p: _Pairs, k: int) -> np.ndarray:
         a = p.s0[k] * t + (rho + slope * (p.s0[k] - sm)) * nrm
         b = p.s1[k] * t + (rho + slope * (p.s1[k] - sm)) * nrm
         out.append(np.concatenate([a, b]))
-    edges = np.array(out)
-    if np.degrees(np.arctan2(t[1], t[0])) % 360.0 >= 180.0:
-        edges = edges[:, [2, 3, 0, 1]]
-    return edges
+    return np.array(out)
 
 
 def _check_range(width_range_px: Any) -> tuple[float, float]:
@@ -345,7 +352,7 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
         from ledgepose.geometry.segments import normalize_roi
 
         bt = _box_terms(normalize_roi(box, "box"), p)
-        sig = cfg.centrality_frac * bt["half_ext"] + 0.5 * p.width + 1.0
+        sig = cfg.centrality_frac * bt["half_ext"] + 0.25 * p.width + 1.0
         terms["centrality"] = np.exp(-0.5 * (bt["d_center"] / sig) ** 2)
         terms["coverage"] = bt["coverage"]
     if prior_deg is not None:
@@ -364,8 +371,8 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
         it = _image_terms(img, p, cfg)
         score = score * it["contrast"] * it["homogeneity"] * it["sides"]
         terms.update(it)
-    elif box is None:
-        score = p.overlap * 2.0  # literal: longest pair
+    elif box is None:  # nothing but geometry: the literal "longest pair" (times the prior)
+        score = 2.0 * p.overlap * terms.get("prior", 1.0)
     best = int(np.argmax(score))
     if not score[best] > 0:
         return None

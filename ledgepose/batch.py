@@ -363,6 +363,7 @@ class BatchSummary:
     failed: int = 0
     skipped: int = 0
     processed: int = 0
+    no_altitude: int = 0
     elapsed_s: float = 0.0
 
     def count(self, row: dict[str, Any]) -> None:
@@ -376,9 +377,11 @@ class BatchSummary:
 
     def line(self) -> str:
         fps = self.processed / self.elapsed_s if self.elapsed_s > 0 else 0.0
+        note = (f"; {self.no_altitude} frames not in the altitude file (pixel results only)"
+                if self.no_altitude else "")
         return (f"done {self.rows} files: {self.poses} with a ledge, {self.no_ledge} no ledge, "
                 f"{self.failed} failed ({self.skipped} already done, {self.processed} run now); "
-                f"time {self.elapsed_s:.1f} s ({fps:.1f} frames/s)")
+                f"time {self.elapsed_s:.1f} s ({fps:.1f} frames/s){note}")
 
 
 def _progress(total: int, enabled: bool) -> Any:
@@ -418,6 +421,7 @@ def run_batch(root: str | Path, out: str | Path, *, csv_path: str | Path | None 
     summary.skipped = len(done_rows)
     table = altitude_table or {}
     items = [(f, _altitude_for(f, table) if table else altitude_m) for f in files]
+    summary.no_altitude = sum(a is None for _, a in items) if table else 0
     threads = max(1, (os.cpu_count() or 2) // max(1, workers))
     job = _Job(str(root), camera, None if overlays is None else str(overlays), factory,
                runtime, threads)

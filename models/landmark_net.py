@@ -30,17 +30,18 @@ Where the paper is vague or garbled, and what was decided here:
 * Batch normalisation after every convolution (YOLOv2 practice; the paper shows none) and
   leaky ReLU 0.1 (YOLO). BN folds into the convolutions for inference.
 * "After the training procedure, we obtain about 4000 optimal parameters": impossible for the
-  architecture the paper itself describes. The four conv layers alone hold ~0.11 M weights and
-  FC1 with 4096 outputs holds 6272 x 4096 = 25.7 M (29.5 M in all, ~118 MB float32). The
+  architecture the paper itself describes. The four conv layers alone hold ~84 k parameters
+  and FC1 with 4096 outputs holds 6272 x 4096 = 25.7 M (28.8 M in all, 115 MB float32). The
   sentence is read as garbled; the paper's configuration (``fc_features=4096``) is kept as
   :data:`PAPER_CONFIG` and measured beside the shipped one (:data:`DEFAULT_CONFIG`, FC1 with
-  128 outputs, ~0.9 M parameters, ~3.6 MB) in ``ledgepose bench landmarks``.
+  128 outputs: 0.98 M parameters, 3.9 MB) by ``ledgepose bench landmarks``.
 * Output squashing is not stated. Here ``x, y, sqrt w, sqrt h`` and the confidence pass a
   sigmoid and the five class logits a softmax (YOLOv1 itself used linear outputs; the squashing
   keeps the sum-squared loss bounded and the decoded boxes valid).
 * Loss: YOLOv1's sum-squared error with lambda_coord = 5 on centre and sqrt-size, the
-  responsible box's confidence regressed to its IoU with the truth, lambda_noobj = 0.5 on
-  every other confidence, class probabilities regressed in the cell holding the centre.
+  responsible box's confidence regressed to 1 (YOLOv1 regresses it to the IoU; available as
+  ``LossWeights(rescore=True)``, much slower to start), lambda_noobj = 0.5 on every other
+  confidence, class probabilities regressed in the cell holding the centre.
   Frames with no landmark (or the fake) only teach "no object".
 """
 
@@ -54,7 +55,7 @@ from torch import nn
 
 __all__ = [
     "LandmarkNetConfig", "DEFAULT_CONFIG", "PAPER_CONFIG", "LandmarkNet", "decode_landmarks",
-    "landmark_loss", "build_targets", "box_iou", "count_parameters", "fuse_bn",
+    "landmark_loss", "LossWeights", "build_targets", "box_iou", "count_parameters", "fuse_bn",
 ]
 
 GRID = 7
@@ -241,12 +242,18 @@ def build_targets(boxes: torch.Tensor, classes: torch.Tensor, grid: int = GRID
 
 @dataclass(frozen=True)
 class LossWeights:
-    """YOLOv1 loss weights."""
+    """YOLOv1 loss weights.
+
+    ``rescore``: regress the responsible box's confidence to its IoU with the truth (YOLOv1);
+    off (the default here, darknet's ``rescore=0``), the target is 1. With IoU targets every
+    confidence starts near 0 and the best-of-49 selection is noise for thousands of steps.
+    """
 
     coord: float = 5.0
     noobj: float = 0.5
     obj: float = 1.0
     cls: float = 1.0
+    rescore: bool = False
 
 
 def landmark_loss(raw: torch.Tensor, boxes: torch.Tensor, classes: torch.Tensor,
@@ -277,7 +284,8 @@ def landmark_loss(raw: torch.Tensor, boxes: torch.Tensor, classes: torch.Tensor,
     obj_mask[ar[has_obj], cell[has_obj], resp[has_obj]] = True
     m = has_obj.float()
     coord = (((pred_box[ar, resp] - target) ** 2).sum(-1) * m).sum()
-    obj = ((conf[obj_mask] - ious[ar, resp][has_obj]) ** 2).sum()
+    obj_target = ious[ar, resp][has_obj] if weights.rescore else 1.0
+    obj = ((conf[obj_mask] - obj_target) ** 2).sum()
     noobj = (conf[~obj_mask] ** 2).sum()
     onehot = F.one_hot(classes.clamp(min=0), probs.shape[-1]).to(probs.dtype)
     cls = (((probs[ar, cell] - onehot) ** 2).sum(-1) * m).sum()

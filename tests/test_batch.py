@@ -172,7 +172,8 @@ def _spawn_batch(flight: dict, out: Path, *extra: str, delay: float) -> subproce
     return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
-def test_sigkill_mid_run_then_resume(flight, tmp_path):
+def test_sigkill_mid_run_then_resume(oracle_env, tmp_path, capsys):
+    flight = oracle_env
     out = tmp_path / "k.jsonl"
     proc = _spawn_batch(flight, out, delay=0.4)
     deadline = time.time() + 60
@@ -185,21 +186,20 @@ def test_sigkill_mid_run_then_resume(flight, tmp_path):
     proc.wait(10)
     partial = _lines_are_json(out)  # what a kill leaves: complete, valid lines only
     assert 3 <= len(partial) < len(_all_files())
-    # A torn tail as a crash during a write on another filesystem could leave it:
+    # A torn tail, as a crash during a write on another filesystem could leave it:
     with open(out, "ab") as fh:
         fh.write(b'{"path": "sub/b_0')
-    proc = _spawn_batch(flight, out, "--resume", delay=0.0)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 1, err.decode()[-2000:]
+    args = [str(flight["root"]), "--out", str(out), "--estimator", ORACLE, "--quiet",
+            "--resume"]
+    assert cli_batch(args) == 1  # the bad files failed
     rows = _lines_are_json(out)
     _check_rows(rows, flight)  # each file exactly once: nothing duplicated, nothing lost
     assert rows[: len(partial)] == partial
-    assert b"already done" in err
-    # A second resume has nothing left to do and keeps the file as it is.
+    err = capsys.readouterr().err
+    assert "incomplete" in err and f"{len(partial)} already done" in err
+    # A second resume has nothing left to do and keeps the file as it is; still exit 1.
     before = out.read_bytes()
-    proc = _spawn_batch(flight, out, "--resume", delay=0.0)
-    proc.communicate(timeout=120)
-    assert proc.returncode == 1 and out.read_bytes() == before
+    assert cli_batch(args) == 1 and out.read_bytes() == before
 
 
 def test_load_rows_repairs_a_torn_tail(tmp_path):
@@ -226,7 +226,7 @@ def test_workers_keep_input_order(oracle_env, tmp_path):
                                                                  abs=1e-6)
 
 
-def test_csv_altitude_file_and_camera(oracle_env, tmp_path):
+def test_csv_altitude_file_and_camera(oracle_env, tmp_path, capsys):
     truth = oracle_env["truth"]
     alt = tmp_path / "alt.csv"
     rows_csv = ["file,altitude_m"]
@@ -254,6 +254,7 @@ def test_csv_altitude_file_and_camera(oracle_env, tmp_path):
             assert got["center_m"][2] == pytest.approx(truth[rel].altitude_m, rel=1e-6)
     assert rows["sub/b_01.png"]["pose"]["width_m"] is None  # no altitude for it: pixels only
     assert rows["sub/b_01.png"]["pose"]["width_px"] > 0
+    assert "frames not in the altitude file" in capsys.readouterr().err
     with open(csv_path, newline="") as fh:
         table = list(csv.DictReader(fh))
     assert [t["path"] for t in table] == _all_files()

@@ -3,6 +3,7 @@ input, timings; and the shipped model end to end on rendered frames (onnx and to
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -247,3 +248,35 @@ def test_onnx_and_torch_agree(shipped):
         if a is not None:
             assert _angle_err(a.orientation_deg, b.orientation_deg) < 0.5
             assert a.score == pytest.approx(b.score, abs=0.02)
+
+
+def test_bench_pipeline_command(tmp_path, monkeypatch, capsys):
+    """The bench runs both runtimes in fresh processes and reports every number it promises
+    (here with the oracle detector on 3 rendered frames: a smoke test, not a measurement)."""
+    from ledgepose.bench.pipeline import _cached_set, cli
+
+    cache = tmp_path / "set.npz"
+    data = _cached_set(str(cache), 2, 1, 555)
+    table = {}
+    for i, frame in enumerate(data["frames"][:2]):
+        preset = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80")[i % 3]
+        table[frame_key(frame)] = oracle_entry(render_scene(555 + i, preset=preset,
+                                                            negative=False))
+    (tmp_path / "oracle.json").write_text(json.dumps(table))
+    monkeypatch.setenv("LEDGEPOSE_ORACLE", str(tmp_path / "oracle.json"))
+    tests_dir = str(Path(__file__).resolve().parent)
+    monkeypatch.setenv("PYTHONPATH", tests_dir)
+    monkeypatch.syspath_prepend(tests_dir)
+    out = tmp_path / "bench.json"
+    code = cli(["--n", "2", "--negatives", "1", "--seed", "555", "--cache", str(cache),
+                "--warmup", "1", "--out", str(out), "--estimator",
+                "ledge_doubles:oracle_estimator"])
+    assert code == 0
+    res = json.loads(out.read_text())
+    assert [r["runtime"] for r in res["results"]] == ["onnx", "torch"]
+    for r in res["results"]:
+        assert r["frames"] == 3 and r["positives"] == 2 and r["negatives"] == 1
+        assert r["frames_per_s"] > 0 and r["p99_ms"] >= r["p50_ms"] > 0
+        assert r["peak_rss_mib"] > 50 and r["false_pose_rate"] == 0.0
+        assert set(STAGES) <= set(r["stage_ms"])
+    assert "| onnx |" in capsys.readouterr().out

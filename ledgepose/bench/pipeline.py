@@ -11,7 +11,10 @@ machine's cores):
   < 10 % (metric, with the true camera and altitude); false poses on the negatives.
 
 Latency is from a frame in memory (uint16 counts) to the pose; file decoding is not in it.
-Prints a table and writes JSON (``--out``).
+CPU ms per frame (all threads of the process) and the load average before and after are
+recorded too: wall-clock numbers on a machine shared with other jobs are only upper bounds.
+Prints a table and writes JSON (``--out``). ``--cache F.npz`` keeps the rendered set between
+runs (rendering takes about a second a frame).
 """
 
 from __future__ import annotations
@@ -58,10 +61,29 @@ def render_bench_set(n: int, negatives: int, seed: int) -> dict[str, Any]:
             "positive": np.array(pos)}
 
 
+def _cached_set(cache: str | None, n: int, negatives: int, seed: int) -> dict[str, Any]:
+    """:func:`render_bench_set`, read from / written to ``cache`` when given."""
+    key = f"{n}-{negatives}-{seed}"
+    if cache and Path(cache).is_file():
+        with np.load(cache, allow_pickle=False) as z:
+            if str(z["key"]) == key:
+                meta = json.loads(str(z["meta"]))
+                return {"frames": z["frames"], **{k: np.asarray(v) if k != "cameras" else v
+                                                  for k, v in meta.items()}}
+    data = render_bench_set(n, negatives, seed)
+    if cache:
+        meta = {k: (v if k == "cameras" else np.asarray(v).tolist())
+                for k, v in data.items() if k != "frames"}
+        np.savez(cache, frames=data["frames"], key=key, meta=json.dumps(meta))
+    return data
+
+
 def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
            factory: str | None) -> dict[str, Any]:
     """Runs in a fresh process: load the estimator, time every frame, report."""
     os.environ["LEDGEPOSE_THREADS"] = str(threads)
+    if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) > threads:
+        os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[:threads])  # "2 cores"
     import resource
 
     import cv2
@@ -81,16 +103,18 @@ def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
     load_s = time.perf_counter() - t0
     for i in range(min(warmup, len(frames))):
         est(frames[i], camera=cams[i], altitude_m=info["altitude_m"][i])
-    lat, stages, poses = [], [], []
+    lat, cpu, stages, poses = [], [], [], []
     for i, frame in enumerate(frames):
-        t = time.perf_counter()
+        c, t = time.process_time(), time.perf_counter()
         pose = est(frame, camera=cams[i], altitude_m=info["altitude_m"][i])
         lat.append(1e3 * (time.perf_counter() - t))
+        cpu.append(1e3 * (time.process_time() - c))
         stages.append(dict(est.last_timings))
-        poses.append(None if pose is None else [pose.orientation_deg, pose.width_m])
+        poses.append(None if pose is None else [pose.orientation_deg, pose.width_m, pose.score])
     rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     keys = sorted({k for s in stages for k in s})
-    return {"runtime": runtime, "latency_ms": lat, "poses": poses, "load_s": load_s,
+    return {"runtime": runtime, "latency_ms": lat, "cpu_ms": cpu, "poses": poses,
+            "load_s": load_s,
             "peak_rss_mib": rss_kib / 1024.0,
             "stage_ms": {k: float(np.mean([s.get(k, 0.0) for s in stages])) for k in keys}}
 
@@ -118,35 +142,40 @@ def summarize(raw: dict[str, Any], truth: dict[str, Any]) -> dict[str, Any]:
     """Speed and accuracy numbers of one runtime's raw measurement."""
     lat = np.asarray(raw["latency_ms"])
     pos = np.asarray(truth["positive"], bool)
-    ok = []
-    for i in np.nonzero(pos)[0]:
+    ok, per_frame = [], []
+    for i in range(len(pos)):
         p = raw["poses"][i]
-        if p is None or p[1] is None:
-            ok.append(False)
-            continue
-        d = abs(p[0] - truth["orientation_deg"][i]) % 180.0
-        werr = abs(p[1] - truth["width_m"][i]) / truth["width_m"][i]
-        ok.append(min(d, 180.0 - d) < _ORIENT_TOL_DEG and werr < _WIDTH_TOL)
+        good = False
+        if pos[i] and p is not None and p[1] is not None:
+            d = abs(p[0] - truth["orientation_deg"][i]) % 180.0
+            werr = abs(p[1] - truth["width_m"][i]) / truth["width_m"][i]
+            good = bool(min(d, 180.0 - d) < _ORIENT_TOL_DEG and werr < _WIDTH_TOL)
+        if pos[i]:
+            ok.append(good)
+        per_frame.append({"positive": bool(pos[i]), "found": p is not None, "ok": good,
+                          "score": None if p is None else float(p[2])})
     false = [raw["poses"][i] is not None for i in np.nonzero(~pos)[0]]
     return {
         "runtime": raw["runtime"], "frames": int(lat.size),
         "frames_per_s": float(1e3 * lat.size / lat.sum()),
         "p50_ms": float(np.percentile(lat, 50)), "p99_ms": float(np.percentile(lat, 99)),
+        "cpu_ms_per_frame": float(np.mean(raw["cpu_ms"])),
         "peak_rss_mib": float(raw["peak_rss_mib"]), "load_s": float(raw["load_s"]),
         "success_rate": float(np.mean(ok)) if ok else math.nan, "positives": int(pos.sum()),
         "false_pose_rate": float(np.mean(false)) if false else math.nan,
-        "negatives": int((~pos).sum()), "stage_ms": raw["stage_ms"],
+        "negatives": int((~pos).sum()), "stage_ms": raw["stage_ms"], "per_frame": per_frame,
     }
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
     """Markdown table: one row per runtime, then the per-stage breakdown."""
-    head = ("| runtime | frames/s | p50 ms | p99 ms | peak RSS MiB | success | false poses |\n"
-            "|---|---|---|---|---|---|---|")
+    head = ("| runtime | frames/s | p50 ms | p99 ms | CPU ms/frame | peak RSS MiB | success "
+            "| false poses |\n|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
         lines.append(f"| {r['runtime']} | {r['frames_per_s']:.1f} | {r['p50_ms']:.1f} | "
-                     f"{r['p99_ms']:.1f} | {r['peak_rss_mib']:.0f} | "
+                     f"{r['p99_ms']:.1f} | {r['cpu_ms_per_frame']:.1f} | "
+                     f"{r['peak_rss_mib']:.0f} | "
                      f"{100 * r['success_rate']:.1f}% ({r['positives']}) | "
                      f"{100 * r['false_pose_rate']:.1f}% ({r['negatives']}) |")
     stages = [k for k in ("preprocess", "detector", "segments", "merge", "search", "refine",
@@ -168,6 +197,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--warmup", type=int, default=10, help="untimed frames first")
     p.add_argument("--runtimes", default="onnx,torch", help="comma list of onnx, torch")
     p.add_argument("--out", default="bench_pipeline.json", help="JSON results file")
+    p.add_argument("--cache", default=None, metavar="F.npz",
+                   help="reuse / store the rendered frames here")
     p.add_argument("--estimator", default=None, metavar="MODULE:FACTORY",
                    help="advanced: estimator factory (default: the shipped model)")
     return p
@@ -182,7 +213,8 @@ def cli(argv: list[str]) -> int:
         print("ledgepose bench pipeline: bad --runtimes/--n/--negatives/--threads",
               file=sys.stderr)
         return 2
-    truth = render_bench_set(args.n, args.negatives, args.seed)
+    load_before = os.getloadavg()
+    truth = _cached_set(args.cache, args.n, args.negatives, args.seed)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         npz, meta = os.path.join(tmp, "frames.npz"), os.path.join(tmp, "meta.json")
@@ -195,7 +227,9 @@ def cli(argv: list[str]) -> int:
     print(format_table(rows))
     result = {"bench": "pipeline", "frame_size": [382, 288], "threads": args.threads,
               "seed": args.seed, "n": args.n, "negatives": args.negatives,
-              "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform()},
+              "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
+                          "loadavg_before": list(load_before),
+                          "loadavg_after": list(os.getloadavg())},
               "criteria": {"orientation_deg": _ORIENT_TOL_DEG, "width_rel": _WIDTH_TOL},
               "results": rows}
     Path(args.out).write_text(json.dumps(result, indent=2))

@@ -13,12 +13,13 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from ledgepose.camera import Camera
 from ledgepose.synth._thermal_optics import Rays, distort_normalized
 from ledgepose.synth._thermal_plan import Occluder, Pipe, Plan
-from ledgepose.synth._thermal_texture import band, fractal, ramp, texture
+from ledgepose.synth._thermal_texture import band, frac, fractal, ramp, texture
 
 __all__ = ["render_temperature"]
 
@@ -62,13 +63,29 @@ def _blend(t: np.ndarray, alpha: np.ndarray | float, value: np.ndarray | float) 
     t += alpha * (value - t)
 
 
+def _half(a: np.ndarray) -> np.ndarray:
+    """2x2 block mean: the value at the block centre for a smooth field."""
+    return F32(0.25) * (a[0::2, 0::2] + a[1::2, 0::2] + a[0::2, 1::2] + a[1::2, 1::2])
+
+
 def _ground(c: _Ctx, rng: np.random.Generator) -> np.ndarray:
+    """The ground far below, rendered at half resolution (its rays are the 2x2 block means,
+    so ``cv2.resize`` back is aligned) and upsampled: none of its edges carry truth."""
+    h, w = c.q.shape
+    if h % 2 or w % 2:
+        return _ground_at(c, rng, c.q, c.p, c.gq)
+    t = _ground_at(c, rng, _half(c.q), _half(c.p), F32(2.0) * _half(c.gq))
+    return cv2.resize(t, (w, h), interpolation=cv2.INTER_LINEAR)
+
+
+def _ground_at(c: _Ctx, rng: np.random.Generator, q: np.ndarray, p: np.ndarray,
+               gq: np.ndarray) -> np.ndarray:
     plan, z = c.plan, c.z_ground
-    a, s = c.at(z)
+    a, s = F32(z) * p, F32(z) * q + F32(plan.geo.s_cam_m)
     ca, sa = F32(math.cos(plan.ground_angle_rad)), F32(math.sin(plan.ground_angle_rad))
     u, v = a * ca - s * sa, a * sa + s * ca
     foot = z / c.f
-    g = F32(z) * c.gq
+    g = F32(z) * gq
     t = fractal(rng, u, v, 3.0, 1.5 * plan.texture_gain, foot)
     t += F32(plan.t_ground_c)
     veg = fractal(rng, u, v, float(rng.uniform(6, 20)), 1.0, foot)
@@ -88,40 +105,43 @@ def _ground(c: _Ctx, rng: np.random.Generator) -> np.ndarray:
 
 
 def _roof_pattern(c: _Ctx, a: np.ndarray, s: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Periodic roof structure: tile rows, metal standing seams, membrane welds, joints."""
     plan = c.plan
     per, amp = F32(plan.roof_pattern_m), F32(plan.roof_pattern_k)
+    if amp == 0:
+        return np.zeros_like(a)
     along, across = (s, a) if plan.roof_pattern_parallel else (a, s)
     kind = plan.roof_kind
+    x = along * (F32(1) / per)
     if kind == "tiles":
-        row = np.floor(along / per)
-        shift = (row % 2) * F32(0.5)
-        col = (across / (per * F32(0.8)) + shift) % 1.0
-        saw = (along / per) % 1.0 - F32(0.5)
-        return amp * saw + F32(0.4) * amp * (ramp((F32(0.04) - np.abs(col - 0.5) * per) / g) - 0.5)
+        shift = frac(np.floor(x) * F32(0.5)) * F32(0.5)  # odd rows offset by half a tile
+        col = frac(across * (F32(1.25) / per) + shift) - F32(0.5)
+        saw = frac(x) - F32(0.5)
+        gap = ramp((F32(0.02) - np.abs(col) * per) / g) - F32(0.5)
+        return amp * (saw + F32(0.4) * gap)
     if kind in ("metal", "membrane", "concrete"):
         width = {"metal": 0.03, "membrane": 0.05, "concrete": 0.015}[kind]
-        dist = np.abs((along / per) % 1.0 - F32(0.5)) * per
+        dist = np.abs(frac(x) - F32(0.5)) * per
         sign = F32(1.0 if kind == "metal" else -0.6)
         return sign * amp * ramp((F32(width / 2) - dist) / g)
     return np.zeros_like(a)
 
 
-def _roof(c: _Ctx, t: np.ndarray, rng: np.random.Generator) -> None:
+def _roof_field(c: _Ctx, rng: np.random.Generator) -> np.ndarray:
+    """Roof temperature (with its pattern, bands and pipes) at every pixel."""
     plan, z = c.plan, c.z_roof
     a, s = c.at(z)
     g = F32(z) * c.gq
-    foot = z / c.f
     gravel = plan.roof_kind == "gravel"
     tr = fractal(rng, a, s, 0.12 if gravel else 2.0, plan.texture_gain * (1.6 if gravel else 1.2),
-                 foot)
+                 z / c.f)
     tr += F32(plan.t_roof_c)
     tr += _roof_pattern(c, a, s, g)
     for b in plan.roof_bands:
         tr += F32(b.delta_k) * band(s, b.s0_m, b.s1_m, g + F32(b.soft_m))
-    alpha = ramp((s + F32(plan.geo.width_m / 2)) / g) * c.end(a, z)
-    _blend(t, alpha, tr)
     for pipe in plan.pipes:
-        _pipe(c, t, pipe, z)
+        _pipe(c, tr, pipe, z)
+    return tr
 
 
 def _pipe(c: _Ctx, t: np.ndarray, pipe: Pipe, z_roof: float) -> None:
@@ -146,36 +166,32 @@ def _band_pixels(c: _Ctx, q_lo: float, q_hi: float) -> np.ndarray:
     return np.flatnonzero((c.q > F32(q_lo) - m) & (c.q < F32(q_hi) + m))
 
 
-def _walls(c: _Ctx, t: np.ndarray) -> None:
+def _facade(c: _Ctx, t: np.ndarray) -> None:
+    """The outer wall, seen when the camera is outside the building (``s_cam < -w/2``).
+
+    Composited from its bottom edge on; the building band later paints over its top edge.
+    """
     plan, geo = c.plan, c.plan.geo
     hw, s_cam = geo.width_m / 2, geo.s_cam_m
-    tf = t.reshape(-1)
-    if s_cam > hw:  # above the roof: the parapet's inner face is seen
-        q_top, q_bot = (hw - s_cam) / c.alt, (hw - s_cam) / c.z_roof
-        idx = _band_pixels(c, q_top, q_bot)
-        if len(idx) == 0:
-            return
-        q, g = c.q.ravel()[idx], c.gq.ravel()[idx]
-        cov = band(q, q_top, q_bot, g) * c.end(F32(c.alt) * c.p.ravel()[idx], c.alt, idx)
-        frac = np.clip((q - F32(q_top)) / F32(q_bot - q_top), 0, 1)
-        tw = F32(plan.t_inner_wall_c) + F32(0.3 * (plan.t_roof_c - plan.t_inner_wall_c)) * frac
-        tf[idx] += cov * (tw - tf[idx])
-    elif s_cam < -hw:  # outside the building: the facade is seen
-        q_top, q_bot = (-hw - s_cam) / c.alt, (-hw - s_cam) / c.z_ground
-        idx = _band_pixels(c, q_bot, q_top)
-        if len(idx) == 0:
-            return
-        q, p, g = c.q.ravel()[idx], c.p.ravel()[idx], c.gq.ravel()[idx]
-        cov = band(q, q_bot, q_top, g) * c.end(F32(c.alt) * p, c.alt, idx)
-        zf = F32(-hw - s_cam) / np.maximum(q, F32(1e-6))  # depth where the ray meets the facade
-        drop = zf - F32(c.alt)
-        frac = np.clip(drop / F32(plan.ground_drop_m), 0, 1)
-        tw = F32(plan.t_outer_wall_c) + F32(plan.t_ground_c - plan.t_outer_wall_c) * frac
-        floor = (drop - F32(0.9)) % F32(3.0)
-        bay = (zf * p) % F32(2.4)
+    if s_cam >= -hw:
+        return
+    q_top, q_bot = (-hw - s_cam) / c.alt, (-hw - s_cam) / c.z_ground
+    idx = _band_pixels(c, q_bot, q_top)
+    if len(idx) == 0:
+        return
+    q, p, g = c.q.ravel()[idx], c.p.ravel()[idx], c.gq.ravel()[idx]
+    cov = ramp((q - F32(q_bot)) / g) * c.end(F32(c.alt) * p, c.alt, idx)
+    zf = F32(-hw - s_cam) / np.maximum(q, F32(1e-6))  # depth where the ray meets the facade
+    drop = np.clip(zf - F32(c.alt), 0, None)
+    down = np.clip(drop / F32(plan.ground_drop_m), 0, 1)
+    tw = F32(plan.t_outer_wall_c) + F32(plan.t_ground_c - plan.t_outer_wall_c) * down
+    if plan.window_delta_k:
+        floor = frac((drop - F32(0.9)) * F32(1 / 3.0)) * F32(3.0)
+        bay = frac(zf * p * F32(1 / 2.4)) * F32(2.4)
         win = (floor < 1.4) & (bay > 0.5) & (bay < 1.9) & (drop > 0.8)
         tw += F32(plan.window_delta_k) * win
-        tf[idx] += cov * (tw - tf[idx])
+    tf = t.reshape(-1)
+    tf[idx] += cov * (tw - tf[idx])
 
 
 def _roughness(c: _Ctx, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float, float]:
@@ -197,28 +213,56 @@ def _roughness(c: _Ctx, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarra
     return out[0], out[1], a_lo, da
 
 
-def _ledge(c: _Ctx, t: np.ndarray, rng: np.random.Generator) -> None:
-    plan, z = c.plan, c.alt
-    hw = F32(plan.geo.width_m / 2)
-    s_full = F32(z) * c.q + F32(plan.geo.s_cam_m)
-    idx = np.flatnonzero(np.abs(s_full) < hw + F32(0.03) + F32(3 * z) * c.gq_max)
+def _building(c: _Ctx, t: np.ndarray, rng: np.random.Generator) -> None:
+    """Roof, inner wall and ledge top, composited as adjacent bands across the ledge.
+
+    Across the ledge (coordinate ``q``) a nadir view sees, in order: ground, facade (camera
+    outside), ledge top, inner wall (camera above the roof), roof. Each band is blended over
+    the previous from its own start boundary on, so every boundary pixel mixes exactly the
+    two surfaces that meet there (a plain painter's composite would leak the hidden roof
+    edge into the ledge's ground-side edge pixels).
+    """
+    plan, geo = c.plan, c.plan.geo
+    hw, s_cam, alt = geo.width_m / 2, geo.s_cam_m, c.alt
+    tr = _roof_field(c, rng)
     r_lo, r_hi, a0, da = _roughness(c, rng)
-    tile_draws = rng.uniform(size=3)
+    draws = rng.uniform(size=3)
+    b1, b2 = (-hw - s_cam) / alt, (hw - s_cam) / alt
+    b3 = max(b2, (hw - s_cam) / c.z_roof) if s_cam > hw else b2
+    idx = _band_pixels(c, b1 - 0.03 / alt, b3 + 0.03 / alt)
+    before = t.reshape(-1)[idx].copy()
+    a_r = F32(c.z_roof) * c.p
+    _blend(t, ramp((c.q - F32(b3)) / c.gq) * c.end(a_r, c.z_roof), tr)
     if len(idx) == 0:
         return
-    s = s_full.ravel()[idx]
-    a = F32(z) * c.p.ravel()[idx]
+    q, p, g = c.q.ravel()[idx], c.p.ravel()[idx], c.gq.ravel()[idx]
+    a = F32(alt) * p
     k = np.clip(((a - F32(a0)) * F32(1 / da)).astype(np.int32), 0, len(r_lo) - 1)
-    g = F32(z) * c.gq.ravel()[idx]
-    cov = ramp((s + hw + r_lo[k]) / g) * ramp((hw + r_hi[k] - s) / g) * c.end(a, z, idx)
-    tl = texture(int(tile_draws[0] * 4), a, s, 0.4, (tile_draws[1] * 512, tile_draws[2] * 512),
+    e1 = F32(b1) - r_lo[k] * F32(1 / alt)
+    e2 = F32(b2) + r_hi[k] * F32(1 / alt)
+    e3 = np.maximum(e2, F32(b3)) if s_cam > hw else e2
+    tb = before
+    _blend(tb, ramp((q - e1) / g) * c.end(a, alt, idx), _ledge_field(c, a, q, p, idx, draws))
+    if s_cam > hw:  # above the roof: the parapet's inner face is seen
+        down = np.clip((q - F32(b2)) / F32(max(b3 - b2, 1e-9)), 0, 1)
+        tw = F32(plan.t_inner_wall_c) + F32(0.3 * (plan.t_roof_c - plan.t_inner_wall_c)) * down
+        _blend(tb, ramp((q - e2) / g) * c.end(a, alt, idx), tw)
+    _blend(tb, ramp((q - e3) / g) * c.end(F32(c.z_roof) * p, c.z_roof, idx), tr.ravel()[idx])
+    t.reshape(-1)[idx] = tb
+
+
+def _ledge_field(c: _Ctx, a: np.ndarray, q: np.ndarray, p: np.ndarray, idx: np.ndarray,
+                 draws: np.ndarray) -> np.ndarray:
+    """Ledge-top temperature (coping texture and joints) at the pixels ``idx``."""
+    plan, z = c.plan, c.alt
+    s = F32(z) * q + F32(plan.geo.s_cam_m)
+    tl = texture(int(draws[0] * 4), a, s, 0.4, (draws[1] * 512, draws[2] * 512),
                  level=3 if z / c.f < 0.02 else 1)
     tl *= F32(0.5 * plan.texture_gain)
     tl += F32(plan.t_ledge_c)
-    joint = np.abs((a / F32(plan.coping_joint_m)) % 1.0 - F32(0.5)) * F32(plan.coping_joint_m)
+    joint = np.abs(frac(a / F32(plan.coping_joint_m)) - F32(0.5)) * F32(plan.coping_joint_m)
     tl += F32(plan.coping_joint_k) * ramp((F32(0.006) - joint) / (F32(z) * c.gp.ravel()[idx]))
-    tf = t.reshape(-1)
-    tf[idx] += cov * (tl - tf[idx])
+    return tl
 
 
 def _occluder(c: _Ctx, t: np.ndarray, o: Occluder) -> None:
@@ -287,9 +331,8 @@ def render_temperature(plan: Plan, rays: Rays, camera: Camera,
     """Scene temperature seen by each pixel, ``(H, W)`` float32 degrees C (no sensor effects)."""
     c = _Ctx(plan, rays, camera)
     t = _ground(c, rng)
-    _roof(c, t, rng)
-    _walls(c, t)
-    _ledge(c, t, rng)
+    _facade(c, t)
+    _building(c, t, rng)
     for o in plan.occluders:
         _occluder(c, t, o)
     return t

@@ -58,7 +58,7 @@ class Rays:
         r_valid: undistorted normalised radius beyond which points are certainly outside the
             frame (a little beyond the frame corners); guards against the fold of strong
             barrel distortion when projecting geometry.
-        border_uv, border_xy: ``(N, 2)`` points on the frame border (every 0.5 px, distorted
+        border_uv, border_xy: ``(N, 2)`` points on the frame border (every 1 px, distorted
             pixels) and their undistorted normalised coordinates.
     """
 
@@ -75,32 +75,82 @@ class Rays:
         gv = self.jac[1] * dir_x + self.jac[3] * dir_y
         g = np.sqrt(gu * gu + gv * gv).astype(np.float32)
         h, w = self.x.shape
-        if g.shape[1:] == (1, 1) or g.shape == (1, 1):
-            return np.full((h, w), g.ravel()[0], np.float32)
-        mu, mv = _coarse_maps(w, h)
-        return cv2.remap(g, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-
-
-_MAPS: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-
-
-def _coarse_maps(w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
-    """Full-resolution remap coordinates into the coarse grid (origin at -2 steps)."""
-    if (w, h) not in _MAPS:
+        if g.shape == (1, 1):
+            return np.full((h, w), g[0, 0], np.float32)
         s = _COARSE_STEP_PX
-        u = (np.arange(w, dtype=np.float32) + 2 * s) / s
-        v = (np.arange(h, dtype=np.float32) + 2 * s) / s
-        _MAPS[(w, h)] = (np.ascontiguousarray(np.broadcast_to(u, (h, w))),
-                         np.ascontiguousarray(np.broadcast_to(v[:, None], (h, w))))
-    return _MAPS[(w, h)]
+        up = cv2.resize(g, (g.shape[1] * s, g.shape[0] * s), interpolation=cv2.INTER_LINEAR)
+        return np.ascontiguousarray(up[16:16 + h, 16:16 + w])
 
 
-def _frame_border(w: int, h: int, step: float = 0.5) -> np.ndarray:
+def _frame_border(w: int, h: int, step: float = 1.0) -> np.ndarray:
     su = np.arange(-0.5, w - 0.5 + 1e-9, step)
     sv = np.arange(-0.5, h - 0.5 + 1e-9, step)
     return np.concatenate([
         np.stack([su, np.full_like(su, -0.5)], -1), np.stack([su, np.full_like(su, h - 0.5)], -1),
         np.stack([np.full_like(sv, -0.5), sv], -1), np.stack([np.full_like(sv, w - 0.5), sv], -1)])
+
+
+def _cr_weights(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    i0 = np.floor(t).astype(int)
+    f = t - i0
+    w = np.stack([((-f + 2) * f - 1) * f / 2, ((3 * f - 5) * f * f + 2) / 2,
+                  ((-3 * f + 4) * f + 1) * f / 2, (f - 1) * f * f / 2])
+    return i0 - 1, w
+
+
+def _interp_points(coarse: np.ndarray, uv: np.ndarray, origin: float, step: float) -> np.ndarray:
+    """Catmull-Rom interpolation of a coarse ``(nv, nu, C)`` grid at pixels ``(N, 2)``."""
+    iu, wu = _cr_weights((uv[:, 0] - origin) / step)
+    iv, wv = _cr_weights((uv[:, 1] - origin) / step)
+    out = np.zeros((len(uv), coarse.shape[2]))
+    for j in range(4):
+        for k in range(4):
+            out += coarse[iv + j, iu + k] * (wv[j] * wu[k])[:, None]
+    return out
+
+
+def _catmull_rom(n_out: int, origin: float, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Catmull-Rom taps for output pixels ``0..n_out-1`` from nodes at ``origin + step i``.
+
+    Returns ``(first node index (n_out,), weights (4, n_out))``. Catmull-Rom (a = -0.5)
+    reproduces quadratics exactly; OpenCV's bicubic (a = -0.75) does not even reproduce a
+    linear ramp, and ``cv2.remap`` quantises positions to 1/32 px of the source grid.
+    """
+    return _cr_weights((np.arange(n_out) - origin) / step)
+
+
+def _interp2(coarse: np.ndarray, taps_u: tuple, taps_v: tuple) -> np.ndarray:
+    """Separable Catmull-Rom upsampling by gathers (no BLAS: it thrashes on a loaded box)."""
+    iu, wu = taps_u
+    iv, wv = taps_v
+    tmp = sum(coarse[:, iu + k] * wu[k] for k in range(4)).astype(np.float32)
+    wv = wv.astype(np.float32)
+    out = tmp[iv] * wv[0][:, None]
+    for k in range(1, 4):
+        out += tmp[iv + k] * wv[k][:, None]
+    return out
+
+
+def _interpolated_rays(camera: Camera, border: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Rays by exact undistortion on a coarse grid (nodes ``8 i - 12.5`` px) and Catmull-Rom
+    interpolation; also the coarse Jacobian (for :meth:`Rays.grad_norm`) and the rays of the
+    ``border`` points."""
+    w, h = camera.width, camera.height
+    s = _COARSE_STEP_PX
+    nu, nv = (w + 32) // s + 2, (h + 32) // s + 2
+    gu = s * np.arange(nu) - 12.5
+    gv = s * np.arange(nv) - 12.5
+    guu, gvv = np.meshgrid(gu, gv)
+    xy = undistort_pixels(np.stack([guu.ravel(), gvv.ravel()], -1), camera)
+    coarse = xy.reshape(nv, nu, 2)
+    tu, tv = _catmull_rom(w, -12.5, s), _catmull_rom(h, -12.5, s)
+    x = _interp2(coarse[..., 0], tu, tv)
+    y = _interp2(coarse[..., 1], tu, tv)
+    cx, cy = coarse[..., 0], coarse[..., 1]
+    jac = np.stack([np.gradient(cx, axis=1), np.gradient(cx, axis=0),
+                    np.gradient(cy, axis=1), np.gradient(cy, axis=0)]) / s
+    return x, y, jac.astype(np.float32), _interp_points(coarse, border, -12.5, s)
 
 
 def pixel_rays(camera: Camera) -> Rays:
@@ -112,8 +162,8 @@ def pixel_rays(camera: Camera) -> Rays:
     """
     w, h = camera.width, camera.height
     border = _frame_border(w, h)
-    border_xy = undistort_pixels(border, camera)
     if not camera.has_distortion:
+        border_xy = undistort_pixels(border, camera)
         u = np.arange(w, dtype=np.float32)
         v = np.arange(h, dtype=np.float32)
         x = np.broadcast_to((u - camera.cx) / camera.fx, (h, w)).astype(np.float32)
@@ -121,19 +171,7 @@ def pixel_rays(camera: Camera) -> Rays:
         jac = np.array([1.0 / camera.fx, 0.0, 0.0, 1.0 / camera.fy],
                        np.float32).reshape(4, 1, 1)
     else:
-        s = _COARSE_STEP_PX
-        gu = np.arange(-2 * s, w + 3 * s, s, dtype=np.float64)
-        gv = np.arange(-2 * s, h + 3 * s, s, dtype=np.float64)
-        guu, gvv = np.meshgrid(gu, gv)
-        xy = undistort_pixels(np.stack([guu.ravel(), gvv.ravel()], -1), camera)
-        coarse = xy.reshape(len(gv), len(gu), 2).astype(np.float32)
-        mu, mv = _coarse_maps(w, h)
-        x = cv2.remap(coarse[..., 0], mu, mv, cv2.INTER_CUBIC)
-        y = cv2.remap(coarse[..., 1], mu, mv, cv2.INTER_CUBIC)
-        cx, cy = coarse[..., 0], coarse[..., 1]
-        jac = np.stack([np.gradient(cx, axis=1), np.gradient(cx, axis=0),
-                        np.gradient(cy, axis=1), np.gradient(cy, axis=0)]) / s
-        jac = jac.astype(np.float32)
+        x, y, jac, border_xy = _interpolated_rays(camera, border)
     r_border = float(np.hypot(border_xy[:, 0], border_xy[:, 1]).max())
     return Rays(x, y, jac, 1.05 * r_border, border, border_xy)
 

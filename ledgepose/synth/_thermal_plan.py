@@ -158,6 +158,8 @@ def _geometry(rng: np.random.Generator, cam: Camera, config: Any, negative: bool
     else:
         lim = max(0.0, 0.8 * r_in - w / (2 * alt))
         s_cam = alt * rng.uniform(-lim, lim)
+    if ov.get("camera_offset_m") is not None:
+        s_cam = float(ov["camera_offset_m"])
     a_end = math.inf
     if rng.uniform() < config.ledge_end_prob:
         a_end = alt * r_in * rng.uniform(0.3, 0.95)
@@ -182,16 +184,18 @@ def sample_plan(rng: np.random.Generator, cam: Camera, config: Any, negative: bo
         t_ledge_c=t_ledge, t_roof_c=t_roof, t_ground_c=t_ground,
         t_inner_wall_c=t_ledge + _nonzero(rng, -4, 3, config.min_contrast_k),
         t_outer_wall_c=t_ledge + _nonzero(rng, -5, 3, config.min_contrast_k),
-        window_delta_k=float(rng.uniform(-12, -3) if fam.sun else rng.uniform(-3, 3)),
+        window_delta_k=float(rng.uniform(-12, -3) if fam.sun else rng.uniform(-3, 3))
+        * float(rng.uniform() < config.window_prob),
         texture_gain=fam.texture_gain * config.texture_gain,
         roof_pattern_m=float(rng.uniform(*pattern)),
         roof_pattern_k=float(rng.uniform(1.0, 4.0) * fam.texture_gain * config.texture_gain),
         roof_pattern_parallel=bool(rng.uniform() < 0.7),
         ground_angle_rad=float(0.0 if rng.uniform() < 0.5 else rng.uniform(0, math.pi)),
-        veg_delta_k=float(-rng.uniform(3, 12) if fam.sun else -rng.uniform(1, 4)),
+        veg_delta_k=float(-rng.uniform(3, 12) if fam.sun else -rng.uniform(1, 4))
+        * config.texture_gain,
         road=None,
         coping_joint_m=float(rng.uniform(0.5, 1.2)),
-        coping_joint_k=float(rng.uniform(-1.5, 1.5)),
+        coping_joint_k=float(rng.uniform(-1.5, 1.5)) * config.texture_gain,
         rough_sigma_m=float(rng.uniform(*config.edge_roughness_m_range)),
     )
     _add_ground(rng, plan, fam, config)
@@ -202,7 +206,7 @@ def sample_plan(rng: np.random.Generator, cam: Camera, config: Any, negative: bo
 
 
 def _add_ground(rng: np.random.Generator, plan: Plan, fam: Family, config: Any) -> None:
-    if rng.uniform() < 0.6:
+    if rng.uniform() < config.road_prob:
         v0 = float(rng.uniform(-15, 15))
         plan.road = Band(v0, v0 + float(rng.uniform(3, 9)),
                          float(rng.uniform(2, 10) if fam.sun else rng.uniform(0.5, 3)))

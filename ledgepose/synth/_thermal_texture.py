@@ -19,7 +19,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-__all__ = ["noise_bank", "texture", "fractal", "ramp", "band", "TEXELS_PER_CELL"]
+__all__ = ["noise_bank", "texture", "fractal", "ramp", "band", "frac", "TEXELS_PER_CELL"]
 
 TEXELS_PER_CELL = 16.0
 _BANK_SIZE = 512
@@ -30,7 +30,7 @@ _GAIN = 0.55
 
 @lru_cache(maxsize=1)
 def noise_bank() -> np.ndarray:
-    """``(4 tiles, 4 levels, 512, 512)`` float32 periodic fractal noise.
+    """``(4 tiles, 4 levels, 513, 513)`` float32 periodic fractal noise (one wrapped texel).
 
     Level ``k`` holds the first ``k + 1`` octaves (feature sizes 16, 8, 4, 2 texels, amplitude
     x0.55 per octave), normalised so that the full sum has unit std; a surface seen with a
@@ -44,14 +44,16 @@ def noise_bank() -> np.ndarray:
     base = np.fft.ifft2(np.fft.fft2(rng.standard_normal((_BANK_TILES, _OCTAVES, n, n))) * filt).real
     base /= base.std(axis=(2, 3), keepdims=True)
     idx = np.arange(n)
-    out = np.zeros((_BANK_TILES, _OCTAVES, n, n), np.float32)
+    out = np.zeros((_BANK_TILES, _OCTAVES, n + 1, n + 1), np.float32)
     norm = math.sqrt(sum(_GAIN ** (2 * j) for j in range(_OCTAVES)))
     for t in range(_BANK_TILES):
         acc = np.zeros((n, n))
         for j in range(_OCTAVES):
             k = (idx * 2**j) % n  # octave j repeats 2**j times: still periodic on the tile
             acc += _GAIN**j * base[t, j][np.ix_(k, k)]
-            out[t, j] = acc / norm
+            out[t, j, :n, :n] = acc / norm
+    out[:, :, n, :] = out[:, :, 0, :]  # one wrapped row and column for bilinear sampling
+    out[:, :, :, n] = out[:, :, :, 0]
     return out
 
 
@@ -66,14 +68,17 @@ def texture(tile: int, a_m: np.ndarray, b_m: np.ndarray, cell_m: float,
     mx = a_m * np.float32(k) + np.float32(offset[0])
     my = b_m * np.float32(k) + np.float32(offset[1])
     src = noise_bank()[tile % _BANK_TILES, min(max(level, 0), _OCTAVES - 1)]
+    # Wrap by hand into the padded tile: remap's own BORDER_WRAP is 3x slower.
+    for m in (mx, my):  # m - floor(m / n) * n: np.mod on floats is several times slower
+        m -= np.floor(m * np.float32(1.0 / _BANK_SIZE)) * np.float32(_BANK_SIZE)
     if mx.ndim == 1:  # remap wants 2D maps shorter than 32767: fold into rows of 1024
         n = len(mx)
         pad = (-n) % 1024
         mx2 = np.pad(mx, (0, pad)).reshape(-1, 1024)
         my2 = np.pad(my, (0, pad)).reshape(-1, 1024)
-        out = cv2.remap(src, mx2, my2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        out = cv2.remap(src, mx2, my2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         return out.reshape(-1)[:n]
-    return cv2.remap(src, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    return cv2.remap(src, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
 def fractal(rng: np.random.Generator, a_m: np.ndarray, b_m: np.ndarray, cell_m: float,
@@ -90,6 +95,11 @@ def fractal(rng: np.random.Generator, a_m: np.ndarray, b_m: np.ndarray, cell_m: 
     out = texture(tile, a_m, b_m, cell_m, off, level)
     out *= np.float32(amp_k)
     return out
+
+
+def frac(x: np.ndarray) -> np.ndarray:
+    """``x mod 1`` for floats (``x - floor(x)``; much faster than ``np.mod``)."""
+    return x - np.floor(x)
 
 
 def ramp(x: np.ndarray) -> np.ndarray:

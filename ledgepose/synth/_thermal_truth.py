@@ -102,14 +102,15 @@ def _edge_extent(camera: Camera, geo: StripGeometry, s: float, a: np.ndarray,
     return float(a0), float(a1)
 
 
-def _box(camera: Camera, geo: StripGeometry, a: np.ndarray, rays: Rays
+def _box(camera: Camera, geo: StripGeometry, a: np.ndarray, rays: Rays, ends_px: np.ndarray
          ) -> tuple[float, float, float, float] | None:
     """Tight xyxy box (distorted pixels, clipped to the frame) of the visible ledge top."""
     hw = geo.width_m / 2
     pts = [geo.normalized(a, -hw), geo.normalized(a, hw)]
     if math.isfinite(geo.a_end_m):
         pts.append(geo.normalized(geo.a_end_m, np.linspace(-hw, hw, 401)))
-    uv, inside = _to_pixels(camera, np.concatenate(pts), rays.r_valid)
+    pts.append((ends_px - [camera.cx, camera.cy]) / [camera.fx, camera.fy])
+    uv, inside = _to_pixels(camera, np.concatenate(pts), rays.r_valid * 1.001)
     w, h = camera.width, camera.height
     ba, bs = geo.plane(rays.border_xy)
     in_strip = (np.abs(bs) <= hw) & (ba <= geo.a_end_m)
@@ -149,7 +150,7 @@ def strip_truth(camera: Camera, geo: StripGeometry, rays: Rays,
         if np.hypot(*(ends[1] - ends[0])) < max(min_visible_px, 1e-9):
             return None
         edges.append(tuple(float(v) for v in ends.ravel()))
-    box = _box(camera, geo, a, rays)
+    box = _box(camera, geo, a, rays, np.array(edges).reshape(-1, 2))
     if box is None:
         return None
     e = geo.d * f

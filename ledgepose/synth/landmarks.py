@@ -34,7 +34,7 @@ import numpy as np
 from ledgepose.types import LANDMARK_CLASSES
 
 __all__ = [
-    "KINDS", "LandmarkSceneConfig", "SceneTruth", "render_design", "render_scene",
+    "KINDS", "LandmarkSceneConfig", "SceneTruth", "BoardPlacement", "render_design", "render_scene",
     "apply_brightness", "write_dataset", "cli",
 ]
 
@@ -65,11 +65,12 @@ def _rings(img: np.ndarray, s: int, n: int, ratio: float, shift: float = 0.0) ->
     ``shift`` moves the centre of disc ``k`` by ``k * shift * s`` to the right (the fake).
     Returns the radius of the innermost disc drawn.
     """
-    r = s * 0.47
+    r, c = s * 0.47, (s - 1) / 2  # pixel centres at integers: the canvas centre is (s - 1) / 2
     for k in range(n):
         colour = _INK if k % 2 == 0 else _PAPER
-        cx = s / 2 + k * shift * s - shift * s * (n - 1) / 2
-        cv2.circle(img, _pt(cx, s / 2), int(round(r)), colour, -1, cv2.LINE_AA)
+        cx = c + k * shift * s - shift * s * (n - 1) / 2
+        cv2.circle(img, (round(cx * 16), round(c * 16)), round(r * 16), colour, -1, cv2.LINE_AA,
+                   shift=4)
         r *= ratio
     return r / ratio
 
@@ -304,29 +305,62 @@ def _rotation(roll_deg: float, pitch_deg: float) -> np.ndarray:
     return ry @ rx
 
 
+@dataclass(frozen=True)
+class BoardPlacement:
+    """A fixed board pose (instead of a random one), e.g. for a simulated descent.
+
+    Args:
+        distance_m: camera height above the board plane.
+        offset_m: ``(X, Y)`` of the board centre from the nadir point, metres (camera-nadir
+            frame: X along image u, Y along image v when untilted).
+        yaw_deg: board rotation about the vertical.
+        tilt_deg: camera ``(roll, pitch)``.
+    """
+
+    distance_m: float
+    offset_m: tuple[float, float] = (0.0, 0.0)
+    yaw_deg: float = 0.0
+    tilt_deg: tuple[float, float] = (0.0, 0.0)
+
+
+def _board_corners(centre: np.ndarray, local: np.ndarray, dist: float, R: np.ndarray,
+                   K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Projected corners ``(4, 2)`` and the board centre in the camera frame ``(3,)``."""
+    pts = np.column_stack([centre[0] + local[:, 0], centre[1] + local[:, 1], np.full(4, dist)])
+    cam = pts @ R.T
+    uv = (cam @ K.T)[:, :2] / (cam @ K.T)[:, 2:]
+    return uv, R @ np.array([centre[0], centre[1], dist])
+
+
 def _place_board(rng: np.random.Generator, cfg: LandmarkSceneConfig, K: np.ndarray,
-                 w: int, h: int) -> dict[str, Any]:
-    """Sample height, yaw, tilt and a board position whose corners all fall in the image."""
-    dist = rng.uniform(*cfg.distance_range_m)
-    yaw = rng.uniform(0, 360)
-    tilt = np.clip(rng.normal(0, cfg.tilt_max_deg / 2, 2), -cfg.tilt_max_deg, cfg.tilt_max_deg)
+                 w: int, h: int, placement: BoardPlacement | None = None) -> dict[str, Any]:
+    """Sample height, yaw, tilt and a board position whose corners all fall in the image
+    (or use ``placement``)."""
+    if placement is None:
+        dist = rng.uniform(*cfg.distance_range_m)
+        yaw = rng.uniform(0, 360)
+        tilt = np.clip(rng.normal(0, cfg.tilt_max_deg / 2, 2), -cfg.tilt_max_deg,
+                       cfg.tilt_max_deg)
+    else:
+        dist, yaw, tilt = placement.distance_m, placement.yaw_deg, np.array(placement.tilt_deg)
     R = _rotation(float(tilt[0]), float(tilt[1]))
     c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
     half = cfg.board_size_m / 2
     local = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
     local = local @ np.array([[c, s], [-s, c]])
     Kinv = np.linalg.inv(K)
-    for attempt in range(30):
+    for attempt in range(30 if placement is None else 0):
         u, v = (rng.uniform(0.1, 0.9, 2) * (w, h)) if attempt < 29 else (w / 2, h / 2)
         ray = R.T @ (Kinv @ np.array([u, v, 1.0]))
         centre = ray * dist / ray[2]  # nadir frame, on the ground plane Z = dist
-        pts = np.column_stack([centre[0] + local[:, 0], centre[1] + local[:, 1],
-                               np.full(4, dist)]) @ R.T
-        uv = (pts @ K.T)[:, :2] / (pts @ K.T)[:, 2:]
+        uv, centre_cam = _board_corners(centre, local, dist, R, K)
         if (uv.min(0) >= 1).all() and (uv[:, 0] <= w - 2).all() and (uv[:, 1] <= h - 2).all():
             break
+    if placement is not None:
+        uv, centre_cam = _board_corners(np.array(placement.offset_m), local, dist, R, K)
     return {"distance_m": float(dist), "yaw_deg": float(yaw),
-            "tilt_deg": (float(tilt[0]), float(tilt[1])), "corners": uv.astype(np.float32)}
+            "tilt_deg": (float(tilt[0]), float(tilt[1])), "corners": uv.astype(np.float32),
+            "center_cam_m": tuple(float(v) for v in centre_cam)}
 
 
 def _composite(img: np.ndarray, kind: str, corners: np.ndarray) -> None:
@@ -433,13 +467,16 @@ def _pick_kind(rng: np.random.Generator, cfg: LandmarkSceneConfig) -> str:
 
 
 def render_scene(seed: int | np.random.Generator, config: LandmarkSceneConfig | None = None,
-                 kind: str | None = None) -> tuple[np.ndarray, SceneTruth]:
+                 kind: str | None = None, placement: BoardPlacement | None = None
+                 ) -> tuple[np.ndarray, SceneTruth]:
     """Render one scene.
 
     Args:
         seed: an int (deterministic) or a numpy ``Generator``.
         config: :class:`LandmarkSceneConfig` (default one if ``None``).
         kind: force one of :data:`KINDS`; ``None`` draws it from the config's mix.
+        placement: a fixed :class:`BoardPlacement` (the board may then leave the frame; the
+            box is clipped to the image).
 
     Returns:
         ``(rgb, truth)``: ``(H, W, 3)`` uint8 RGB and its :class:`SceneTruth`.
@@ -462,7 +499,7 @@ def render_scene(seed: int | np.random.Generator, config: LandmarkSceneConfig | 
     img = img.copy()
     if rng.random() < 0.6:
         _distractors(rng, img)
-    pose = _place_board(rng, cfg, K, w, h)
+    pose = _place_board(rng, cfg, K, w, h, placement)
     if kind != "none":
         _composite(img, kind, pose["corners"])
     outdoor = rng.random() < cfg.p_outdoor
@@ -470,14 +507,16 @@ def render_scene(seed: int | np.random.Generator, config: LandmarkSceneConfig | 
     brightness = cfg.brightness if cfg.brightness is not None else _sample_brightness(rng)
     rgb = _degrade(rng, img.astype(np.float32), brightness)
     corners = pose["corners"]
-    box = None if kind == "none" else (float(corners[:, 0].min()), float(corners[:, 1].min()),
-                                       float(corners[:, 0].max()), float(corners[:, 1].max()))
+    lo = np.maximum(corners.min(0), -0.5)
+    hi = np.minimum(corners.max(0), (w - 0.5, h - 0.5))
+    box = None if kind == "none" else (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
     truth = SceneTruth(
         kind=kind, label=LANDMARK_CLASSES.index(kind) if kind in LANDMARK_CLASSES else -1,
         box=box, corners_px=None if kind == "none" else tuple(map(tuple, corners.tolist())),
         brightness=float(brightness), distance_m=pose["distance_m"], yaw_deg=pose["yaw_deg"],
         tilt_deg=pose["tilt_deg"], hfov_deg=float(hfov), width=w, height=h, background=bg,
-        look="outdoor" if outdoor else "indoor")
+        look="outdoor" if outdoor else "indoor",
+        extra={"center_cam_m": pose["center_cam_m"], "fx_px": float(f)})
     return rgb, truth
 
 

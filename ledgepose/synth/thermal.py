@@ -74,7 +74,9 @@ class SceneConfig:
         pipe_rate, roof_strip_rate, occluder_rate, chip_rate: Poisson means per scene.
         ledge_occlusion_prob: chance an occluder stands at (and overlaps) the ledge.
         shadow_prob: chance of a parapet shadow on the roof / a building shadow on the ground
-            (sunny families); gutter_prob: chance of a drain strip along the parapet.
+            (sunny families); gutter_prob: chance of a drain strip along the parapet;
+            window_prob: chance the facade (seen from outside the building) has windows;
+            road_prob: chance of a road (with cars) on the ground.
         edge_roughness_m_range: std of the edge wander (metres, zero mean).
         blur_sigma_px_range: Gaussian PSF std; netd_k_range: temporal noise std;
         fpn_column_k_range: column offset std; vignetting_k_range: corner offset;
@@ -106,6 +108,8 @@ class SceneConfig:
     ledge_occlusion_prob: float = 0.2
     shadow_prob: float = 0.6
     gutter_prob: float = 0.4
+    window_prob: float = 0.6
+    road_prob: float = 0.6
     edge_roughness_m_range: tuple[float, float] = (0.0005, 0.003)
     blur_sigma_px_range: tuple[float, float] = (0.7, 1.5)
     netd_k_range: tuple[float, float] = (0.05, 0.1)
@@ -226,7 +230,7 @@ def scene_seed(seed: int, index: int) -> int:
 def render_scene(seed: int, config: SceneConfig = SceneConfig(), *, preset: str | None = None,
                  negative: bool | None = None, altitude_m: float | None = None,
                  width_m: float | None = None, yaw_deg: float | None = None,
-                 family: str | None = None) -> Scene:
+                 family: str | None = None, camera_offset_m: float | None = None) -> Scene:
     """Render one scene, deterministically from ``seed``.
 
     Args:
@@ -234,7 +238,10 @@ def render_scene(seed: int, config: SceneConfig = SceneConfig(), *, preset: str 
         config: the ranges to draw from.
         preset, negative, altitude_m, width_m, yaw_deg, family: fix one quantity instead of
             drawing it (the random stream is drawn identically either way). ``yaw_deg`` is the
-            ledge axis; which side the roof lies on is still drawn.
+            ledge axis; which side the roof lies on is still drawn. ``camera_offset_m`` is the
+            camera's lateral position from the ledge centre line on the plane, positive
+            toward the roof (0: straight above the ledge, no wall seen; beyond ``-w/2`` the
+            facade shows). An offset that puts the ledge out of view raises ValueError.
 
     Returns:
         a :class:`Scene`.
@@ -258,14 +265,17 @@ def render_scene(seed: int, config: SceneConfig = SceneConfig(), *, preset: str 
             raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
     cam = sample_camera(rng, preset, config)
     rays = pixel_rays(cam)
-    ov = {"altitude_m": altitude_m, "width_m": width_m, "yaw_deg": yaw_deg}
+    ov = {"altitude_m": altitude_m, "width_m": width_m, "yaw_deg": yaw_deg,
+          "camera_offset_m": camera_offset_m}
     for _ in range(50):
         plan = sample_plan(rng, cam, config, negative, rays.r_valid, family, ov)
         truth = strip_truth(cam, plan.geo, rays, config.min_visible_px)
         if (truth is None) == negative:
             break
-    else:  # pragma: no cover - the geometry sampler makes this practically impossible
-        raise RuntimeError(f"could not place the ledge for seed {seed}")
+    else:
+        raise ValueError(f"could not place the ledge {'out of' if negative else 'in'} view for "
+                         f"seed {seed} (camera_offset_m={camera_offset_m!r}, "
+                         f"altitude_m={altitude_m!r}, width_m={width_m!r})")
     temp = render_temperature(plan, rays, cam, rng)
     frame, sensor = apply_sensor(temp, rng, config)
     params = {"preset": preset, "negative": negative, **plan.to_dict(), "sensor": asdict(sensor)}

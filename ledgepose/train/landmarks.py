@@ -60,6 +60,8 @@ class TrainConfig:
         hue: hue shift range in turns (darknet: 0.1).
         score_threshold: below it a prediction counts as "no landmark" in validation.
         seed: torch / numpy seed.
+        bf16: bfloat16 autocast for the forward pass (AMX on this CPU) with channels-last
+            tensors; weights, loss and optimiser stay float32. 2-3x faster here.
     """
 
     epochs: int = 30
@@ -74,6 +76,7 @@ class TrainConfig:
     hue: float = 0.1
     score_threshold: float = 0.25
     seed: int = 0
+    bf16: bool = True
 
 
 # ----------------------------------------------------------------------------- data
@@ -199,7 +202,9 @@ def evaluate(model: torch.nn.Module, images_u8: torch.Tensor, boxes: torch.Tenso
     model.eval()
     outs = []
     for i in range(0, len(images_u8), batch_size):
-        outs.append(decode_landmarks(model(images_u8[i:i + batch_size].float() / 255)))
+        x = (images_u8[i:i + batch_size].float() / 255).contiguous(
+            memory_format=torch.channels_last)
+        outs.append(decode_landmarks(model(x).float()))
     pb = torch.cat([o[0] for o in outs])
     ps = torch.cat([o[1] for o in outs])
     pc = torch.cat([o[2] for o in outs]).argmax(-1)
@@ -220,8 +225,8 @@ def _lr_factor(progress: float, step: int, warmup: int) -> float:
 
 def _save(path: Path, ema: torch.nn.Module, net_cfg: LandmarkNetConfig, epoch: int,
           metrics: dict) -> None:
-    state = {"model": ema.state_dict(), "config": asdict(net_cfg), "epoch": epoch,
-             "metrics": metrics}
+    weights = {k: v.contiguous() for k, v in ema.state_dict().items()}
+    state = {"model": weights, "config": asdict(net_cfg), "epoch": epoch, "metrics": metrics}
     tmp = path.with_suffix(".tmp")
     torch.save(state, tmp)
     tmp.replace(path)
@@ -239,7 +244,7 @@ def train(train_data: tuple, val_data: tuple, net_cfg: LandmarkNetConfig, cfg: T
     torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
     images, boxes, classes = train_data
-    model = LandmarkNet(net_cfg)
+    model = LandmarkNet(net_cfg).to(memory_format=torch.channels_last)
     ema = torch.optim.swa_utils.AveragedModel(
         model, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(cfg.ema_decay),
         use_buffers=True)
@@ -257,7 +262,9 @@ def train(train_data: tuple, val_data: tuple, net_cfg: LandmarkNetConfig, cfg: T
             progress = max(step / total, (time.time() - t0) / budget_s)
             for g in opt.param_groups:
                 g["lr"] = cfg.lr * _lr_factor(progress, step, cfg.warmup_steps)
-            parts = landmark_loss(model(x), b, classes[idx])
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+                raw = model(x.contiguous(memory_format=torch.channels_last))
+            parts = landmark_loss(raw.float(), b, classes[idx])
             opt.zero_grad(set_to_none=True)
             parts["loss"].backward()
             opt.step()
@@ -272,6 +279,7 @@ def train(train_data: tuple, val_data: tuple, net_cfg: LandmarkNetConfig, cfg: T
             if progress >= 1.0:
                 break
         metrics = evaluate(ema.module, *val_data, score_threshold=cfg.score_threshold)
+        metrics["train_loss"] = float(parts["loss"])
         metrics.update(epoch=epoch, step=step, minutes=(time.time() - t0) / 60)
         log("val " + json.dumps(metrics))
         _save(out / "last.pt", ema.module, net_cfg, epoch, metrics)
@@ -300,13 +308,14 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--limit", type=int, default=None, help="use only the first N images")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--fp32", action="store_true", help="no bfloat16 autocast")
     p.add_argument("--weights-out", default=None,
                    help="also write the best model as shipped weights (.pt) + manifest entry")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     net_cfg = PAPER_CONFIG if args.paper else LandmarkNetConfig(fc_features=args.fc)
     cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
-                      max_minutes=args.max_minutes, seed=args.seed)
+                      max_minutes=args.max_minutes, seed=args.seed, bf16=not args.fp32)
     t0 = time.time()
     train_data = load_folder(args.data, net_cfg.input_px, args.limit)
     val_data = load_folder(args.val, net_cfg.input_px)

@@ -111,7 +111,7 @@ def measure_autocast(model: torch.nn.Module, hw: tuple[int, int], batch: int = 8
     """Seconds per training step (forward + backward) in fp32 and bf16 autocast, best of
     ``steps`` after one warm-up, on random data; the model's weights are restored."""
     state = {k: v.clone() for k, v in model.state_dict().items()}
-    x = torch.rand(batch, 1, *hw)
+    x = torch.rand(batch, 1, *hw).contiguous(memory_format=torch.channels_last)
     out: dict[str, float] = {}
     for mode in ("fp32", "bf16"):
         times = []
@@ -232,6 +232,7 @@ def _sync_elapsed(elapsed: float, world: int) -> float:
 def _train_step(model: YOLOv2, net: torch.nn.Module, opt: torch.optim.Optimizer,
                 images: torch.Tensor, targets: torch.Tensor, cfg: TrainConfig, seen: int,
                 use_bf16: bool) -> float:
+    images = images.contiguous(memory_format=torch.channels_last)
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
         raw = net(images)
     loss, _ = yolo_loss(raw.float(), targets, model.anchors, len(model.config.classes), seen,
@@ -346,6 +347,7 @@ def train(train_set: DetectionSet, val_set: DetectionSet | None, cfg: TrainConfi
     out.mkdir(parents=True, exist_ok=True)
     log = log if rank == 0 else (lambda s: None)
     model, opt, state = _build(cfg, train_set, Path(resume) if resume else None, log)
+    model = model.to(memory_format=torch.channels_last)  # ~30% faster convs on CPU (oneDNN)
     if "bf16" not in state:
         state["bf16"], state["autocast_s_per_step"] = _choose_bf16(cfg, model, log)
     net = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model

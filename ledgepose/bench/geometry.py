@@ -1,0 +1,128 @@
+"""``ledgepose bench geometry``: the geometry stage against two baselines on rendered scenes.
+
+Each scene (``ledgepose.synth.thermal.render_scene(scene_seed(seed, i), negative=False)``)
+is handed to every method with its true box, true camera and true altitude. Rows: this
+stage (:func:`ledgepose.geometry.estimate`), the paper read literally
+(:func:`ledgepose.geometry.paper_baseline`) and Canny + HoughLinesP
+(:func:`ledgepose.geometry.hough_baseline`). A scene succeeds when a pose is returned with
+orientation error < 2 deg and width error < 10 %. Error statistics are over the scenes
+where the method returned a pose (``found``); time is the median wall time of one call,
+one thread (``torch.set_num_threads(1)``, ``cv2.setNumThreads(1)``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+__all__ = ["cli", "run_bench", "format_table", "METHODS"]
+
+METHODS: tuple[str, ...] = ("geometry", "paper_literal", "canny_hough")
+
+
+def _methods() -> dict[str, Callable[..., Any]]:
+    from ledgepose.geometry import estimate, hough_baseline, paper_baseline
+
+    return {"geometry": estimate, "paper_literal": paper_baseline, "canny_hough": hough_baseline}
+
+
+def _errors(pose: Any, truth: Any) -> tuple[float, float, float]:
+    d = abs((pose.orientation_deg - truth.orientation_deg + 90.0) % 180.0 - 90.0)
+    w = abs(pose.width_m - truth.width_m) / truth.width_m
+    c = float(np.linalg.norm(np.asarray(pose.center_m) - np.asarray(truth.center_m)))
+    return float(d), float(w), c
+
+
+def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    found = [r for r in rows if r["found"]]
+    ok = [r["found"] and r["orientation_err_deg"] < 2.0 and r["width_rel_err"] < 0.10
+          for r in rows]
+
+    def pct(key: str, q: float) -> float | None:
+        vals = [r[key] for r in found]
+        return float(np.percentile(vals, q)) if vals else None
+
+    return {"n": len(rows), "success": float(np.mean(ok)) if rows else 0.0,
+            "found": len(found) / max(len(rows), 1),
+            "orientation_err_deg_median": pct("orientation_err_deg", 50),
+            "orientation_err_deg_p95": pct("orientation_err_deg", 95),
+            "width_rel_err_median": pct("width_rel_err", 50),
+            "width_rel_err_p95": pct("width_rel_err", 95),
+            "center_err_m_median": pct("center_err_m", 50),
+            "ms_per_crop_median": float(np.median([r["ms"] for r in rows])) if rows else None}
+
+
+def run_bench(n: int = 500, seed: int = 0, methods: tuple[str, ...] = METHODS,
+              progress: bool = False) -> dict[str, Any]:
+    """Render ``n`` positive scenes and measure every method on each; returns the report."""
+    import cv2
+    import torch
+
+    from ledgepose.synth.thermal import render_scene, scene_seed
+
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    fns = _methods()
+    per: dict[str, list[dict[str, Any]]] = {m: [] for m in methods}
+    for i in range(n):
+        sc = render_scene(scene_seed(seed, i), negative=False)
+        truth = sc.ledge
+        for m in methods:
+            t0 = time.perf_counter()
+            pose = fns[m](sc.frame, truth.box, camera=sc.camera, altitude_m=sc.altitude_m)
+            ms = 1e3 * (time.perf_counter() - t0)
+            row: dict[str, Any] = {"scene": i, "seed": sc.seed, "family": sc.family,
+                                   "ms": ms, "found": pose is not None}
+            if pose is not None:
+                d, w, c = _errors(pose, truth)
+                row.update(orientation_err_deg=d, width_rel_err=w, center_err_m=c)
+            per[m].append(row)
+        if progress and (i + 1) % 50 == 0:
+            print(f"  {i + 1}/{n} scenes", flush=True)
+    return {"n": n, "seed": seed, "summary": {m: _summary(per[m]) for m in methods},
+            "scenes": per}
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """Markdown table of the summary rows."""
+    head = ("| method | success | found | orient. err median / p95 (deg) | "
+            "width rel. err median / p95 | centre err median (m) | ms / crop (median) |")
+    lines = [head, "|---|---|---|---|---|---|---|"]
+
+    def f(v: Any, spec: str) -> str:
+        return "-" if v is None else format(v, spec)
+
+    for m, s in report["summary"].items():
+        lines.append(
+            f"| {m} | {100 * s['success']:.1f} % | {100 * s['found']:.1f} % | "
+            f"{f(s['orientation_err_deg_median'], '.3f')} / {f(s['orientation_err_deg_p95'], '.3f')} | "
+            f"{f(s['width_rel_err_median'], '.2%')} / {f(s['width_rel_err_p95'], '.2%')} | "
+            f"{f(s['center_err_m_median'], '.4f')} | {f(s['ms_per_crop_median'], '.2f')} |")
+    return "\n".join(lines)
+
+
+def cli(argv: list[str]) -> int:
+    """``ledgepose bench geometry --n 500 [--json out.json] [--seed S]``."""
+    ap = argparse.ArgumentParser(prog="ledgepose bench geometry",
+                                 description="Geometry stage vs baselines on rendered scenes.")
+    ap.add_argument("--n", type=int, default=500, help="number of scenes (default 500)")
+    ap.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    ap.add_argument("--json", type=Path, default=None, help="write the full report here")
+    ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    args = ap.parse_args(argv)
+    if args.n < 1:
+        ap.error("--n must be >= 1")
+    report = run_bench(args.n, args.seed, progress=not args.quiet)
+    print(f"ledgepose bench geometry --n {args.n} --seed {args.seed}")
+    print(format_table(report))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.json.with_suffix(args.json.suffix + ".tmp")
+        tmp.write_text(json.dumps(report, indent=1))
+        tmp.replace(args.json)
+    return 0

@@ -1,0 +1,198 @@
+"""``ledgepose bench landmarks``: the landmark detector on fresh synthetic scenes.
+
+Measures, for the shipped network and for the paper's FC-4096 size in the same run:
+accuracy (label right and IoU >= 0.5 with the true board box; a ``None`` counts as wrong),
+mean IoU over landmark frames (``None`` counts 0), accuracy at each brightness 10, 20 .. 90,
+how often the asymmetric fake is taken for the concentric circles, how often it is rejected,
+and milliseconds per frame (a 640 x 480 frame, resize included) for torch and onnxruntime.
+
+The scenes come from seeds the training never used (``--seed``, default 7); every landmark
+kind appears equally often at every brightness level.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ledgepose.landmarks import LandmarkDetector
+from ledgepose.models.landmark_net import PAPER_CONFIG, LandmarkNet, box_iou, count_parameters
+from ledgepose.synth.landmarks import LandmarkSceneConfig, render_scene
+from ledgepose.types import LANDMARK_CLASSES
+
+__all__ = ["make_scenes", "score_detector", "time_detector", "run", "table", "cli"]
+
+LEVELS = tuple(range(10, 100, 10))
+
+
+def make_scenes(n_per_level: int, n_fake: int, seed: int = 7
+                ) -> tuple[list[np.ndarray], list[Any]]:
+    """Landmark scenes at each brightness of :data:`LEVELS` (kinds cycled) plus fakes."""
+    frames, truths = [], []
+    i = 0
+    for level in LEVELS:
+        cfg = LandmarkSceneConfig(brightness=float(level))
+        for j in range(n_per_level):
+            rgb, t = render_scene(seed * 1_000_003 + i, cfg, kind=LANDMARK_CLASSES[j % 5])
+            frames.append(rgb)
+            truths.append(t)
+            i += 1
+    for j in range(n_fake):
+        cfg = LandmarkSceneConfig(brightness=float(LEVELS[j % len(LEVELS)]))
+        rgb, t = render_scene(seed * 1_000_003 + i, cfg, kind="fake")
+        frames.append(rgb)
+        truths.append(t)
+        i += 1
+    return frames, truths
+
+
+def score_detector(det: LandmarkDetector, frames: list[np.ndarray], truths: list[Any],
+                   batch_size: int = 64) -> dict[str, Any]:
+    """Accuracy, mean IoU, per-brightness accuracy and fake statistics of one detector."""
+    preds = []
+    for i in range(0, len(frames), batch_size):
+        preds += det.batch(frames[i:i + batch_size])
+    ok, ious, per_level, fake_circles, fake_rejected, n_fake = [], [], {}, 0, 0, 0
+    confusion = np.zeros((5, 6), np.int64)  # truth x (prediction, or 5: none)
+    for p, t in zip(preds, truths, strict=True):
+        if t.kind == "fake":
+            n_fake += 1
+            fake_circles += int(p is not None and p.label == "concentric_circles")
+            fake_rejected += int(p is None)
+            continue
+        iou = 0.0 if p is None else float(box_iou(torch.tensor(p.box), torch.tensor(t.box)))
+        good = p is not None and p.label == t.kind and iou >= 0.5
+        confusion[t.label, 5 if p is None else LANDMARK_CLASSES.index(p.label)] += 1
+        ok.append(good)
+        ious.append(iou)
+        per_level.setdefault(int(round(t.brightness)), []).append(good)
+    acc_level = {str(k): float(np.mean(v)) for k, v in sorted(per_level.items())}
+    return {
+        "frames": len(ok), "accuracy": float(np.mean(ok)), "mean_iou": float(np.mean(ious)),
+        "accuracy_by_brightness": acc_level, "worst_brightness_accuracy": min(acc_level.values()),
+        "fake_frames": n_fake, "fake_as_circles_rate": fake_circles / max(1, n_fake),
+        "fake_rejected_rate": fake_rejected / max(1, n_fake), "confusion": confusion.tolist(),
+    }
+
+
+def time_detector(det: LandmarkDetector, frame: np.ndarray, n: int = 200) -> dict[str, float]:
+    """Median and p99 milliseconds per single-frame call (resize + network + decode)."""
+    for _ in range(10):
+        det(frame)
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        det(frame)
+        times.append((time.perf_counter() - t0) * 1e3)
+    med = float(np.median(times))
+    return {"ms_median": med, "ms_p99": float(np.percentile(times, 99)), "fps": 1e3 / med}
+
+
+def _paper_model(checkpoint: str | None) -> tuple[LandmarkNet, bool, dict]:
+    if checkpoint and Path(checkpoint).is_file():
+        blob = torch.load(checkpoint, map_location="cpu", weights_only=True)
+        state = blob["model"]
+        if "n_averaged" in state:
+            state = {k: v for k, v in state.items() if k != "n_averaged"}
+        model = LandmarkNet(PAPER_CONFIG)
+        model.load_state_dict(state)
+        return model, True, {"epoch": blob.get("epoch"), "val": blob.get("metrics")}
+    return LandmarkNet(PAPER_CONFIG), False, {}
+
+
+def _model_row(det_torch: LandmarkDetector, det_onnx: LandmarkDetector, frames, truths,
+               frame, trained: bool, n_time: int) -> dict[str, Any]:
+    params = count_parameters(det_torch.model)
+    row: dict[str, Any] = {"parameters": params, "size_mb_fp32": params * 4 / 1e6,
+                           "fc_features": det_torch.model.config.fc_features, "trained": trained}
+    row.update(score_detector(det_torch, frames, truths) if trained else {})
+    row["torch"] = time_detector(det_torch, frame, n_time)
+    row["onnxruntime"] = time_detector(det_onnx, frame, n_time)
+    return row
+
+
+def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int = 2,
+        paper_checkpoint: str | None = None, n_time: int = 200) -> dict[str, Any]:
+    """The whole benchmark; returns the JSON-ready result."""
+    torch.set_num_threads(threads)
+    t0 = time.time()
+    frames, truths = make_scenes(n_per_level, n_fake, seed)
+    render_s = time.time() - t0
+    frame, _ = render_scene(seed, LandmarkSceneConfig(image_sizes_px=((640, 480),)))
+    shipped_t = LandmarkDetector.from_pretrained(threads=threads)
+    shipped_o = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads)
+    rows = {f"shipped ({shipped_t.name})": _model_row(shipped_t, shipped_o, frames, truths,
+                                                       frame, True, n_time)}
+    paper, trained, info = _paper_model(paper_checkpoint)
+    paper_o = LandmarkDetector(copy.deepcopy(paper), runtime="onnx", threads=threads)
+    paper_t = LandmarkDetector(paper, threads=threads)
+    row = _model_row(paper_t, paper_o, frames, truths, frame, trained, n_time)
+    row["checkpoint"] = paper_checkpoint if trained else None
+    row["training"] = info
+    rows["paper FC-4096"] = row
+    return {"seed": seed, "n_per_level": n_per_level, "n_fake": n_fake, "threads": threads,
+            "cpu_count": os.cpu_count(), "render_s": render_s, "models": rows}
+
+
+def _fmt(v: Any, pct: bool = True) -> str:
+    if v is None:
+        return "-"
+    return f"{100 * v:.1f}%" if pct else f"{v:.3f}"
+
+
+def table(result: dict[str, Any]) -> str:
+    """Markdown table of a :func:`run` result."""
+    head = ("| model | params | MB | accuracy | mean IoU | worst brightness | fake->circles | "
+            "fake rejected | torch ms | ORT ms | ORT fps |")
+    lines = [head, "|" + "---|" * 11]
+    for name, r in result["models"].items():
+        lines.append(
+            f"| {name} | {r['parameters'] / 1e6:.2f} M | {r['size_mb_fp32']:.1f} | "
+            f"{_fmt(r.get('accuracy'))} | {_fmt(r.get('mean_iou'), False)} | "
+            f"{_fmt(r.get('worst_brightness_accuracy'))} | {_fmt(r.get('fake_as_circles_rate'))} | "
+            f"{_fmt(r.get('fake_rejected_rate'))} | {r['torch']['ms_median']:.2f} | "
+            f"{r['onnxruntime']['ms_median']:.2f} | {r['onnxruntime']['fps']:.0f} |")
+    lines.append("")
+    lines.append("| brightness | " + " | ".join(str(b) for b in LEVELS) + " |")
+    lines.append("|" + "---|" * (len(LEVELS) + 1))
+    for name, r in result["models"].items():
+        by = r.get("accuracy_by_brightness")
+        if by:
+            lines.append(f"| {name} | " + " | ".join(_fmt(by.get(str(b))) for b in LEVELS) + " |")
+    for name, r in result["models"].items():
+        if not r.get("trained"):
+            lines.append(f"\n{name}: not trained; size and speed only (random weights).")
+    return "\n".join(lines)
+
+
+def cli(argv: list[str]) -> int:
+    """``ledgepose bench landmarks [--n-per-level N] [--n-fake N] [--json F] ...``."""
+    p = argparse.ArgumentParser(prog="ledgepose bench landmarks",
+                                description="Benchmark the landmark detector.")
+    p.add_argument("--n-per-level", type=int, default=100,
+                   help="landmark frames per brightness level 10..90")
+    p.add_argument("--n-fake", type=int, default=200, help="fake-landmark frames")
+    p.add_argument("--seed", type=int, default=7)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--n-time", type=int, default=200, help="timed calls per runtime")
+    p.add_argument("--paper-checkpoint", default=None,
+                   help="checkpoint of an FC-4096 training run (best.pt); without it the paper "
+                        "size is measured for size and speed only")
+    p.add_argument("--json", default=None, help="write the result here")
+    args = p.parse_args(argv)
+    result = run(args.n_per_level, args.n_fake, args.seed, args.threads, args.paper_checkpoint,
+                 args.n_time)
+    print(table(result))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+        print(f"\nwrote {args.json}")
+    return 0

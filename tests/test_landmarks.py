@@ -1,0 +1,150 @@
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+from ledgepose.models.landmark_net import LandmarkNet, LandmarkNetConfig
+
+import ledgepose as lp
+from ledgepose.cli import main
+from ledgepose.landmarks import LandmarkDetector, read_manifest, sha256_file
+from ledgepose.synth.landmarks import LandmarkSceneConfig, render_scene
+
+
+@pytest.fixture(scope="module")
+def det():
+    return LandmarkDetector.from_pretrained()
+
+
+def test_manifest_sha256_matches_shipped_file():
+    from ledgepose.landmarks import _weights_dir
+
+    data = read_manifest()
+    entry = data["models"][data["default"]]
+    path = _weights_dir() / entry["file"]
+    assert sha256_file(path) == entry["sha256"]
+    assert entry["classes"] == list(lp.LANDMARK_CLASSES)
+    assert path.stat().st_size < 8_000_000  # a few MB
+
+
+def test_public_api_name(det):
+    assert lp.LandmarkDetector is LandmarkDetector
+    assert isinstance(det.model, LandmarkNet)
+
+
+@pytest.mark.parametrize("kind", lp.LANDMARK_CLASSES)
+def test_detects_each_design_on_a_clear_scene(det, kind):
+    cfg = LandmarkSceneConfig(brightness=50.0, distance_range_m=(1.5, 3.0), tilt_max_deg=5.0)
+    hits = 0
+    for seed in range(3):
+        rgb, truth = render_scene(900 + seed, cfg, kind=kind)
+        lm = det(rgb)
+        if lm is None:
+            continue
+        iou = float(lp.models.landmark_net.box_iou(torch.tensor(lm.box), torch.tensor(truth.box)))
+        hits += lm.label == kind and iou >= 0.5
+        assert lm.center_px == pytest.approx(((lm.box[0] + lm.box[2]) / 2,
+                                              (lm.box[1] + lm.box[3]) / 2))
+        assert set(lm.class_scores) == set(lp.LANDMARK_CLASSES)
+        assert lm.score == pytest.approx(max(lm.class_scores.values()))
+    assert hits >= 2
+
+
+def test_box_is_in_input_pixels_at_any_size(det):
+    rgb, truth = render_scene(11, LandmarkSceneConfig(brightness=50.0, tilt_max_deg=0.0,
+                                                      distance_range_m=(1.5, 2.0)),
+                              kind="h_shape")
+    lm = det(rgb)
+    assert lm is not None
+    import cv2
+
+    big = cv2.resize(rgb, (rgb.shape[1] * 2, rgb.shape[0] * 2), interpolation=cv2.INTER_LINEAR)
+    lm2 = det(big)
+    assert lm2 is not None and lm2.label == lm.label
+    assert np.allclose(np.array(lm2.box) / 2, lm.box, atol=0.02 * rgb.shape[1])
+
+
+def test_blank_frames_give_none(det):
+    assert det(np.zeros((480, 640, 3), np.uint8)) is None
+    assert det(np.full((240, 320, 3), 128, np.uint8)) is None
+
+
+def test_batch_equals_single(det):
+    frames = [render_scene(s, kind="t_shape")[0] for s in (21, 22)]
+    assert det.batch(frames) == [det(f) for f in frames]
+    assert det.batch([]) == []
+
+
+def test_onnx_parity(det):
+    onnx = LandmarkDetector.from_pretrained(runtime="onnx")
+    frames = [render_scene(s)[0] for s in range(30, 34)]
+    x = np.stack([det.preprocess(f) for f in frames])
+    ref = det.raw(x).numpy()
+    got = onnx.raw(x).numpy()
+    np.testing.assert_allclose(got, ref, rtol=1e-3, atol=1e-4)
+    for a, b in zip(det.batch(frames), onnx.batch(frames), strict=True):
+        assert (a is None) == (b is None)
+        if a is not None:
+            assert a.label == b.label and np.allclose(a.box, b.box, atol=0.05)
+
+
+def test_cli_export(tmp_path):
+    out = tmp_path / "lm.onnx"
+    assert main(["export", "landmarks", "--onnx", str(out)]) == 0
+    from ledgepose.export import read_metadata
+
+    meta = read_metadata(out)
+    assert meta["classes"] == list(lp.LANDMARK_CLASSES)
+    assert meta["weights_sha256"] == read_manifest()["models"][read_manifest()["default"]][
+        "sha256"]
+
+
+@pytest.mark.parametrize("frame, exc, match", [
+    (np.zeros((10, 10), np.uint8), ValueError, r"\(H, W, 3\)"),
+    (np.zeros((10, 10, 4), np.uint8), ValueError, "shape"),
+    (np.zeros((10, 10, 3), np.float32), TypeError, "uint8"),
+    ("frame.png", TypeError, "str"),
+    (np.zeros((0, 10, 3), np.uint8), ValueError, "empty"),
+])
+def test_bad_inputs(det, frame, exc, match):
+    with pytest.raises(exc, match=match):
+        det(frame)
+
+
+def test_bad_runtime_and_threshold():
+    net = LandmarkNet(LandmarkNetConfig(fc_features=16))
+    with pytest.raises(ValueError, match="runtime"):
+        LandmarkDetector(net, runtime="tflite")
+    with pytest.raises(ValueError, match="score_threshold"):
+        LandmarkDetector(net, score_threshold=2.0)
+
+
+def _copy_manifest(tmp_path):
+    from ledgepose.landmarks import _weights_dir
+
+    data = read_manifest()
+    entry = data["models"][data["default"]]
+    shutil.copy(_weights_dir() / entry["file"], tmp_path / entry["file"])
+    man = tmp_path / "landmarks_manifest.json"
+    man.write_text(json.dumps(data))
+    return man, tmp_path / entry["file"]
+
+
+def test_corrupt_or_missing_weights_are_named(tmp_path):
+    man, weights = _copy_manifest(tmp_path)
+    assert LandmarkDetector.from_pretrained(manifest=man) is not None
+    data = bytearray(weights.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    weights.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match="corrupt"):
+        LandmarkDetector.from_pretrained(manifest=man)
+    weights.unlink()
+    with pytest.raises(ValueError, match=str(weights.name)):
+        LandmarkDetector.from_pretrained(manifest=man)
+    with pytest.raises(ValueError, match="unknown landmark model"):
+        LandmarkDetector.from_pretrained("nope", manifest=man)
+    with pytest.raises(ValueError, match="manifest not found"):
+        LandmarkDetector.from_pretrained(manifest=tmp_path / "missing.json")

@@ -1,0 +1,20 @@
+"""notebooks/03_thermal_pipeline.ipynb runs top to bottom (small settings) with the shipped
+model and tracks the rendered flight sequence."""
+
+from __future__ import annotations
+
+import ast
+
+
+def test_notebook_03_runs_and_tracks_the_sequence(notebook_runner):
+    nb = notebook_runner("03_thermal_pipeline.ipynb", timeout_s=300)
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.get("output_type") == "error"]
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert len(images) >= 3  # frames, time series, overlays
+    last = nb.cells[-1].outputs[-1]["data"]["text/plain"]
+    summary = ast.literal_eval(last)
+    assert summary["frames"] == 8
+    assert summary["found"] >= 7 and summary["success"] >= 6, summary
+    assert summary["median_orientation_err_deg"] < 1.0
+    assert summary["median_width_err"] < 0.05
