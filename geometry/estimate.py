@@ -12,20 +12,23 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import cv2
 import numpy as np
 import torch
+from ledgepose.geometry.merge import MergeConfig, merge_segments
+from ledgepose.geometry.projection import back_project, plane_normal, undistort_pixels
+from ledgepose.geometry.refine import RefineConfig, refine_edges
+from ledgepose.geometry.search import LedgePair, SearchConfig, find_ledge, pixel_width_range
+from ledgepose.geometry.segments import SegmentConfig, detect_segments, normalize_roi, roi_bounds
 
 from ledgepose.camera import Camera
 from ledgepose.checks import as_numpy_frame, check_positive, describe
-from ledgepose.geometry.merge import MergeConfig, merge_segments
-from ledgepose.geometry.projection import back_project, plane_normal, undistort_pixels
-from ledgepose.geometry.refine import RefineConfig, fit_lines, refine_edges
-from ledgepose.geometry.search import LedgePair, SearchConfig, find_ledge, pixel_width_range
-from ledgepose.geometry.segments import SegmentConfig, detect_segments, normalize_roi, roi_bounds
 from ledgepose.io import robust_normalize, to_scalar
 from ledgepose.types import LedgePose
 
-__all__ = ["GeometryConfig", "estimate", "prepare_crop", "check_inputs"]
+__all__ = ["GeometryConfig", "estimate", "prepare_crop", "check_inputs", "distort_np"]
+
+_CRIT = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 60, 1e-12)
 
 
 @dataclass(frozen=True)
@@ -38,6 +41,8 @@ class GeometryConfig:
         crop_margin_px: ... and by at least this many pixels.
         use_refine: run :func:`refine_edges` (off: the LSD edges are used as they are).
         unrefined_sigma_px: endpoint noise assumed for unrefined edges (uncertainty only).
+        undistort_crop: with a distorted camera, work on the crop resampled to undistorted
+            pixels (straight edges); off: raw crop, endpoints undistorted at the end.
     """
 
     segments: SegmentConfig = field(default_factory=SegmentConfig)
@@ -45,9 +50,10 @@ class GeometryConfig:
     search: SearchConfig = field(default_factory=SearchConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     crop_margin_frac: float = 0.1
-    crop_margin_px: float = 4.0
+    crop_margin_px: float = 10.0
     use_refine: bool = True
     unrefined_sigma_px: float = 0.5
+    undistort_crop: bool = True
 
 
 def check_inputs(frame: Any, box: Any, camera: Any, altitude_m: Any, attitude_deg: Any,
@@ -87,6 +93,79 @@ def prepare_crop(img: np.ndarray, box: tuple[float, ...], cfg: GeometryConfig
     return robust_normalize(crop, *cfg.segments.normalize_pct), (x0, y0, x1, y1)
 
 
+def distort_np(camera: Camera, uv: np.ndarray) -> np.ndarray:
+    """Ideal (undistorted) pixels ``(..., 2)`` -> raw pixels, OpenCV model, closed form."""
+    d = np.zeros(8)
+    d[: len(camera.dist)] = camera.dist
+    k1, k2, p1, p2, k3, k4, k5, k6 = d
+    x = (uv[..., 0] - camera.cx) / camera.fx
+    y = (uv[..., 1] - camera.cy) / camera.fy
+    r2 = x * x + y * y
+    rad = (1 + k1 * r2 + k2 * r2 ** 2 + k3 * r2 ** 3) / (1 + k4 * r2 + k5 * r2 ** 2 + k6 * r2 ** 3)
+    xd = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return np.stack([xd * camera.fx + camera.cx, yd * camera.fy + camera.cy], axis=-1)
+
+
+@dataclass(frozen=True)
+class _Crop:
+    """The working image of one estimate: float [0, 1], in undistorted pixels when the
+    camera has distortion (so edges are straight), else a plain crop of the raw frame."""
+
+    image: np.ndarray
+    origin: np.ndarray            # working-frame pixel of crop pixel (0, 0)
+    box: tuple[float, ...]        # the box in crop pixels
+    bounds: tuple[int, int, int, int]
+    camera: Camera | None = None  # set when the crop is undistorted
+
+    def to_raw(self, lines: np.ndarray) -> np.ndarray:
+        """Crop-pixel segments ``(N, 4)`` -> raw frame pixels (endpoints mapped)."""
+        pts = np.asarray(lines, np.float64).reshape(-1, 2) + self.origin
+        if self.camera is not None:
+            pts = distort_np(self.camera, pts)
+        return pts.reshape(-1, 4).astype(np.float32)
+
+
+def _undistorted_crop(img: np.ndarray, box: tuple[float, ...], camera: Camera,
+                      cfg: GeometryConfig) -> _Crop:
+    """Resample the box (+ margin) onto undistorted pixels with ``cv2.remap`` (bilinear)."""
+    t = np.linspace(0.0, 1.0, 9)
+    x1, y1, x2, y2 = box
+    ring = np.concatenate([np.stack([x1 + (x2 - x1) * t, np.full(9, y1)], 1),
+                           np.stack([x1 + (x2 - x1) * t, np.full(9, y2)], 1),
+                           np.stack([np.full(9, x1), y1 + (y2 - y1) * t], 1),
+                           np.stack([np.full(9, x2), y1 + (y2 - y1) * t], 1)])
+    und = cv2.undistortPoints(ring.reshape(-1, 1, 2), camera.K, np.asarray(camera.dist),
+                              None, None, camera.K, _CRIT).reshape(-1, 2)
+    ub = (*und.min(0), *und.max(0))
+    bw, bh = ub[2] - ub[0], ub[3] - ub[1]
+    mx = max(cfg.crop_margin_frac * bw, cfg.crop_margin_px)
+    my = max(cfg.crop_margin_frac * bh, cfg.crop_margin_px)
+    lim = 0.5 * (camera.width + camera.height)  # keep far off-frame regions out
+    x0 = int(np.floor(max(ub[0] - mx, -lim)))
+    y0 = int(np.floor(max(ub[1] - my, -lim)))
+    xe = int(np.ceil(min(ub[2] + mx, camera.width + lim))) + 1
+    ye = int(np.ceil(min(ub[3] + my, camera.height + lim))) + 1
+    gx, gy = np.meshgrid(np.arange(x0, xe, dtype=np.float64), np.arange(y0, ye, dtype=np.float64))
+    raw = distort_np(camera, np.stack([gx, gy], -1)).astype(np.float32)
+    src = np.ascontiguousarray(img, dtype=np.float32)
+    warped = cv2.remap(src, raw[..., 0], raw[..., 1], cv2.INTER_LINEAR,
+                       borderMode=cv2.BORDER_REPLICATE)
+    norm = robust_normalize(warped, *cfg.segments.normalize_pct)
+    origin = np.array([x0, y0], np.float64)
+    box_c = (ub[0] - x0, ub[1] - y0, ub[2] - x0, ub[3] - y0)
+    return _Crop(norm, origin, box_c, (x0, y0, xe, ye), camera)
+
+
+def _make_crop(img: np.ndarray, box: tuple[float, ...], camera: Camera | None,
+               cfg: GeometryConfig) -> _Crop:
+    if camera is not None and camera.has_distortion and cfg.undistort_crop:
+        return _undistorted_crop(img, box, camera, cfg)
+    crop, bounds = prepare_crop(img, box, cfg)
+    o = np.array(bounds[:2], np.float64)
+    return _Crop(crop, o, (box[0] - o[0], box[1] - o[1], box[2] - o[0], box[3] - o[1]), bounds)
+
+
 def _width_range(camera: Camera | None, alt: float | None, cfg: SearchConfig
                  ) -> tuple[float, float]:
     if camera is None or alt is None:
@@ -95,34 +174,29 @@ def _width_range(camera: Camera | None, alt: float | None, cfg: SearchConfig
     return max(lo, 2.0), hi
 
 
-def _undistorted_edges(crop: np.ndarray, pair: LedgePair, origin: np.ndarray,
-                       camera: Camera | None, cfg: GeometryConfig
-                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(raw edges in frame px, undistorted edges, endpoint sigma px) of the chosen pair."""
-    raw = torch.as_tensor(pair.edges + np.tile(origin, 2))
-    if not cfg.use_refine:
-        und = raw if camera is None else undistort_pixels(raw.reshape(4, 2), camera).reshape(2, 4)
-        return raw, und, torch.full((2,), cfg.unrefined_sigma_px, dtype=torch.float64)
-    lines, det = refine_edges(crop, pair.edges, cfg.refine, return_details=True)
-    if (det["weights"].sum(1) <= 0).any():
-        und = raw if camera is None else undistort_pixels(raw.reshape(4, 2), camera).reshape(2, 4)
-        return raw, und, torch.full((2,), cfg.unrefined_sigma_px, dtype=torch.float64)
-    shift = torch.as_tensor(origin, dtype=lines.dtype)
-    raw = lines + shift.repeat(2)
-    if camera is None or not camera.has_distortion:
-        return raw, raw, det["endpoint_sigma_px"]
-    pts = det["points"] + shift
-    m, k = pts.shape[:2]
-    pts_u = undistort_pixels(pts.reshape(-1, 2), camera).reshape(m, k, 2)
-    ends_u = undistort_pixels((det["ends"] + shift).reshape(-1, 2), camera).reshape(m, 2, 2)
-    und, sig = fit_lines(pts_u, det["weights"], ends_u)
-    return raw, und, sig.clamp_min(cfg.refine.min_sigma_px)
+def _edges(crop: _Crop, pair: LedgePair, camera: Camera | None, cfg: GeometryConfig
+           ) -> tuple[torch.Tensor, torch.Tensor]:
+    """(undistorted edges in frame px, endpoint sigma px) of the chosen pair."""
+    lines = torch.as_tensor(pair.edges)
+    sig = torch.full((2,), cfg.unrefined_sigma_px, dtype=torch.float64)
+    if cfg.use_refine:
+        ref, det = refine_edges(crop.image, pair.edges, cfg.refine, return_details=True)
+        if bool((det["weights"].sum(1) > 0).all()):
+            lines, sig = ref, det["endpoint_sigma_px"]
+    lines = lines + torch.as_tensor(crop.origin, dtype=lines.dtype).repeat(2)
+    if crop.camera is None and camera is not None and camera.has_distortion:
+        lines = undistort_pixels(lines.reshape(4, 2), camera).reshape(2, 4)
+    return lines, sig
 
 
 def estimate(frame: Any, box: Any, camera: Camera | None = None, altitude_m: float | None = None,
              attitude_deg: Any = None, config: GeometryConfig | None = None,
              prior_deg: float | None = None, return_debug: bool = False) -> Any:
     """Ledge pose inside ``box`` of one thermal frame.
+
+    With a camera that has lens distortion, the box (plus margin) is first resampled onto
+    undistorted pixels, so that the ledge edges are straight lines for LSD, merging, the
+    search and the refinement; otherwise the raw crop is used.
 
     Args:
         frame: ``(H, W)`` thermal frame (uint16 counts, uint8, float degC) or ``(H, W, 3)``
@@ -135,10 +209,10 @@ def estimate(frame: Any, box: Any, camera: Camera | None = None, altitude_m: flo
         attitude_deg: optional ``(roll, pitch)`` (see :mod:`ledgepose.geometry.projection`).
         config: :class:`GeometryConfig`.
         prior_deg: expected orientation (e.g. the detector's angle head), degrees.
-        return_debug: also return a dict with ``segments`` and ``merged`` (frame px),
-            ``pair`` (:class:`LedgePair`, crop px), ``edges_raw`` (chosen edges after
-            refinement, raw frame px), ``crop_box`` (x0, y0, x1, y1), ``width_range_px``
-            and ``timings_ms`` (per stage).
+        return_debug: also return a dict with ``segments`` and ``merged`` (raw frame px,
+            endpoints mapped), ``pair`` (:class:`LedgePair`, working-crop px),
+            ``edges_raw`` (the chosen edges after refinement, raw frame px), ``crop_box``
+            (the raw-frame box searched), ``width_range_px`` and ``timings_ms`` (per stage).
 
     Returns:
         :class:`ledgepose.LedgePose`, or ``None`` when no ledge is found (not an error);
@@ -157,22 +231,40 @@ def estimate(frame: Any, box: Any, camera: Camera | None = None, altitude_m: flo
                              "merged": np.zeros((0, 4), np.float32), "pair": None,
                              "edges_raw": None, "timings_ms": timings}
     t0 = time.perf_counter()
-    crop, bounds = prepare_crop(img, box_t, cfg)
-    origin = np.array(bounds[:2], np.float64)
-    debug["crop_box"] = tuple(float(b) for b in bounds)
+    crop = _make_crop(img, box_t, camera, cfg)
     wr = _width_range(camera, alt, cfg.search)
     debug["width_range_px"] = wr
+    debug["crop_box"] = _raw_box(crop)
     pose = None
-    if crop.size:
-        pose = _run(crop, origin, box_t, camera, alt, attitude_deg, prior_deg, wr, cfg,
-                    debug, t0)
+    if crop.image.size and min(crop.image.shape) >= 3:
+        pose = _run(crop, box_t, camera, alt, attitude_deg, prior_deg, wr, cfg, debug, t0)
     return (pose, debug) if return_debug else pose
 
 
-def _run(crop: np.ndarray, origin: np.ndarray, box: tuple[float, ...], camera: Camera | None,
-         alt: float | None, attitude_deg: Any, prior_deg: float | None,
-         wr: tuple[float, float], cfg: GeometryConfig, debug: dict[str, Any],
-         t0: float) -> LedgePose | None:
+def _nadir(camera: Camera | None, attitude_deg: Any, crop: _Crop) -> np.ndarray | None:
+    """Where the plane normal through the camera meets the image, crop pixels (undistorted
+    when the crop is; a raw crop is treated as undistorted, good enough for a side test)."""
+    if camera is None:
+        return None
+    n = plane_normal(attitude_deg).numpy()
+    uv = np.array([camera.fx * n[0] / n[2] + camera.cx, camera.fy * n[1] / n[2] + camera.cy])
+    return uv - crop.origin
+
+
+def _raw_box(crop: _Crop) -> tuple[float, float, float, float]:
+    x0, y0, x1, y1 = crop.bounds
+    if crop.camera is None:
+        return (float(x0), float(y0), float(x1 - 1), float(y1 - 1))
+    ring = crop.to_raw(np.array([[0, 0, x1 - x0 - 1, 0], [0, y1 - y0 - 1, x1 - x0 - 1,
+                                                            y1 - y0 - 1]], np.float64))
+    pts = ring.reshape(-1, 2)
+    return (float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()),
+            float(pts[:, 1].max()))
+
+
+def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float | None,
+         attitude_deg: Any, prior_deg: float | None, wr: tuple[float, float],
+         cfg: GeometryConfig, debug: dict[str, Any], t0: float) -> LedgePose | None:
     timings = debug["timings_ms"]
 
     def lap(name: str) -> None:
@@ -181,21 +273,23 @@ def _run(crop: np.ndarray, origin: np.ndarray, box: tuple[float, ...], camera: C
         timings[name] = 1e3 * (t1 - t0)
         t0 = t1
 
-    seg = detect_segments(crop, None, cfg.segments)
-    debug["segments"] = seg + np.tile(origin, 2).astype(np.float32)
+    seg = detect_segments(crop.image, None, cfg.segments)
+    debug["segments"] = crop.to_raw(seg)
     lap("segments")
     merged = merge_segments(seg, cfg.merge)
-    debug["merged"] = merged + np.tile(origin, 2).astype(np.float32)
+    debug["merged"] = crop.to_raw(merged)
     lap("merge")
-    box_c = (box[0] - origin[0], box[1] - origin[1], box[2] - origin[0], box[3] - origin[1])
-    pair = find_ledge(merged, cfg.search, wr, prior_deg, image=crop, box=box_c)
+    pair = find_ledge(merged, cfg.search, wr, prior_deg, image=crop.image, box=crop.box,
+                      nadir_px=_nadir(camera, attitude_deg, crop))
     debug["pair"] = pair
     lap("search")
     if pair is None:
         return None
     with torch.inference_mode():
-        raw, und, sig = _undistorted_edges(crop, pair, origin, camera, cfg)
-    debug["edges_raw"] = raw.numpy().copy()
+        und, sig = _edges(crop, pair, camera, cfg)
+    und = und.clone()
+    debug["edges_raw"] = (und.numpy().copy() if camera is None or not camera.has_distortion
+                          else distort_np(camera, und.numpy().reshape(-1, 2)).reshape(2, 4))
     lap("refine")
     pose = _pose(box, pair, und, sig, camera, alt, attitude_deg)
     lap("projection")

@@ -45,6 +45,15 @@ The score is a product of factors in [0, 1]:
 ``prior``
     With ``prior_deg`` (e.g. a detector's angle head): ``exp(-0.5 (dtheta / prior_sigma)^2)``.
 
+Walls. A parapet's inner wall, or the facade, is seen in a nadir view only on the side of
+the ledge that faces the image centre, as a strip beside the top, often at the top's own
+temperature (a sunlit wall and its coping): the pair "far edge + wall foot" then looks like
+one homogeneous, wider strip with the faint top/wall corner inside it. So when the chosen
+pair holds an interior line parallel to it, the camera is not straight above the strip,
+and the line lies on the nadir side at a separation inside the width range, the
+nadir-side edge is replaced by that line (``nadir_px``: where the plane normal through the
+camera meets the image; the principal point for a nadir camera).
+
 Without an image only the geometric factors are used, and with neither box nor image the
 score is the literal "longest pair" (sum of the overlap-clipped lengths).
 """
@@ -86,6 +95,9 @@ class SearchConfig:
         width_sigma_log: sigma of the log-width prior (natural log units).
         prior_sigma_deg: sigma of the angle prior.
         use_image: score with the image when one is given.
+        wall_split: split off a wall strip on the nadir side (needs ``nadir_px``).
+        wall_min_frac: the splitting line keeps this fraction of the width from both edges.
+        wall_min_overlap: ... and overlaps at least this fraction of the pair's overlap.
     """
 
     delta_max_deg: float = 4.0
@@ -98,13 +110,16 @@ class SearchConfig:
     edge_margin_px: float = 1.5
     side_band_px: tuple[float, float] = (2.0, 8.0)
     contrast_scale: float = 0.05
-    step_factor: float = 0.7
+    step_factor: float = 1.0
     station_min_contrast: float = 0.02
     homogeneity_k: float = 2.0
     centrality_frac: float = 0.1
     width_sigma_log: float = 1.0
     prior_sigma_deg: float = 10.0
     use_image: bool = True
+    wall_split: bool = True
+    wall_min_frac: float = 0.15
+    wall_min_overlap: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -318,9 +333,38 @@ def _check_range(width_range_px: Any) -> tuple[float, float]:
     return lo, hi
 
 
+def _wall_split(lines: np.ndarray, p: _Pairs, k: int, nadir: np.ndarray, cfg: SearchConfig,
+                rng: tuple[float, float]) -> tuple[int, float] | None:
+    """An interior line that splits pair ``k`` into ledge top + the wall below its
+    nadir-side edge: returns (line index, its offset) or None."""
+    t = p.t[k]
+    nrm = np.array([-t[1], t[0]])
+    ra, rb = sorted((p.rho_i[k], p.rho_j[k]))
+    rho_n = float(nadir @ nrm)
+    if ra <= rho_n <= rb:
+        return None  # straight above the ledge: no wall in view
+    ang = segment_angles_deg(lines)
+    pa = float(np.degrees(np.arctan2(t[1], t[0])) % 180.0)
+    mid = 0.5 * (lines[:, :2] + lines[:, 2:])
+    rho = mid @ nrm
+    a1, a2 = lines[:, :2] @ t, lines[:, 2:] @ t
+    ov = np.minimum(np.maximum(a1, a2), p.s1[k]) - np.maximum(np.minimum(a1, a2), p.s0[k])
+    w = rb - ra
+    gap = max(2.0, cfg.wall_min_frac * w)
+    ok = (angle_diff_deg(ang, pa) < cfg.delta_max_deg) & (ov >= cfg.wall_min_overlap * p.overlap[k])
+    ok &= (rho > ra + gap) & (rho < rb - gap)
+    far = ra if rho_n > rb else rb  # the edge away from the nadir stays
+    ok &= (np.abs(rho - far) >= rng[0]) & (np.abs(rho - far) <= rng[1])
+    idx = np.nonzero(ok)[0]
+    if len(idx) == 0:
+        return None
+    best = int(idx[np.argmax(ov[idx])])
+    return best, float(rho[best])
+
+
 def find_ledge(lines: Any, config: SearchConfig | None = None,
                width_range_px: tuple[float, float] | None = None, prior_deg: float | None = None,
-               *, image: Any = None, box: Any = None) -> LedgePair | None:
+               *, image: Any = None, box: Any = None, nadir_px: Any = None) -> LedgePair | None:
     """Find the ledge as the best-scoring pair of near-parallel lines.
 
     Args:
@@ -332,6 +376,9 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
             [0, 1] (e.g. the normalised crop); enables the image factors.
         box: optional ``(x1, y1, x2, y2)`` region that holds the ledge (same frame); enables
             centrality and coverage.
+        nadir_px: optional ``(u, v)`` where the plane normal through the camera meets the
+            image (the principal point for a nadir camera), same frame; enables the wall
+            split (see module doc).
 
     Returns:
         :class:`LedgePair`, or ``None`` when no pair passes Algorithm 1 or every candidate
@@ -376,7 +423,37 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
     best = int(np.argmax(score))
     if not score[best] > 0:
         return None
+    if nadir_px is not None and cfg.wall_split:
+        split = _wall_split(lines, p, best, np.asarray(nadir_px, np.float64), cfg, rng)
+        if split is not None:
+            p1, _ = _replace_edge(p, best, lines, split, np.asarray(nadir_px, np.float64))
+            t1 = {n: v[best:best + 1] for n, v in terms.items()}
+            t1["wall_split"] = np.array([1.0])
+            return _result(lines, p1, 0, float(score[best]), t1, n_cand)
     return _result(lines, p, best, float(score[best]), terms, n_cand)
+
+
+def _replace_edge(p: _Pairs, k: int, lines: np.ndarray, split: tuple[int, float],
+                  nadir: np.ndarray) -> tuple[_Pairs, int]:
+    """Pair ``k`` with its nadir-side edge replaced by line ``split[0]``."""
+    c, rho_c = split
+    t = p.t[k]
+    nrm = np.array([-t[1], t[0]])
+    rho_n = float(nadir @ nrm)
+    near_i = abs(p.rho_i[k] - rho_n) < abs(p.rho_j[k] - rho_n)
+    d = lines[c, 2:] - lines[c, :2]
+    u = d / max(np.hypot(*d), 1e-12)
+    slope = float(u @ nrm) / (float(u @ t) if abs(u @ t) > 1e-9 else 1e-9)
+    f = {name: getattr(p, name)[k:k + 1].copy() for name in p.__dataclass_fields__}
+    sm = 0.5 * (p.s0[k] + p.s1[k])
+    s_mid = float(0.5 * (lines[c, :2] + lines[c, 2:]) @ t)
+    rho_at = rho_c + slope * (sm - s_mid)
+    if near_i:
+        f["i"][0], f["rho_i"][0], f["slope_i"][0] = c, rho_at, slope
+    else:
+        f["j"][0], f["rho_j"][0], f["slope_j"][0] = c, rho_at, slope
+    f["width"][0] = abs(f["rho_j"][0] - f["rho_i"][0])
+    return _Pairs(**f), 0
 
 
 def _subset(p: _Pairs, keep: np.ndarray) -> _Pairs:

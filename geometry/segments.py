@@ -31,7 +31,8 @@ class SegmentConfig:
             (``cv2.ximgproc`` fast line detector, about 2x faster, less precise).
         lsd_scale: LSD image scale (OpenCV default 0.8).
         lsd_sigma_scale: LSD Gaussian sigma factor (default 0.6).
-        lsd_quant: LSD gradient quantisation bound (default 2.0).
+        lsd_quant: LSD gradient quantisation bound (OpenCV default 2.0; 1.0 finds the faint
+            top/wall corners of ledges more often, measured on rendered scenes).
         lsd_ang_th_deg: LSD region-growing angle tolerance (default 22.5).
         lsd_log_eps: LSD detection threshold ``-log10(NFA)`` (default 0).
         lsd_density_th: LSD minimal density of aligned points (default 0.7).
@@ -45,7 +46,7 @@ class SegmentConfig:
     detector: str = "lsd"
     lsd_scale: float = 0.8
     lsd_sigma_scale: float = 0.6
-    lsd_quant: float = 2.0
+    lsd_quant: float = 1.0
     lsd_ang_th_deg: float = 22.5
     lsd_log_eps: float = 0.0
     lsd_density_th: float = 0.7

@@ -43,16 +43,15 @@ from ledgepose.models.landmark_net import (
 from ledgepose.types import LANDMARK_CLASSES, Landmark
 
 __all__ = [
-    "LandmarkDetector", "WEIGHTS_DIR", "MANIFEST", "sha256_file", "load_weights",
+    "LandmarkDetector", "MANIFEST", "weights_dir", "sha256_file", "load_weights",
     "export_weights", "read_manifest", "cli_export",
 ]
 
-WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "models" / "weights"
-MANIFEST = WEIGHTS_DIR / "landmarks_manifest.json"
+MANIFEST = "landmarks_manifest.json"  # in ledgepose.models' weights/ folder
 DEFAULT_SCORE_THRESHOLD = 0.25
 
 
-def _weights_dir() -> Path:
+def weights_dir() -> Path:
     """``models/weights`` of the installed package (editable or not)."""
     import ledgepose.models
 
@@ -70,7 +69,7 @@ def sha256_file(path: str | Path) -> str:
 
 def read_manifest(path: str | Path | None = None) -> dict[str, Any]:
     """The landmark weights manifest (``{"default": name, "models": {name: entry}}``)."""
-    path = Path(path) if path else _weights_dir() / MANIFEST.name
+    path = Path(path) if path else weights_dir() / MANIFEST
     if not path.is_file():
         raise ValueError(f"landmark weights manifest not found: {path}")
     try:
@@ -126,7 +125,7 @@ def export_weights(checkpoint: str | Path, out_path: str | Path, name: str | Non
     state = {k: v.float() if v.is_floating_point() else v for k, v in ck["model"].items()
              if k != "n_averaged"}
     torch.save({"model": state, "config": ck["config"]}, out)
-    man_path = Path(manifest) if manifest else out.parent / MANIFEST.name
+    man_path = Path(manifest) if manifest else out.parent / MANIFEST
     data = json.loads(man_path.read_text()) if man_path.is_file() else {"models": {}}
     key = name or out.stem
     data["models"][key] = {
@@ -151,8 +150,8 @@ class LandmarkDetector:
         model: a trained :class:`LandmarkNet` (BatchNorm is folded in place).
         runtime: ``"torch"`` or ``"onnx"`` (onnxruntime, exported once into a cache file).
         score_threshold: a best class score below it gives ``None``.
-        threads: CPU threads (torch intra-op, or onnxruntime intra-op); ``None``: leave torch's
-            setting, 2 for onnxruntime.
+        threads: CPU threads: onnxruntime's intra-op threads, or for torch the process-wide
+            ``torch.set_num_threads``; ``None``: leave torch's setting, 2 for onnxruntime.
         onnx_path: an exported model to use for ``runtime="onnx"`` (default: export ``model``).
     """
 
@@ -168,6 +167,8 @@ class LandmarkDetector:
         self.runtime = runtime
         self.score_threshold = float(score_threshold)
         self.input_px = model.config.input_px
+        self.name: str | None = None
+        self.sha256: str | None = None
         self._runner = None
         if threads is not None and runtime == "torch":
             torch.set_num_threads(int(threads))
@@ -200,7 +201,7 @@ class LandmarkDetector:
             raise ValueError(f"unknown landmark model {name!r}; the manifest has "
                              f"{sorted(data['models'])}")
         entry = data["models"][name]
-        base = Path(manifest).parent if manifest else _weights_dir()
+        base = Path(manifest).parent if manifest else weights_dir()
         state, config = load_weights(base / entry["file"], entry["sha256"])
         model = LandmarkNet(config)
         model.load_state_dict(state)
@@ -228,6 +229,9 @@ class LandmarkDetector:
     # ---------------------------------------------------------------- inference
     def preprocess(self, rgb: Any, name: str = "rgb") -> np.ndarray:
         """HxWx3 uint8 RGB -> ``(3, S, S)`` float32 in [0, 1] (resized, aspect not kept)."""
+        return self._prep(rgb, name)[0]
+
+    def _prep(self, rgb: Any, name: str) -> tuple[np.ndarray, int, int]:
         frame = as_numpy_frame(rgb, name)
         if frame.ndim != 3:
             raise ValueError(f"{name} must be an RGB image of shape (H, W, 3), got "
@@ -238,7 +242,7 @@ class LandmarkDetector:
         s = self.input_px
         interp = cv2.INTER_AREA if (w > s or h > s) else cv2.INTER_LINEAR
         small = cv2.resize(np.ascontiguousarray(frame), (s, s), interpolation=interp)
-        return np.ascontiguousarray(small.transpose(2, 0, 1), np.float32) * (1.0 / 255)
+        return np.ascontiguousarray(small.transpose(2, 0, 1), np.float32) * (1.0 / 255), w, h
 
     def raw(self, batch: np.ndarray) -> torch.Tensor:
         """Network output ``(B, 7, 7, 15)`` for a preprocessed ``(B, 3, S, S)`` float32 batch."""
@@ -252,13 +256,11 @@ class LandmarkDetector:
         """Detect in several frames (any sizes) in one network call."""
         if len(frames) == 0:
             return []
-        x = np.stack([self.preprocess(f, f"frames[{i}]") for i, f in enumerate(frames)])
+        prepped = [self._prep(f, f"frames[{i}]") for i, f in enumerate(frames)]
+        x = np.stack([p[0] for p in prepped])
         boxes, scores, class_scores = decode_landmarks(self.raw(x))
-        out = []
-        for i, f in enumerate(frames):
-            h, w = np.shape(f)[:2]
-            out.append(self._landmark(boxes[i], float(scores[i]), class_scores[i], w, h))
-        return out
+        return [self._landmark(boxes[i], float(scores[i]), class_scores[i], w, h)
+                for i, (_, w, h) in enumerate(prepped)]
 
     def __call__(self, rgb: Any) -> Landmark | None:
         """Detect the landmark in one HxWx3 uint8 RGB frame of any size.

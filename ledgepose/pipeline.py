@@ -58,9 +58,10 @@ class PipelineConfig:
     """Settings of :class:`LedgePoseEstimator`.
 
     Attributes:
-        max_candidates: detections (best first) handed to the geometry stage per frame; the
-            best combined score wins. More candidates recover from a wrong top box at the
-            cost of one geometry pass each.
+        max_candidates: at most this many detections (best first) go to the geometry stage;
+            the best combined score wins. A box is skipped once the best pose so far scores
+            at least its detector score (geometry scores lie in [0, 1], so it cannot win):
+            with a confident top box one geometry pass is all it costs.
         min_detection_score: detections below this score are not searched.
         min_score: poses whose combined score (detector x geometry) is below this are
             dropped (``None`` is returned instead).
@@ -70,7 +71,7 @@ class PipelineConfig:
             the same ledge (seen from two overlapping boxes); the better one is kept.
     """
 
-    max_candidates: int = 2
+    max_candidates: int = 3
     min_detection_score: float = 0.0
     min_score: float = 0.0
     use_angle_prior: bool = True
@@ -308,7 +309,10 @@ class LedgePoseEstimator:
         candidates = [d for d in detections if d.score >= cfg.min_detection_score]
         if not all:
             candidates = candidates[: cfg.max_candidates]
+        best = -1.0
         for det in candidates:
+            if not all and best >= float(det.score):
+                break  # geometry scores lie in [0, 1]: this box cannot beat the best pose
             prior = det.angle_deg if cfg.use_angle_prior else None
             pose, gdebug = estimate(frame, det.box, camera=camera, altitude_m=altitude_m,
                                     attitude_deg=attitude_deg, config=self.geometry_config,
@@ -317,6 +321,8 @@ class LedgePoseEstimator:
                 pose = replace(pose, score=float(det.score) * float(pose.score))
                 if pose.score < cfg.min_score:
                     pose = None
+            if pose is not None:
+                best = max(best, pose.score)
             debug.crops.append(gdebug.get("crop_box") if isinstance(gdebug, dict) else None)
             debug.geometry.append(gdebug)
             debug.poses.append(pose)

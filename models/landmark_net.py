@@ -247,6 +247,7 @@ class LossWeights:
     ``rescore``: regress the responsible box's confidence to its IoU with the truth (YOLOv1);
     off (the default here, darknet's ``rescore=0``), the target is 1. With IoU targets every
     confidence starts near 0 and the best-of-49 selection is noise for thousands of steps.
+    ``class_mse``: YOLOv1's squared error on class probabilities instead of cross-entropy.
     """
 
     coord: float = 5.0
@@ -254,6 +255,7 @@ class LossWeights:
     obj: float = 1.0
     cls: float = 1.0
     rescore: bool = False
+    class_mse: bool = False
 
 
 def landmark_loss(raw: torch.Tensor, boxes: torch.Tensor, classes: torch.Tensor,
@@ -287,8 +289,12 @@ def landmark_loss(raw: torch.Tensor, boxes: torch.Tensor, classes: torch.Tensor,
     obj_target = ious[ar, resp][has_obj] if weights.rescore else 1.0
     obj = ((conf[obj_mask] - obj_target) ** 2).sum()
     noobj = (conf[~obj_mask] ** 2).sum()
-    onehot = F.one_hot(classes.clamp(min=0), probs.shape[-1]).to(probs.dtype)
-    cls = (((probs[ar, cell] - onehot) ** 2).sum(-1) * m).sum()
+    if weights.class_mse:
+        onehot = F.one_hot(classes.clamp(min=0), probs.shape[-1]).to(probs.dtype)
+        cls = (((probs[ar, cell] - onehot) ** 2).sum(-1) * m).sum()
+    else:
+        logits = raw.reshape(bsz, GRID * GRID, -1)[ar, cell, BOXES * 5:]
+        cls = (F.cross_entropy(logits, classes.clamp(min=0), reduction="none") * m).sum()
     parts = {"coord": weights.coord * coord / bsz, "obj": weights.obj * obj / bsz,
              "noobj": weights.noobj * noobj / bsz, "cls": weights.cls * cls / bsz}
     parts["loss"] = sum(parts.values())

@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 import torch
-from ledgepose.models.landmark_net import LandmarkNet, LandmarkNetConfig
+from ledgepose.models.landmark_net import LandmarkNet, LandmarkNetConfig, box_iou
 
 import ledgepose as lp
 from ledgepose.cli import main
@@ -20,11 +20,11 @@ def det():
 
 
 def test_manifest_sha256_matches_shipped_file():
-    from ledgepose.landmarks import _weights_dir
+    from ledgepose.landmarks import weights_dir
 
     data = read_manifest()
     entry = data["models"][data["default"]]
-    path = _weights_dir() / entry["file"]
+    path = weights_dir() / entry["file"]
     assert sha256_file(path) == entry["sha256"]
     assert entry["classes"] == list(lp.LANDMARK_CLASSES)
     assert path.stat().st_size < 8_000_000  # a few MB
@@ -44,7 +44,7 @@ def test_detects_each_design_on_a_clear_scene(det, kind):
         lm = det(rgb)
         if lm is None:
             continue
-        iou = float(lp.models.landmark_net.box_iou(torch.tensor(lm.box), torch.tensor(truth.box)))
+        iou = float(box_iou(torch.tensor(lm.box), torch.tensor(truth.box)))
         hits += lm.label == kind and iou >= 0.5
         assert lm.center_px == pytest.approx(((lm.box[0] + lm.box[2]) / 2,
                                               (lm.box[1] + lm.box[3]) / 2))
@@ -123,11 +123,11 @@ def test_bad_runtime_and_threshold():
 
 
 def _copy_manifest(tmp_path):
-    from ledgepose.landmarks import _weights_dir
+    from ledgepose.landmarks import weights_dir
 
     data = read_manifest()
     entry = data["models"][data["default"]]
-    shutil.copy(_weights_dir() / entry["file"], tmp_path / entry["file"])
+    shutil.copy(weights_dir() / entry["file"], tmp_path / entry["file"])
     man = tmp_path / "landmarks_manifest.json"
     man.write_text(json.dumps(data))
     return man, tmp_path / entry["file"]

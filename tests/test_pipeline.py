@@ -130,8 +130,37 @@ def test_all_returns_each_ledge_once(scenes):
     poses = est(s.frame, all=True)
     assert len(poses) == 1 and poses[0].score <= 0.9
     best, debug = est(s.frame, return_debug=True)
-    assert best == poses[0] and len(debug.crops) == 2
+    assert best == poses[0] and 1 <= len(debug.crops) <= 2
     assert same_ledge(best, best)
+
+
+@pytest.mark.parametrize("second_score, searched", [(0.6, 2), (0.4, 1)])
+def test_best_of_candidates_with_pruning(scenes, monkeypatch, second_score, searched):
+    """Boxes are searched best first; a box whose detector score cannot beat the best pose
+    so far (geometry scores <= 1) is skipped; the best combined score wins."""
+    s = scenes[0]
+    geo_score = {0: 0.5, 1: 0.9}  # by candidate index
+
+    def fake(frame, box, **kw):
+        k = int(box[0] > 1000)
+        pose = lp.LedgePose(box=tuple(box), score=geo_score[k], edges=((0, 0, 1, 1),) * 2,
+                            orientation_deg=10.0 * (k + 1), width_px=5.0)
+        return pose, {"crop_box": tuple(box), "timings_ms": {"segments": 1.0}}
+
+    monkeypatch.setattr(geometry, "estimate", fake)
+
+    class Two:
+        def __call__(self, frame):
+            return [Detection((0, 0, 10, 10), 0.9), Detection((1001, 0, 1010, 10), second_score)]
+
+    pose, debug = LedgePoseEstimator(Two())(s.frame, return_debug=True)
+    assert len(debug.crops) == searched
+    if searched == 2:  # 0.6 * 0.9 = 0.54 beats 0.9 * 0.5 = 0.45
+        assert pose.orientation_deg == 20.0 and pose.score == pytest.approx(0.54)
+    else:
+        assert pose.orientation_deg == 10.0 and pose.score == pytest.approx(0.45)
+    assert debug.chosen == searched - 1
+    assert LedgePoseEstimator(Two(), config=PipelineConfig(min_score=0.6))(s.frame) is None
 
 
 def test_batch_matches_single_frames_and_batches_the_detector(scenes, negatives):

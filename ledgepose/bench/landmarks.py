@@ -93,7 +93,8 @@ def time_detector(det: LandmarkDetector, frame: np.ndarray, n: int = 200) -> dic
         det(frame)
         times.append((time.perf_counter() - t0) * 1e3)
     med = float(np.median(times))
-    return {"ms_median": med, "ms_p99": float(np.percentile(times, 99)), "fps": 1e3 / med}
+    return {"ms_median": med, "ms_min": float(np.min(times)),
+            "ms_p99": float(np.percentile(times, 99)), "fps": 1e3 / med}
 
 
 def _paper_model(checkpoint: str | None) -> tuple[LandmarkNet, bool, dict]:
@@ -139,7 +140,8 @@ def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int =
     row["training"] = info
     rows["paper FC-4096"] = row
     return {"seed": seed, "n_per_level": n_per_level, "n_fake": n_fake, "threads": threads,
-            "cpu_count": os.cpu_count(), "render_s": render_s, "models": rows}
+            "cpu_count": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
+            "render_s": render_s, "models": rows}
 
 
 def _fmt(v: Any, pct: bool = True) -> str:
@@ -167,6 +169,8 @@ def table(result: dict[str, Any]) -> str:
         by = r.get("accuracy_by_brightness")
         if by:
             lines.append(f"| {name} | " + " | ".join(_fmt(by.get(str(b))) for b in LEVELS) + " |")
+    lines.append(f"\n{result['cpu_count']} CPUs, {result['threads']} threads, load average "
+                 f"{result['load_average_1min']:.1f} at the end (other jobs slow the timings).")
     for name, r in result["models"].items():
         if not r.get("trained"):
             lines.append(f"\n{name}: not trained; size and speed only (random weights).")

@@ -18,7 +18,7 @@ import numpy as np
 
 from ledgepose.camera import Camera
 from ledgepose.synth._thermal_optics import Rays, distort_normalized
-from ledgepose.synth._thermal_plan import Occluder, Pipe, Plan
+from ledgepose.synth._thermal_plan import Occluder, Patch, Pipe, Plan
 from ledgepose.synth._thermal_texture import band, frac, fractal, ramp, texture
 
 __all__ = ["render_temperature"]
@@ -78,6 +78,18 @@ def _ground(c: _Ctx, rng: np.random.Generator) -> np.ndarray:
     return cv2.resize(t, (w, h), interpolation=cv2.INTER_LINEAR)
 
 
+def _patch_cover(pt: Patch, u: np.ndarray, v: np.ndarray, g: np.ndarray) -> np.ndarray:
+    ca, sa = F32(math.cos(pt.angle_rad)), F32(math.sin(pt.angle_rad))
+    du, dv = u - F32(pt.u_m), v - F32(pt.v_m)
+    lu, lv = du * ca + dv * sa, dv * ca - du * sa
+    if pt.ellipse:
+        rr = np.sqrt((lu * F32(1 / pt.half_u_m)) ** 2 + (lv * F32(1 / pt.half_v_m)) ** 2)
+        sdf = (rr - F32(1)) * F32(min(pt.half_u_m, pt.half_v_m))
+    else:
+        sdf = np.maximum(np.abs(lu) - F32(pt.half_u_m), np.abs(lv) - F32(pt.half_v_m))
+    return ramp(-sdf / (g + F32(pt.soft_m)))
+
+
 def _ground_at(c: _Ctx, rng: np.random.Generator, q: np.ndarray, p: np.ndarray,
                gq: np.ndarray) -> np.ndarray:
     plan, z = c.plan, c.z_ground
@@ -95,10 +107,8 @@ def _ground_at(c: _Ctx, rng: np.random.Generator, q: np.ndarray, p: np.ndarray,
     if plan.road is not None:
         road = band(v, plan.road.s0_m, plan.road.s1_m, g)
         _blend(t, road, F32(plan.t_ground_c + plan.road.delta_k))
-        for car in plan.cars:
-            du, dv = u - F32(car.u_m), v - F32(car.v_m)
-            sdf = np.maximum(np.abs(du) - 2.2, np.abs(dv) - 0.9)
-            t += F32(car.delta_k) * ramp(-sdf / g)
+    for patch in plan.patches:
+        t += F32(patch.delta_k) * _patch_cover(patch, u, v, g)
     for b in plan.ground_bands:
         t += F32(b.delta_k) * band(s, b.s0_m, b.s1_m, g + F32(b.soft_m))
     return t
@@ -133,12 +143,17 @@ def _roof_field(c: _Ctx, rng: np.random.Generator) -> np.ndarray:
     a, s = c.at(z)
     g = F32(z) * c.gq
     gravel = plan.roof_kind == "gravel"
-    tr = fractal(rng, a, s, 0.12 if gravel else 2.0, plan.texture_gain * (1.6 if gravel else 1.2),
+    tr = fractal(rng, a, s, 0.1 if gravel else 2.0, plan.texture_gain * (0.7 if gravel else 1.2),
                  z / c.f)
     tr += F32(plan.t_roof_c)
     tr += _roof_pattern(c, a, s, g)
     for b in plan.roof_bands:
         tr += F32(b.delta_k) * band(s, b.s0_m, b.s1_m, g + F32(b.soft_m))
+    for patch in plan.roof_patches:  # shadows of objects standing on the roof
+        tr += F32(patch.delta_k) * _patch_cover(patch, a, s, g)
+    if plan.roof_edge_k:  # warm/cool margin along the parapet (sheltered, heat-soaked)
+        margin = F32(1) - (s - F32(plan.geo.width_m / 2)) * F32(1 / plan.roof_edge_len_m)
+        tr += F32(plan.roof_edge_k) * np.clip(margin, 0, 1)
     for pipe in plan.pipes:
         _pipe(c, tr, pipe, z)
     return tr
@@ -201,14 +216,17 @@ def _roughness(c: _Ctx, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarra
     da = 0.002
     n = int((a_hi - a_lo) / da) + 2
     out = []
+    grid = a_lo + da * np.arange(n)
     for side in (-1, 1):
-        white = rng.standard_normal(n // 8 + 4)
-        smooth = np.interp(np.arange(n) / 8.0, np.arange(len(white)), white)
-        r = plan.rough_sigma_m * smooth
-        grid = a_lo + da * np.arange(n)
+        coarse = rng.standard_normal(n // 20 + 4)  # wander correlated over ~4 cm
+        fine = rng.standard_normal(n // 4 + 4)
+        r = plan.rough_sigma_m * (np.interp(np.arange(n) / 20.0, np.arange(len(coarse)), coarse)
+                                  + 0.4 * np.interp(np.arange(n) / 4.0, np.arange(len(fine)),
+                                                    fine))
         for a0, length, sd, depth in plan.chips:
             if sd == side:
-                r -= depth * np.clip(1 - np.abs(grid - a0) / (length / 2), 0, 1) ** 0.3
+                x = np.clip(np.abs(grid - a0) / (length / 2), 0, 1)
+                r -= depth * 0.5 * (1 + np.cos(np.pi * x))
         out.append(r.astype(np.float32))
     return out[0], out[1], a_lo, da
 
@@ -260,6 +278,9 @@ def _ledge_field(c: _Ctx, a: np.ndarray, q: np.ndarray, p: np.ndarray, idx: np.n
                  level=3 if z / c.f < 0.02 else 1)
     tl *= F32(0.5 * plan.texture_gain)
     tl += F32(plan.t_ledge_c)
+    if plan.ledge_profile_k:  # rounded or bevelled coping: the rims differ a little
+        rim = s * F32(2 / plan.geo.width_m)
+        tl += F32(plan.ledge_profile_k) * np.minimum(rim * rim, F32(1))
     joint = np.abs(frac(a / F32(plan.coping_joint_m)) - F32(0.5)) * F32(plan.coping_joint_m)
     tl += F32(plan.coping_joint_k) * ramp((F32(0.006) - joint) / (F32(z) * c.gp.ravel()[idx]))
     return tl

@@ -10,13 +10,13 @@ is the OpenCV model ``(k1, k2, p1, p2, k3)``, the same one :class:`ledgepose.Cam
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import Any
 
 import cv2
 import numpy as np
 
 from ledgepose.camera import Camera
-from ledgepose.io import celsius_to_counts
 
 __all__ = ["Rays", "distort_normalized", "pixel_rays", "sample_camera", "apply_sensor",
            "undistort_pixels"]
@@ -82,12 +82,28 @@ class Rays:
         return np.ascontiguousarray(up[16:16 + h, 16:16 + w])
 
 
-def _frame_border(w: int, h: int, step: float = 1.0) -> np.ndarray:
-    su = np.arange(-0.5, w - 0.5 + 1e-9, step)
-    sv = np.arange(-0.5, h - 0.5 + 1e-9, step)
-    return np.concatenate([
-        np.stack([su, np.full_like(su, -0.5)], -1), np.stack([su, np.full_like(su, h - 0.5)], -1),
-        np.stack([np.full_like(sv, -0.5), sv], -1), np.stack([np.full_like(sv, w - 0.5), sv], -1)])
+def _frame_border(x: np.ndarray, y: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """Points on the frame border (pixel edges ``-0.5`` and ``W - 0.5``, every 1 px) and their
+    rays: linear extrapolation from the first two pixel rows/columns (error ~1e-4 px), plus
+    the four corners exactly."""
+    h, w = x.shape
+    u, v = np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64)
+    pts, rays = [], []
+    for uv, r in (
+        (np.stack([u, np.full(w, -0.5)], -1), (1.5 * x[0] - 0.5 * x[1], 1.5 * y[0] - 0.5 * y[1])),
+        (np.stack([u, np.full(w, h - 0.5)], -1),
+         (1.5 * x[-1] - 0.5 * x[-2], 1.5 * y[-1] - 0.5 * y[-2])),
+        (np.stack([np.full(h, -0.5), v], -1),
+         (1.5 * x[:, 0] - 0.5 * x[:, 1], 1.5 * y[:, 0] - 0.5 * y[:, 1])),
+        (np.stack([np.full(h, w - 0.5), v], -1),
+         (1.5 * x[:, -1] - 0.5 * x[:, -2], 1.5 * y[:, -1] - 0.5 * y[:, -2])),
+    ):
+        pts.append(uv)
+        rays.append(np.stack(r, -1).astype(np.float64))
+    corners = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [-0.5, h - 0.5], [w - 0.5, h - 0.5]])
+    pts.append(corners)
+    rays.append(undistort_pixels(corners, camera))
+    return np.concatenate(pts), np.concatenate(rays)
 
 
 def _cr_weights(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -96,17 +112,6 @@ def _cr_weights(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     w = np.stack([((-f + 2) * f - 1) * f / 2, ((3 * f - 5) * f * f + 2) / 2,
                   ((-3 * f + 4) * f + 1) * f / 2, (f - 1) * f * f / 2])
     return i0 - 1, w
-
-
-def _interp_points(coarse: np.ndarray, uv: np.ndarray, origin: float, step: float) -> np.ndarray:
-    """Catmull-Rom interpolation of a coarse ``(nv, nu, C)`` grid at pixels ``(N, 2)``."""
-    iu, wu = _cr_weights((uv[:, 0] - origin) / step)
-    iv, wv = _cr_weights((uv[:, 1] - origin) / step)
-    out = np.zeros((len(uv), coarse.shape[2]))
-    for j in range(4):
-        for k in range(4):
-            out += coarse[iv + j, iu + k] * (wv[j] * wu[k])[:, None]
-    return out
 
 
 def _catmull_rom(n_out: int, origin: float, step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -131,11 +136,9 @@ def _interp2(coarse: np.ndarray, taps_u: tuple, taps_v: tuple) -> np.ndarray:
     return out
 
 
-def _interpolated_rays(camera: Camera, border: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _interpolated_rays(camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rays by exact undistortion on a coarse grid (nodes ``8 i - 12.5`` px) and Catmull-Rom
-    interpolation; also the coarse Jacobian (for :meth:`Rays.grad_norm`) and the rays of the
-    ``border`` points."""
+    interpolation; also the coarse Jacobian (for :meth:`Rays.grad_norm`)."""
     w, h = camera.width, camera.height
     s = _COARSE_STEP_PX
     nu, nv = (w + 32) // s + 2, (h + 32) // s + 2
@@ -150,20 +153,18 @@ def _interpolated_rays(camera: Camera, border: np.ndarray
     cx, cy = coarse[..., 0], coarse[..., 1]
     jac = np.stack([np.gradient(cx, axis=1), np.gradient(cx, axis=0),
                     np.gradient(cy, axis=1), np.gradient(cy, axis=0)]) / s
-    return x, y, jac.astype(np.float32), _interp_points(coarse, border, -12.5, s)
+    return x, y, jac.astype(np.float32)
 
 
 def pixel_rays(camera: Camera) -> Rays:
     """Undistorted normalised ray of every pixel centre of ``camera``.
 
     Without distortion this is exact and closed-form. With distortion, rays are computed by
-    OpenCV's iterative undistortion on a coarse grid (every 8 px) and interpolated bicubically
+    OpenCV's iterative undistortion on a coarse grid (every 8 px) and Catmull-Rom interpolation
     (error well below 0.01 px for the smooth lens models sampled here; tested).
     """
     w, h = camera.width, camera.height
-    border = _frame_border(w, h)
     if not camera.has_distortion:
-        border_xy = undistort_pixels(border, camera)
         u = np.arange(w, dtype=np.float32)
         v = np.arange(h, dtype=np.float32)
         x = np.broadcast_to((u - camera.cx) / camera.fx, (h, w)).astype(np.float32)
@@ -171,7 +172,8 @@ def pixel_rays(camera: Camera) -> Rays:
         jac = np.array([1.0 / camera.fx, 0.0, 0.0, 1.0 / camera.fy],
                        np.float32).reshape(4, 1, 1)
     else:
-        x, y, jac, border_xy = _interpolated_rays(camera, border)
+        x, y, jac = _interpolated_rays(camera)
+    border, border_xy = _frame_border(x, y, camera)
     r_border = float(np.hypot(border_xy[:, 0], border_xy[:, 1]).max())
     return Rays(x, y, jac, 1.05 * r_border, border, border_xy)
 
@@ -247,12 +249,34 @@ def apply_sensor(temp_c: np.ndarray, rng: np.random.Generator, config: Any
     t += draw.vignetting_k * _radius2(h, w)
     t += (rng.standard_normal(w, dtype=np.float32) * draw.fpn_col_k)[None, :]
     t += (rng.standard_normal(h, dtype=np.float32) * (0.3 * draw.fpn_col_k))[:, None]
-    t += rng.standard_normal((h, w), dtype=np.float32) * draw.netd_k
+    t += _noise_crop(rng, h, w) * np.float32(draw.netd_k)
     t_min, t_max = config.adc_range_c
     lsb = (t_max - t_min) / (2**14 - 1)
-    t = np.clip(np.rint((t - np.float32(t_min)) * np.float32(1 / lsb)), 0, 2**14 - 1)
-    t = t * np.float32(lsb) + np.float32(t_min)
-    return celsius_to_counts(t), draw
+    code = np.clip(np.rint((t - np.float32(t_min)) * np.float32(1 / lsb)), 0, 2**14 - 1)
+    # ADC code -> degrees C -> Optris counts 10 * T + 1000 (ledgepose.io.celsius_to_counts),
+    # folded into one affine map in float32.
+    counts = np.rint(code * np.float32(10 * lsb) + np.float32(10 * t_min + 1000))
+    return np.clip(counts, 0, 65535).astype(np.uint16), draw
+
+
+_NOISE_SIZE = 1024
+
+
+@lru_cache(maxsize=1)
+def _noise_bank() -> np.ndarray:
+    """A fixed 1024x1024 field of unit Gaussian noise (drawing 110k normals costs ~2 ms)."""
+    return np.random.default_rng(7).standard_normal((_NOISE_SIZE, _NOISE_SIZE), np.float32)
+
+
+def _noise_crop(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
+    """Unit white noise ``(h, w)``: a random crop of the bank, randomly flipped."""
+    bank = _noise_bank()
+    if h > _NOISE_SIZE or w > _NOISE_SIZE:
+        return rng.standard_normal((h, w), dtype=np.float32)
+    i, j = rng.integers(0, _NOISE_SIZE - h + 1), rng.integers(0, _NOISE_SIZE - w + 1)
+    crop = bank[i:i + h, j:j + w]
+    fu, fv = rng.integers(2, size=2)
+    return crop[:: -1 if fv else 1, :: -1 if fu else 1]
 
 
 _R2_CACHE: dict[tuple[int, int], np.ndarray] = {}

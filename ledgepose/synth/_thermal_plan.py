@@ -17,7 +17,7 @@ import numpy as np
 from ledgepose.camera import Camera
 from ledgepose.synth._thermal_truth import StripGeometry
 
-__all__ = ["FAMILIES", "Family", "Plan", "Pipe", "Band", "Occluder", "Car", "sample_plan"]
+__all__ = ["FAMILIES", "Family", "Plan", "Pipe", "Band", "Occluder", "Patch", "sample_plan"]
 
 
 @dataclass(frozen=True)
@@ -84,11 +84,17 @@ class Occluder:
 
 
 @dataclass(frozen=True)
-class Car:
+class Patch:
+    """A flat patch on the ground (car, tree crown, lower roof), in ground coordinates."""
+
     u_m: float
     v_m: float
+    half_u_m: float
+    half_v_m: float
     angle_rad: float
     delta_k: float
+    soft_m: float
+    ellipse: bool
 
 
 @dataclass
@@ -114,7 +120,11 @@ class Plan:
     ground_angle_rad: float
     veg_delta_k: float
     road: Band | None
-    cars: list[Car] = field(default_factory=list)
+    patches: list[Patch] = field(default_factory=list)
+    roof_patches: list[Patch] = field(default_factory=list)
+    sun_dir: tuple[float, float] | None = None  # (a, s) unit vector towards the sun
+    sun_tan: float = 0.0  # tan of the sun's zenith angle
+    shadow_k: float = 0.0
     roof_bands: list[Band] = field(default_factory=list)
     ground_bands: list[Band] = field(default_factory=list)
     pipes: list[Pipe] = field(default_factory=list)
@@ -122,12 +132,23 @@ class Plan:
     coping_joint_m: float = 1.0
     coping_joint_k: float = 0.0
     rough_sigma_m: float = 0.002
+    roof_edge_k: float = 0.0
+    roof_edge_len_m: float = 0.3
+    ledge_kind: str = "concrete"
+    ledge_profile_k: float = 0.0
     chips: list[tuple[float, float, int, float]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
-        from dataclasses import asdict
-
-        d = asdict(self)
+        """JSON-ready copy (the nested records are flat dataclasses: ``vars`` suffices)."""
+        d: dict[str, Any] = {}
+        for k, v in vars(self).items():
+            if isinstance(v, list):
+                v = [dict(vars(x)) if hasattr(x, "__dataclass_fields__") else list(x) for x in v]
+            elif hasattr(v, "__dataclass_fields__"):
+                v = dict(vars(v))
+            elif isinstance(v, tuple):
+                v = list(v)
+            d[k] = v
         d["geo"] = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                     for k, v in d["geo"].items()}
         return d
@@ -198,35 +219,81 @@ def sample_plan(rng: np.random.Generator, cam: Camera, config: Any, negative: bo
         coping_joint_k=float(rng.uniform(-1.5, 1.5)) * config.texture_gain,
         rough_sigma_m=float(rng.uniform(*config.edge_roughness_m_range)),
     )
-    _add_ground(rng, plan, fam, config)
+    if fam.sun:
+        phi = float(rng.uniform(0, 2 * math.pi))
+        plan.sun_dir = (math.cos(phi), math.sin(phi))
+        plan.sun_tan = float(rng.uniform(0.2, 1.5))
+        plan.shadow_k = float(rng.uniform(3, 12)) * float(rng.uniform() < config.shadow_prob)
+    _add_materials(rng, plan, fam, config)
+    _add_ground(rng, plan, fam, config, cam)
     _add_roof(rng, plan, fam, config)
     _add_chips(rng, plan, config)
     _add_occluders(rng, plan, config, cam)
     return plan
 
 
-def _add_ground(rng: np.random.Generator, plan: Plan, fam: Family, config: Any) -> None:
-    if rng.uniform() < config.road_prob:
-        v0 = float(rng.uniform(-15, 15))
-        plan.road = Band(v0, v0 + float(rng.uniform(3, 9)),
-                         float(rng.uniform(2, 10) if fam.sun else rng.uniform(0.5, 3)))
-        for _ in range(int(rng.integers(0, 4))):
-            plan.cars.append(Car(float(rng.uniform(-20, 20)),
-                                 float(rng.uniform(plan.road.s0_m + 1, plan.road.s1_m - 1)),
-                                 float(rng.normal(0, 0.05)), float(rng.uniform(-6, 12))))
+def _add_ground(rng: np.random.Generator, plan: Plan, fam: Family, config: Any,
+                cam: Camera) -> None:
     geo = plan.geo
-    if fam.sun and rng.uniform() < config.shadow_prob:  # building shadow on the ground
-        width = float(rng.uniform(0.5, 6.0))
+    z = geo.altitude_m + plan.ground_drop_m
+    half = z * max(cam.width / cam.fx, cam.height / cam.fy) * 0.6
+    ca, sa = math.cos(plan.ground_angle_rad), math.sin(plan.ground_angle_rad)
+    u0, v0 = -geo.s_cam_m * sa, geo.s_cam_m * ca  # ground point below the camera
+
+    def spot() -> tuple[float, float]:
+        return u0 + float(rng.uniform(-half, half)), v0 + float(rng.uniform(-half, half))
+
+    if rng.uniform() < config.road_prob:
+        c = v0 + float(rng.uniform(-half, half))
+        plan.road = Band(c, c + float(rng.uniform(3, 9)),
+                         float(rng.uniform(2, 10) if fam.sun else rng.uniform(0.5, 3)))
+        for _ in range(int(rng.integers(0, 5))):
+            plan.patches.append(Patch(
+                u0 + float(rng.uniform(-half, half)),
+                float(rng.uniform(plan.road.s0_m + 1, plan.road.s1_m - 1)), 2.2, 0.9,
+                float(rng.normal(0, 0.05)), float(rng.uniform(-6, 12)), 0.1, False))
+    g = config.texture_gain
+    for _ in range(int(rng.poisson(2.0))):  # tree crowns: cool by day, a little warm at night
+        u, v = spot()
+        r = float(rng.uniform(1.2, 4.0))
+        plan.patches.append(Patch(u, v, r, r * float(rng.uniform(0.8, 1.2)), 0.0,
+                                  g * float(-rng.uniform(3, 10) if fam.sun else rng.uniform(0, 2)),
+                                  0.4 * r, True))
+    for _ in range(int(rng.poisson(0.4))):  # lower roofs
+        u, v = spot()
+        plan.patches.append(Patch(u, v, float(rng.uniform(3, 10)), float(rng.uniform(3, 10)),
+                                  float(rng.choice([0.0, rng.uniform(0, math.pi)])),
+                                  g * float(rng.uniform(-6, 8)), 0.05, False))
+    if plan.sun_dir is not None and plan.sun_dir[1] > 0 and plan.shadow_k:
+        # sun over the roof side: the building's shadow lies on the ground along the facade
+        width = plan.ground_drop_m * plan.sun_tan * plan.sun_dir[1]
         plan.ground_bands.append(Band(-geo.width_m / 2 - width, -geo.width_m / 2,
-                                      -float(rng.uniform(3, 12)), float(rng.uniform(0.1, 0.5))))
+                                      -plan.shadow_k, 0.02 * plan.ground_drop_m))
+
+
+def _add_materials(rng: np.random.Generator, plan: Plan, fam: Family, config: Any) -> None:
+    """Ledge material and the roof's warm/cool margin along the parapet."""
+    plan.roof_edge_k = float(rng.uniform(-3, 3)) * config.texture_gain
+    plan.roof_edge_len_m = float(rng.uniform(0.1, 0.8))
+    plan.ledge_profile_k = float(rng.uniform(-1, 1)) * config.texture_gain
+    if fam.sun and rng.uniform() < config.metal_cap_prob:
+        # A metal coping cap reflects the cold sky: much cooler than concrete in the sun.
+        plan.ledge_kind = "metal_cap"
+        cold = plan.t_ledge_c - float(rng.uniform(6, 18))
+        for other in (plan.t_roof_c, plan.t_ground_c, plan.t_inner_wall_c, plan.t_outer_wall_c):
+            if abs(other - cold) < config.min_contrast_k:
+                cold = other - config.min_contrast_k
+        plan.t_ledge_c = cold
 
 
 def _add_roof(rng: np.random.Generator, plan: Plan, fam: Family, config: Any) -> None:
     hw = plan.geo.width_m / 2
     w = plan.geo.width_m
-    if fam.sun and rng.uniform() < config.shadow_prob:  # parapet shadow on the roof
-        plan.roof_bands.append(Band(hw - 0.05, hw + plan.roof_drop_m * float(rng.uniform(0.3, 2)),
-                                    -float(rng.uniform(3, 12)), float(rng.uniform(0.01, 0.05))))
+    if plan.sun_dir is not None and plan.sun_dir[1] < 0 and plan.shadow_k:
+        # sun over the ground side: the parapet shades a band of roof along its foot
+        width = plan.roof_drop_m * plan.sun_tan * -plan.sun_dir[1]
+        plan.roof_bands.append(Band(hw - 0.05, hw + width, -plan.shadow_k,
+                                    0.02 * plan.roof_drop_m + 0.005))
     if rng.uniform() < config.gutter_prob:  # drain gutter along the parapet: similar width
         plan.roof_bands.append(Band(hw, hw + w * float(rng.uniform(0.6, 1.5)),
                                     _nonzero(rng, -6, 6, 1.0)))
@@ -250,8 +317,8 @@ def _add_chips(rng: np.random.Generator, plan: Plan, config: Any) -> None:
     """Chipped edge notches: (a centre, length, side (-1 ground edge / +1 roof edge), depth)."""
     span = 3 * plan.geo.altitude_m
     for _ in range(int(rng.poisson(config.chip_rate))):
-        plan.chips.append((float(rng.uniform(-span, span)), float(rng.uniform(0.02, 0.10)),
-                           int(rng.choice([-1, 1])), float(rng.uniform(0.005, 0.025))))
+        plan.chips.append((float(rng.uniform(-span, span)), float(rng.uniform(0.02, 0.08)),
+                           int(rng.choice([-1, 1])), float(rng.uniform(0.004, 0.02))))
 
 
 def _add_occluders(rng: np.random.Generator, plan: Plan, config: Any, cam: Camera) -> None:
@@ -264,8 +331,22 @@ def _add_occluders(rng: np.random.Generator, plan: Plan, config: Any, cam: Camer
         on_ledge = kind == "bird" or rng.uniform() < config.ledge_occlusion_prob
         a = float(rng.uniform(-1, 1) * alt * r_in * 1.2)
         occ = _occluder(rng, plan, kind, a, on_ledge, z_roof)
+        if occ.a_m + math.hypot(occ.half_a_m, occ.half_s_m) > geo.a_end_m:
+            continue  # it would stand beyond the end of the building
+        if occ.base_z_m - occ.height_m > max(0.5, 0.35 * alt):
+            _add_shadow(plan, occ, z_roof)
         if occ.base_z_m - occ.height_m > max(0.5, 0.35 * alt):
             plan.occluders.append(occ)
+
+
+def _add_shadow(plan: Plan, occ: Occluder, z_roof: float) -> None:
+    """The sun shadow an object standing on the roof casts on the roof (a flat patch)."""
+    if plan.sun_dir is None or not plan.shadow_k or abs(occ.base_z_m - z_roof) > 1e-9:
+        return
+    da, ds = (-occ.height_m * plan.sun_tan * c for c in plan.sun_dir)
+    r = max(occ.half_a_m, occ.half_s_m)
+    plan.roof_patches.append(Patch(occ.a_m + da / 2, occ.s_m + ds / 2, r + abs(da) / 2,
+                                   r + abs(ds) / 2, 0.0, -plan.shadow_k, 0.03, occ.ellipse))
 
 
 def _occluder(rng: np.random.Generator, plan: Plan, kind: str, a: float, on_ledge: bool,
@@ -288,6 +369,7 @@ def _occluder(rng: np.random.Generator, plan: Plan, kind: str, a: float, on_ledg
              "ac": (plan.t_roof_c + rng.uniform(3, 20), plan.t_roof_c + rng.uniform(0, 8)),
              "person": (rng.uniform(30, 36), rng.uniform(26, 32)),
              "bird": (rng.uniform(36, 40), rng.uniform(30, 36))}[kind]
+    aligned = kind == "ac" or (kind == "box" and rng.uniform() < 0.7)
     return Occluder(kind, a, s, float(base), h, ha, hs,
-                    float(rng.uniform(0, math.pi)) if kind != "ac" else float(rng.normal(0, 0.05)),
+                    float(rng.normal(0, 0.04)) if aligned else float(rng.uniform(0, math.pi)),
                     float(temps[0]), float(temps[1]), kind in ("person", "bird"))

@@ -104,7 +104,8 @@ def frac(x: np.ndarray) -> np.ndarray:
 
 def ramp(x: np.ndarray) -> np.ndarray:
     """``clip(x + 0.5, 0, 1)``: area of a pixel on the positive side of an edge at ``-x`` px."""
-    return np.clip(x + np.float32(0.5), 0.0, 1.0)
+    y = x + np.float32(0.5)
+    return np.clip(y, np.float32(0.0), np.float32(1.0), out=y)
 
 
 def band(c: np.ndarray, lo: float | np.ndarray, hi: float | np.ndarray,

@@ -18,8 +18,8 @@ from ledgepose.synth._thermal_optics import Rays, distort_normalized
 
 __all__ = ["StripGeometry", "strip_truth", "mod180"]
 
-_N_SAMPLES = 4001
-_REFINE = 256
+_N_SAMPLES = 1201
+_REFINE = 64
 
 
 @dataclass(frozen=True)
@@ -48,8 +48,9 @@ class StripGeometry:
 
     def plane(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Normalised ray coordinates ``(N, 2)`` -> plane ``(a, s)`` at the ledge top."""
-        p = xy * self.altitude_m
-        return p @ self.d, p @ self.n + self.s_cam_m
+        p = xy * self.altitude_m  # (no matmul: BLAS threads thrash on a busy machine)
+        d, n = self.d, self.n
+        return p[:, 0] * d[0] + p[:, 1] * d[1], p[:, 0] * n[0] + p[:, 1] * n[1] + self.s_cam_m
 
 
 def mod180(angle_deg: float) -> float:
@@ -78,8 +79,8 @@ def _longest_run(mask: np.ndarray) -> tuple[int, int] | None:
 
 def _refine(camera: Camera, geo: StripGeometry, s: float, a_in: float, a_out: float,
             r_valid: float) -> float:
-    """The last visible ``a`` between an inside and an outside sample (two 256-point passes)."""
-    for _ in range(3):
+    """The last visible ``a`` between an inside and an outside sample (two 64-point passes)."""
+    for _ in range(2):
         t = np.linspace(a_in, a_out, _REFINE)
         inside = _to_pixels(camera, geo.normalized(t, s), r_valid)[1]
         if inside.all():

@@ -76,7 +76,8 @@ class SceneConfig:
         shadow_prob: chance of a parapet shadow on the roof / a building shadow on the ground
             (sunny families); gutter_prob: chance of a drain strip along the parapet;
             window_prob: chance the facade (seen from outside the building) has windows;
-            road_prob: chance of a road (with cars) on the ground.
+            road_prob: chance of a road (with cars) on the ground; metal_cap_prob: chance the
+            ledge wears a metal coping cap (sunny families: it reflects the cold sky).
         edge_roughness_m_range: std of the edge wander (metres, zero mean).
         blur_sigma_px_range: Gaussian PSF std; netd_k_range: temporal noise std;
         fpn_column_k_range: column offset std; vignetting_k_range: corner offset;
@@ -104,13 +105,14 @@ class SceneConfig:
     pipe_rate: float = 0.8
     roof_strip_rate: float = 0.5
     occluder_rate: float = 1.0
-    chip_rate: float = 2.0
+    chip_rate: float = 1.0
     ledge_occlusion_prob: float = 0.2
     shadow_prob: float = 0.6
     gutter_prob: float = 0.4
     window_prob: float = 0.6
     road_prob: float = 0.6
-    edge_roughness_m_range: tuple[float, float] = (0.0005, 0.003)
+    metal_cap_prob: float = 0.2
+    edge_roughness_m_range: tuple[float, float] = (0.0002, 0.0015)
     blur_sigma_px_range: tuple[float, float] = (0.7, 1.5)
     netd_k_range: tuple[float, float] = (0.05, 0.1)
     fpn_column_k_range: tuple[float, float] = (0.01, 0.08)

@@ -19,6 +19,7 @@ that a time budget (``--max-minutes``) ends the run with a fully decayed learnin
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import time
@@ -218,6 +219,27 @@ def evaluate(model: torch.nn.Module, images_u8: torch.Tensor, boxes: torch.Tenso
 
 
 # ----------------------------------------------------------------------------- training
+class _Ema:
+    """Exponential moving average of weights and buffers, with the usual warm-up of the decay
+    (``min(decay, (1 + n) / (10 + n))``) so that early, far-off weights fade out quickly."""
+
+    def __init__(self, model: torch.nn.Module, decay: float) -> None:
+        self.module = copy.deepcopy(model).eval()
+        self.decay, self.n = decay, 0
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module) -> None:
+        d = min(self.decay, (1 + self.n) / (10 + self.n))
+        self.n += 1
+        ours = list(self.module.parameters()) + list(self.module.buffers())
+        theirs = list(model.parameters()) + list(model.buffers())
+        for e, p in zip(ours, theirs, strict=True):
+            if e.is_floating_point():
+                e.mul_(d).add_(p.detach(), alpha=1 - d)
+            else:
+                e.copy_(p)
+
+
 def _lr_factor(progress: float, step: int, warmup: int) -> float:
     warm = min(1.0, (step + 1) / max(1, warmup))
     return warm * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
@@ -245,9 +267,7 @@ def train(train_data: tuple, val_data: tuple, net_cfg: LandmarkNetConfig, cfg: T
     gen = torch.Generator().manual_seed(cfg.seed)
     images, boxes, classes = train_data
     model = LandmarkNet(net_cfg).to(memory_format=torch.channels_last)
-    ema = torch.optim.swa_utils.AveragedModel(
-        model, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(cfg.ema_decay),
-        use_buffers=True)
+    ema = _Ema(model, cfg.ema_decay)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = len(images) // cfg.batch_size
     total = steps_per_epoch * cfg.epochs
@@ -268,7 +288,7 @@ def train(train_data: tuple, val_data: tuple, net_cfg: LandmarkNetConfig, cfg: T
             opt.zero_grad(set_to_none=True)
             parts["loss"].backward()
             opt.step()
-            ema.update_parameters(model)
+            ema.update(model)
             step += 1
             if step % 50 == 0:
                 el = time.time() - t0
@@ -279,7 +299,7 @@ def train(train_data: tuple, val_data: tuple, net_cfg: LandmarkNetConfig, cfg: T
             if progress >= 1.0:
                 break
         metrics = evaluate(ema.module, *val_data, score_threshold=cfg.score_threshold)
-        metrics["train_loss"] = float(parts["loss"])
+        metrics["train_loss"] = float(parts["loss"].detach())
         metrics.update(epoch=epoch, step=step, minutes=(time.time() - t0) / 60)
         log("val " + json.dumps(metrics))
         _save(out / "last.pt", ema.module, net_cfg, epoch, metrics)

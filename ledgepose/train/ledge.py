@@ -53,6 +53,7 @@ class TrainConfig:
         scales: multi-scale factors applied to ``input_hw`` (rounded to multiples of 32).
         multiscale_every: batches between size changes.
         epochs, batch_size, lr, weight_decay, warmup_steps: optimisation.
+        epoch_size: frames per epoch (a random subset each epoch; None: all).
         max_minutes: stop after this wall time; the cosine schedule then runs on elapsed
             time instead of steps, so it still ends at its floor (None: by steps).
         bf16: ``"auto"`` (measure), ``"on"`` or ``"off"``.
@@ -66,6 +67,7 @@ class TrainConfig:
     scales: tuple[float, ...] = (0.78, 0.89, 1.0, 1.11, 1.22)
     multiscale_every: int = 10
     epochs: int = 30
+    epoch_size: int | None = None
     batch_size: int = 16
     lr: float = 1e-3
     lr_floor: float = 0.02
@@ -160,9 +162,11 @@ def fit_anchors(train_set: DetectionSet, k: int, seed: int = 0,
 
 
 def _epoch_batches(n: int, batch: int, seed: int, epoch: int, rank: int, world: int,
-                   ) -> list[np.ndarray]:
-    """This rank's index batches for one epoch (same permutation on every rank, sharded)."""
-    perm = np.random.default_rng(seed * 7919 + epoch).permutation(n)
+                   epoch_size: int | None = None) -> list[np.ndarray]:
+    """This rank's index batches for one epoch (same permutation on every rank, sharded);
+    ``epoch_size`` frames per epoch when given (a fresh random subset each epoch)."""
+    perm = np.random.default_rng(seed * 7919 + epoch).permutation(n)[:epoch_size]
+    n = len(perm)
     per_rank = (n // world) - (n // world) % batch or min(batch, n // world)
     mine = perm[rank * per_rank:(rank + 1) * per_rank]
     return [mine[i:i + batch] for i in range(0, len(mine) - batch + 1, batch)] or [mine]
@@ -204,10 +208,32 @@ def export_weights(model: YOLOv2, path: Path, cfg: TrainConfig, metrics: dict[st
     os.replace(tmp, path)
 
 
-def _save_ckpt(path: Path, model: YOLOv2, opt: torch.optim.Optimizer, state: dict) -> None:
+def _save_ckpt(path: Path, model: YOLOv2, opt: torch.optim.Optimizer, state: dict,
+               ema: dict[str, torch.Tensor]) -> None:
     tmp = path.with_suffix(".tmp")
-    torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "state": state}, tmp)
+    torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "state": state,
+                "ema": ema}, tmp)
     os.replace(tmp, path)
+
+
+def ema_update(ema: dict[str, torch.Tensor], model: torch.nn.Module, step: int,
+               decay: float = 0.998) -> None:
+    """Exponential moving average of weights and BN statistics (decay warmed up from 0 so
+    early steps are not dominated by the random initialisation)."""
+    d = min(decay, (1 + step) / (10 + step))
+    with torch.no_grad():
+        for k, v in model.state_dict().items():
+            if v.dtype.is_floating_point:
+                ema[k].mul_(d).add_(v.detach(), alpha=1 - d)
+            else:
+                ema[k].copy_(v)
+
+
+def _ema_model(ctx: dict[str, Any]) -> YOLOv2:
+    """A copy of the model carrying the EMA weights (for validation and export)."""
+    model = YOLOv2(ctx["model"].config)
+    model.load_state_dict(ctx["ema"])
+    return model
 
 
 def _choose_bf16(cfg: TrainConfig, model: YOLOv2, log: Callable[[str], None]) -> tuple[bool, dict]:
@@ -247,7 +273,8 @@ def _train_step(model: YOLOv2, net: torch.nn.Module, opt: torch.optim.Optimizer,
 def _run_epoch(ctx: dict[str, Any], epoch: int) -> tuple[float, float, bool]:
     """One epoch; returns (mean loss, images/s on this rank, stop: time budget reached)."""
     cfg, st, ds = ctx["cfg"], ctx["state"], ctx["train_set"]
-    batches = _epoch_batches(len(ds), cfg.batch_size, cfg.seed, epoch, ctx["rank"], ctx["world"])
+    batches = _epoch_batches(len(ds), cfg.batch_size, cfg.seed, epoch, ctx["rank"], ctx["world"],
+                             cfg.epoch_size)
     bar = None
     if ctx["progress"] and ctx["rank"] == 0:
         from tqdm import tqdm
@@ -269,6 +296,7 @@ def _run_epoch(ctx: dict[str, Any], epoch: int) -> tuple[float, float, bool]:
         x, t = ctx["augment"](*resize_batch(x, t, size))
         losses.append(_train_step(ctx["model"], ctx["net"], ctx["opt"], x, t, cfg, st["seen"],
                                   ctx["use_bf16"]))
+        ema_update(ctx["ema"], ctx["model"], st["step"])
         st["step"] += 1
         st["seen"] += len(idx) * ctx["world"]
         n_img += len(idx)
@@ -284,8 +312,10 @@ def _run_epoch(ctx: dict[str, Any], epoch: int) -> tuple[float, float, bool]:
 
 
 def _build(cfg: TrainConfig, train_set: DetectionSet, resume: Path | None,
-           log: Callable[[str], None]) -> tuple[YOLOv2, torch.optim.Optimizer, dict]:
+           log: Callable[[str], None],
+           ) -> tuple[YOLOv2, torch.optim.Optimizer, dict, dict[str, torch.Tensor]]:
     ck = torch.load(resume, map_location="cpu", weights_only=True) if resume else None
+    ema = None
     if ck is not None:
         state = ck["state"]
     else:
@@ -299,18 +329,22 @@ def _build(cfg: TrainConfig, train_set: DetectionSet, resume: Path | None,
     if ck is not None:
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
+        ema = ck.get("ema")
         log(f"resumed from {resume} at epoch {state['epoch']}, step {state['step']}")
-    return model, opt, state
+    if ema is None:
+        ema = {k: v.detach().clone() for k, v in model.state_dict().items()}
+    return model, opt, state, ema
 
 
 def _end_epoch(ctx: dict[str, Any], epoch: int, loss: float, img_s: float) -> None:
     """Validation, history, checkpoints and plot (rank 0)."""
-    cfg, st, model = ctx["cfg"], ctx["state"], ctx["model"]
+    cfg, st = ctx["cfg"], ctx["state"]
     st["epoch"] = epoch + 1
     st["elapsed_s"] += time.perf_counter() - ctx["t0"]
     ctx["t0"] = time.perf_counter()
     if ctx["rank"] != 0:
         return
+    model = _ema_model(ctx)
     rec: dict[str, Any] = {"epoch": epoch + 1, "loss": loss, "img_s": img_s * ctx["world"],
                            "seen": st["seen"], "elapsed_min": st["elapsed_s"] / 60,
                            "lr": ctx["opt"].param_groups[0]["lr"]}
@@ -324,7 +358,7 @@ def _end_epoch(ctx: dict[str, Any], epoch: int, loss: float, img_s: float) -> No
     else:
         export_weights(model, ctx["out"] / "best.pt", cfg, {"epoch": epoch + 1})
     st["history"].append(rec)
-    _save_ckpt(ctx["out"] / "last.ckpt", model, ctx["opt"], st)
+    _save_ckpt(ctx["out"] / "last.ckpt", ctx["model"], ctx["opt"], st, ctx["ema"])
     plot_history(st["history"], ctx["out"] / "training.png")
     (ctx["out"] / "history.json").write_text(json.dumps(st["history"], indent=1))
     ctx["log"](" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
@@ -346,18 +380,18 @@ def train(train_set: DetectionSet, val_set: DetectionSet | None, cfg: TrainConfi
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     log = log if rank == 0 else (lambda s: None)
-    model, opt, state = _build(cfg, train_set, Path(resume) if resume else None, log)
+    model, opt, state, ema = _build(cfg, train_set, Path(resume) if resume else None, log)
     model = model.to(memory_format=torch.channels_last)  # ~30% faster convs on CPU (oneDNN)
     if "bf16" not in state:
         state["bf16"], state["autocast_s_per_step"] = _choose_bf16(cfg, model, log)
     net = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
     ctx = {"cfg": cfg, "state": state, "train_set": train_set, "val_set": val_set,
            "rank": rank, "world": world, "progress": progress, "model": model, "net": net,
-           "opt": opt, "use_bf16": state["bf16"], "augment": Augmenter(cfg.augment),
+           "opt": opt, "ema": ema, "use_bf16": state["bf16"], "augment": Augmenter(cfg.augment),
            "sizes": multiscale_sizes(cfg.input_hw, cfg.scales), "out": out, "log": log,
            "t0": time.perf_counter()}
     ctx["total_steps"] = cfg.epochs * len(_epoch_batches(len(train_set), cfg.batch_size,
-                                                         cfg.seed, 0, rank, world))
+                                                         cfg.seed, 0, rank, world, cfg.epoch_size))
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1, default=str))
     for epoch in range(state["epoch"], cfg.epochs):
         loss, img_s, stop = _run_epoch(ctx, epoch)
@@ -393,6 +427,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="scene family held out for validation (repeatable)")
     p.add_argument("--out", type=Path, default=Path("runs/ledge"))
     p.add_argument("--epochs", type=int, default=TrainConfig.epochs)
+    p.add_argument("--epoch-size", type=int, default=None, help="frames per epoch")
     p.add_argument("--batch", type=int, default=TrainConfig.batch_size)
     p.add_argument("--lr", type=float, default=TrainConfig.lr)
     p.add_argument("--warmup", type=int, default=TrainConfig.warmup_steps)
@@ -436,6 +471,7 @@ def cli(argv: list[str]) -> int:
     rank = int(os.environ.get("RANK", "0"))
     log = (lambda s: print(s, flush=True)) if rank == 0 else (lambda s: None)
     cfg = replace(TrainConfig(), width=a.width, input_hw=a.input, epochs=a.epochs,
+                  epoch_size=a.epoch_size,
                   batch_size=a.batch, lr=a.lr, warmup_steps=a.warmup, max_minutes=a.max_minutes,
                   bf16=a.bf16, threads=threads, seed=a.seed)
     try:

@@ -1,0 +1,363 @@
+"""The ledge detector at the public API: :class:`LedgeDetector` (YOLOv2 with the ledge-axis
+head, torch or onnxruntime) and ``ledgepose export ledge``.
+
+Weights are data: ``models/weights/manifest.json`` lists each shipped network
+(``{"default": name, "models": {name: entry}}``; an entry holds the file, its sha256, the
+model config, anchors, input size, classes, training recipe and measured metrics). Loading
+uses ``torch.load(weights_only=True)`` after checking the sha256; no network access ever.
+
+Frames: uint16 counts, uint8, float (e.g. degrees C) or palette RGB (inverted through
+:func:`ledgepose.io.to_scalar`); each is normalised by percentiles and letterboxed to the
+network size, and the boxes are mapped back to raw frame pixels ``(x1, y1, x2, y2)``.
+``angle_deg`` is the predicted long-axis angle ``atan2(dv, du) mod 180`` (letterboxing
+scales both axes alike, so it needs no mapping).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ledgepose.models.yolov2 import DecodedYOLOv2, YOLOv2, YOLOv2Config, postprocess
+from ledgepose.preprocess import PreprocessConfig, boxes_from_network, preprocess_frames
+from ledgepose.types import Detection
+
+__all__ = ["LedgeDetector", "DetectorConfig", "read_manifest", "sha256_file", "load_weights",
+           "weights_dir", "write_shipped_weights", "cli_export", "MANIFEST", "OUTPUT_NAMES"]
+
+MANIFEST = "manifest.json"
+OUTPUT_NAMES = ("boxes", "scores", "labels", "angles")
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Args:
+    score_threshold: least objectness x class probability kept.
+    iou_threshold: NMS overlap above which the lower-scoring box is dropped.
+    max_detections: at most this many per frame.
+    threads: CPU threads for torch / onnxruntime (None: ``LEDGEPOSE_THREADS`` or 2).
+    batch_size: frames per forward pass in :meth:`LedgeDetector.batch`.
+    """
+
+    score_threshold: float = 0.25
+    iou_threshold: float = 0.45
+    max_detections: int = 10
+    threads: int | None = None
+    batch_size: int = 16
+
+
+def weights_dir() -> Path:
+    """The folder of shipped weights (``ledgepose/models/weights``)."""
+    import ledgepose.models
+
+    return Path(ledgepose.models.__file__).resolve().parent / "weights"
+
+
+def sha256_file(path: str | Path) -> str:
+    """Hex sha256 of a file."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def read_manifest(path: str | Path | None = None) -> dict[str, Any]:
+    """The detector weights manifest; ``ValueError`` naming the path when missing/invalid."""
+    path = Path(path) if path else weights_dir() / MANIFEST
+    if not path.is_file():
+        raise ValueError(f"ledge detector weights manifest not found: {path}")
+    try:
+        man = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"ledge detector manifest {path} is not valid JSON: {exc}") from None
+    if not isinstance(man, dict) or "default" not in man or "models" not in man:
+        raise ValueError(f"ledge detector manifest {path} lacks 'default' / 'models'")
+    return man
+
+
+def load_weights(path: str | Path, sha256: str | None = None) -> dict[str, Any]:
+    """Load a weights file with ``weights_only=True`` after checking its sha256.
+
+    Raises:
+        ValueError: the file is missing, its sha256 differs from ``sha256`` (corrupt or
+            tampered), or it is not a ledge detector weights file (the message names the path).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"ledge detector weights file not found: {path}")
+    if sha256 is not None:
+        got = sha256_file(path)
+        if got != sha256:
+            raise ValueError(f"ledge detector weights {path} failed the sha256 check: file has "
+                             f"{got}, manifest expects {sha256} (corrupt or modified file)")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for a bad pickle/zip
+        raise ValueError(f"could not load ledge detector weights {path}: {exc}") from None
+    if not isinstance(payload, dict) or "state_dict" not in payload or "model" not in payload:
+        raise ValueError(f"{path} is not a ledge detector weights file (no state_dict/model)")
+    return payload
+
+
+def _model_from_payload(payload: dict[str, Any]) -> YOLOv2:
+    m = payload["model"]
+    cfg = YOLOv2Config(width=float(m["width"]),
+                       anchors=tuple(tuple(float(v) for v in a) for a in m["anchors"]),
+                       classes=tuple(m["classes"]), angle=bool(m["angle"]),
+                       in_channels=int(m.get("in_channels", 1)))
+    model = YOLOv2(cfg)
+    model.load_state_dict(payload["state_dict"])
+    return model.eval()
+
+
+def _onnx_cache(model: YOLOv2, input_hw: tuple[int, int], key: str) -> Path:
+    """Export once per weights hash into the cache folder (``LEDGEPOSE_CACHE`` or
+    ``~/.cache/ledgepose``); returns the ``.onnx`` path."""
+    from ledgepose.export import export_onnx
+
+    base = Path(os.environ.get("LEDGEPOSE_CACHE", Path.home() / ".cache" / "ledgepose"))
+    path = base / f"ledge_{key[:16]}_{input_hw[0]}x{input_hw[1]}.onnx"
+    if not path.is_file():
+        base.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=base) as tmp:
+            tmp_path = Path(tmp) / path.name
+            export_onnx(DecodedYOLOv2(model), tmp_path, (1, 1, *input_hw),
+                        metadata=_metadata(model, input_hw), output_names=OUTPUT_NAMES)
+            os.replace(tmp_path, path)
+    return path
+
+
+def _metadata(model: YOLOv2, input_hw: tuple[int, int]) -> dict[str, Any]:
+    c = model.config
+    return {"anchors": [list(a) for a in c.anchors], "input_hw": list(input_hw),
+            "classes": list(c.classes), "width": c.width, "angle": c.angle,
+            "outputs": list(OUTPUT_NAMES), "box_format": "xyxy network-input pixels",
+            "preprocess": "percentile 1-99 normalise to [0,1], letterbox, pad 0.5"}
+
+
+class LedgeDetector:
+    """Ledge boxes (with the axis angle) in thermal frames.
+
+    Example:
+        >>> det = LedgeDetector.from_pretrained(runtime="torch")  # doctest: +SKIP
+        >>> dets = det(frame)        # list[Detection], best first; [] when no ledge
+        >>> dets[0].box, dets[0].score, dets[0].angle_deg  # doctest: +SKIP
+
+    Args:
+        model: the YOLOv2 network (eval mode).
+        input_hw: network input ``(h, w)``.
+        runtime: ``"torch"`` (eager) or ``"onnx"`` (onnxruntime, threads set).
+        config: thresholds and threads.
+        onnx_path: the exported model for ``runtime="onnx"`` (exported on demand if None).
+        name: the manifest entry name, for reports.
+    """
+
+    def __init__(self, model: YOLOv2, input_hw: tuple[int, int], runtime: str = "onnx",
+                 config: DetectorConfig = DetectorConfig(), onnx_path: str | Path | None = None,
+                 name: str | None = None, key: str | None = None) -> None:
+        if runtime not in ("torch", "onnx"):
+            raise ValueError(f"runtime must be 'torch' or 'onnx', got {runtime!r}")
+        self.model = model.eval()
+        self.input_hw = (int(input_hw[0]), int(input_hw[1]))
+        self.runtime = runtime
+        self.config = config
+        self.name = name
+        self.classes = tuple(model.config.classes)
+        self.pre = PreprocessConfig(input_hw=self.input_hw)
+        self.threads = config.threads or int(os.environ.get("LEDGEPOSE_THREADS", "2"))
+        self._decoded = DecodedYOLOv2(self.model)
+        self._runner = None
+        if runtime == "onnx":
+            from ledgepose.export import OnnxRunner
+
+            path = onnx_path or _onnx_cache(model, self.input_hw, key or _state_key(model))
+            self._runner = OnnxRunner(path, threads=self.threads)
+
+    @classmethod
+    def from_pretrained(cls, name: str | None = None, runtime: str = "onnx",
+                        config: DetectorConfig | None = None, manifest: str | Path | None = None,
+                        **overrides: Any) -> LedgeDetector:
+        """The shipped detector (``models/weights``), checked against the manifest's sha256.
+
+        Args:
+            name: manifest entry (default: the manifest's ``default``).
+            runtime: ``"onnx"`` (default) or ``"torch"``.
+            config: thresholds/threads; ``overrides`` replace single fields
+                (``score_threshold=0.5``). The default threshold is the manifest's.
+        """
+        man = read_manifest(manifest)
+        name = name or man["default"]
+        if name not in man["models"]:
+            raise ValueError(f"no ledge detector {name!r} in the manifest; have "
+                             f"{sorted(man['models'])}")
+        entry = man["models"][name]
+        base = Path(manifest).parent if manifest else weights_dir()
+        payload = load_weights(base / entry["file"], entry["sha256"])
+        cfg = config or DetectorConfig(score_threshold=float(entry.get("score_threshold", 0.25)))
+        cfg = replace(cfg, **overrides) if overrides else cfg
+        return cls(_model_from_payload(payload), tuple(entry["input_hw"]), runtime, cfg,
+                   name=name, key=entry["sha256"])
+
+    @classmethod
+    def from_weights(cls, path: str | Path, runtime: str = "torch",
+                     config: DetectorConfig = DetectorConfig(),
+                     sha256: str | None = None) -> LedgeDetector:
+        """A detector from a weights file written by training (``best.pt``)."""
+        payload = load_weights(path, sha256)
+        return cls(_model_from_payload(payload), tuple(payload.get("input_hw", (288, 384))),
+                   runtime, config, name=Path(path).stem, key=sha256 or sha256_file(path))
+
+    def __call__(self, frame: Any) -> list[Detection]:
+        """Detections in one frame, best first (``[]`` when none passes the threshold).
+
+        Raises:
+            TypeError / ValueError: not an array, unsupported dtype, wrong shape, empty,
+                or no finite value (the message names ``frame``).
+        """
+        return self.batch([frame])[0]
+
+    def batch(self, frames: Sequence[Any]) -> list[list[Detection]]:
+        """Detections for each frame of ``frames`` (any mix of sizes and kinds)."""
+        if isinstance(frames, (np.ndarray, torch.Tensor)) and frames.ndim == 2:
+            raise ValueError("frames must be a sequence of frames; got one (H, W) array — "
+                             "call the detector on it directly")
+        out: list[list[Detection]] = []
+        step = max(1, self.config.batch_size)
+        for i in range(0, len(frames), step):
+            chunk = frames[i:i + step]
+            x, params = preprocess_frames(chunk, self.pre)
+            shapes = [_frame_hw(f) for f in chunk]
+            out.extend(self._detect(x, params, shapes))
+        if not out and len(frames) == 0:
+            return []
+        return out
+
+    def raw_outputs(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Decoded network outputs for a preprocessed batch ``(B, 1, h, w)``:
+        ``boxes (B, N, 4)`` network pixels, ``scores``, ``labels``, ``angles`` ``(B, N)``."""
+        if self._runner is not None:
+            return tuple(torch.from_numpy(o) for o in self._runner(x))
+        prev = torch.get_num_threads()
+        torch.set_num_threads(self.threads)
+        try:
+            with torch.inference_mode():
+                return self._decoded(x)
+        finally:
+            torch.set_num_threads(prev)
+
+    def _detect(self, x: torch.Tensor, params: torch.Tensor,
+                shapes: list[tuple[int, int]]) -> list[list[Detection]]:
+        c = self.config
+        kept = postprocess(*self.raw_outputs(x), score_threshold=c.score_threshold,
+                           iou_threshold=c.iou_threshold, max_det=c.max_detections)
+        result = []
+        for k, det in enumerate(kept):
+            boxes = boxes_from_network(det["boxes"][None].float(), params[k:k + 1])[0]
+            h, w = shapes[k]
+            boxes[:, 0::2] = boxes[:, 0::2].clamp(-0.5, w - 0.5)
+            boxes[:, 1::2] = boxes[:, 1::2].clamp(-0.5, h - 0.5)
+            result.append([
+                Detection(box=tuple(float(v) for v in b), score=float(s),
+                          label=self.classes[int(lab)],
+                          angle_deg=float(a) if self.model.config.angle else None)
+                for b, s, lab, a in zip(boxes.tolist(), det["scores"].tolist(),
+                                        det["labels"].tolist(), det["angles"].tolist(),
+                                        strict=True)])
+        return result
+
+    def export_onnx(self, path: str | Path) -> Path:
+        """Write the decoded network as ONNX (pinned opset, dynamic batch, metadata)."""
+        from ledgepose.export import export_onnx
+
+        meta = {**_metadata(self.model, self.input_hw), "name": self.name or ""}
+        return export_onnx(DecodedYOLOv2(self.model), path, (1, 1, *self.input_hw),
+                           metadata=meta, output_names=OUTPUT_NAMES)
+
+
+def _frame_hw(frame: Any) -> tuple[int, int]:
+    shape = getattr(frame, "shape", None)
+    if shape is None or len(shape) < 2:
+        return (0, 0)  # preprocess_frames has already raised for such input
+    if isinstance(frame, torch.Tensor) and len(shape) == 3 and shape[0] in (1, 3):
+        return int(shape[1]), int(shape[2])
+    return int(shape[0]), int(shape[1])
+
+
+def _state_key(model: YOLOv2) -> str:
+    h = hashlib.sha256()
+    for k, v in model.state_dict().items():
+        h.update(k.encode())
+        h.update(v.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
+def write_shipped_weights(weights: str | Path, name: str, recipe: dict[str, Any],
+                          metrics: dict[str, Any], out_dir: str | Path | None = None,
+                          score_threshold: float = 0.25, make_default: bool = True) -> Path:
+    """Copy a training ``best.pt`` into the weights folder and record it in the manifest.
+
+    The entry: file, sha256, size, model config (width, anchors, classes, angle), input
+    size, score threshold, training recipe and measured metrics.
+
+    Returns:
+        the path of the shipped weights file.
+    """
+    out_dir = Path(out_dir) if out_dir else weights_dir()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    payload = load_weights(weights)
+    dst = out_dir / f"{name}.pt"
+    if Path(weights).resolve() != dst.resolve():
+        shutil.copyfile(weights, dst)
+    man_path = out_dir / MANIFEST
+    man = read_manifest(man_path) if man_path.is_file() else {"default": name, "models": {}}
+    man["models"][name] = {
+        "file": dst.name, "sha256": sha256_file(dst), "bytes": dst.stat().st_size,
+        "architecture": "YOLOv2 (DarkNet-19, passthrough with darknet reorg) + ledge-axis head",
+        "config": {k: payload["model"][k] for k in ("width", "classes", "angle", "in_channels")},
+        "anchors": payload["model"]["anchors"], "anchors_unit": "grid cells (stride 32)",
+        "input_hw": list(payload.get("input_hw", (288, 384))), "classes": payload["model"][
+            "classes"], "score_threshold": score_threshold, "training": recipe,
+        "metrics": metrics,
+    }
+    if make_default:
+        man["default"] = name
+    tmp = man_path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(man, indent=2) + "\n")
+    os.replace(tmp, man_path)
+    return dst
+
+
+def cli_export(argv: list[str]) -> int:
+    """``ledgepose export ledge --onnx OUT.onnx [--weights best.pt | --name NAME]``."""
+    p = argparse.ArgumentParser(prog="ledgepose export ledge",
+                                description="Export the ledge detector to ONNX (decoded outputs "
+                                            "boxes/scores/labels/angles; NMS stays outside).")
+    p.add_argument("--onnx", type=Path, required=True, help="output .onnx file")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--weights", type=Path, help="a weights file from training (best.pt)")
+    src.add_argument("--name", help="a shipped manifest entry (default: the default)")
+    a = p.parse_args(argv)
+    try:
+        det = (LedgeDetector.from_weights(a.weights, runtime="torch") if a.weights
+               else LedgeDetector.from_pretrained(a.name, runtime="torch"))
+        path = det.export_onnx(a.onnx)
+    except ValueError as exc:
+        print(f"ledgepose export ledge: {exc}")
+        return 1
+    from ledgepose.export import OPSET
+
+    print(f"wrote {path} (opset {OPSET}, input 1x{det.input_hw[0]}x{det.input_hw[1]} with "
+          f"dynamic batch, outputs {', '.join(OUTPUT_NAMES)})")
+    return 0

@@ -1,0 +1,168 @@
+"""estimate(): end to end on drawn frames with a known camera (ground truth by construction),
+invariances (rotation, flips, altitude), debug record, None on nothing, bad inputs, and the
+baselines; one smoke run on a rendered scene."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ledgepose as lp
+from ledgepose.camera import Camera
+from ledgepose.geometry import GeometryConfig, estimate, hough_baseline, paper_baseline
+from ledgepose.geometry._synthetic import draw_ledge
+
+SHAPE = (120, 160)
+CAM = Camera(fx=300.0, fy=300.0, cx=79.5, cy=59.5, width=160, height=120)
+BOX = (20.0, 10.0, 139.0, 109.0)
+
+
+def _frame(angle: float, width_px: float, seed: int = 0, **kw) -> np.ndarray:
+    img = draw_ledge(SHAPE, angle_deg=angle, width_px=width_px, noise=0.01, seed=seed, **kw)
+    return (1000 + 300 * img).astype(np.uint16)  # Optris-like counts
+
+
+@pytest.mark.parametrize("angle", [0.0, 30.0, 75.0, 90.0, 120.0, 165.0])
+def test_recovers_orientation_width_and_centre(angle: float) -> None:
+    w_px, h = 14.0, 3.0
+    pose = estimate(_frame(angle, w_px, pipes=((26.0, 12.0, 0.95),)), BOX, CAM, h)
+    assert isinstance(pose, lp.LedgePose)
+    assert abs((pose.orientation_deg - angle + 90) % 180 - 90) < 0.2
+    assert pose.width_px == pytest.approx(w_px, rel=0.02)
+    assert pose.width_m == pytest.approx(w_px * h / CAM.fx, rel=0.02)
+    # the centre line passes through the principal point: centre = (0, 0, h)
+    np.testing.assert_allclose(pose.center_m, (0.0, 0.0, h), atol=0.005)
+    assert abs((pose.yaw_deg - angle + 90) % 180 - 90) < 0.2
+    assert 0.0 < pose.score <= 1.0
+    assert 0.0 < pose.sigma_width_m < 0.01 and 0.0 < pose.sigma_orientation_deg < 1.0
+    assert pose.to_dict()["width_m"] == pose.width_m
+
+
+def test_rotating_the_scene_rotates_orientation() -> None:
+    base = estimate(_frame(20.0, 12.0), BOX, CAM, 3.0)
+    for t in (25.0, 60.0, 110.0):
+        pose = estimate(_frame(20.0 + t, 12.0), BOX, CAM, 3.0)
+        d = (pose.orientation_deg - base.orientation_deg - t + 90) % 180 - 90
+        assert abs(d) < 0.2
+        assert pose.width_m == pytest.approx(base.width_m, rel=0.02)
+
+
+@pytest.mark.parametrize("flip", ["lr", "ud", "transpose"])
+def test_flips_move_the_answer(flip: str) -> None:
+    frame = _frame(25.0, 12.0, seed=4)
+    pose = estimate(frame, BOX, CAM, 3.0)
+    if flip == "lr":
+        f, expect = frame[:, ::-1], (180.0 - pose.orientation_deg) % 180
+        box = (SHAPE[1] - 1 - BOX[2], BOX[1], SHAPE[1] - 1 - BOX[0], BOX[3])
+    elif flip == "ud":
+        f, expect = frame[::-1], (180.0 - pose.orientation_deg) % 180
+        box = (BOX[0], SHAPE[0] - 1 - BOX[3], BOX[2], SHAPE[0] - 1 - BOX[1])
+    else:
+        f, expect = frame.T, (90.0 - pose.orientation_deg) % 180
+        box = (BOX[1], BOX[0], BOX[3], BOX[2])
+    cam = CAM if flip != "transpose" else Camera(300.0, 300.0, 59.5, 79.5, 120, 160)
+    flipped = estimate(np.ascontiguousarray(f), box, cam, 3.0)
+    assert abs((flipped.orientation_deg - expect + 90) % 180 - 90) < 0.2
+    assert flipped.width_m == pytest.approx(pose.width_m, rel=0.02)
+
+
+def test_doubling_altitude_doubles_width_for_same_pixels() -> None:
+    frame = _frame(40.0, 16.0)
+    a = estimate(frame, BOX, CAM, 3.0)
+    b = estimate(frame, BOX, CAM, 6.0)
+    assert b.width_m == pytest.approx(2 * a.width_m, rel=1e-6)
+    assert b.width_px == pytest.approx(a.width_px, rel=1e-6)
+    assert b.sigma_width_m == pytest.approx(2 * a.sigma_width_m, rel=1e-3)
+
+
+def test_without_camera_or_altitude_metric_fields_are_none() -> None:
+    frame = _frame(10.0, 12.0)
+    for kwargs in ({}, {"camera": CAM}, {"altitude_m": 3.0}):
+        pose = estimate(frame, BOX, **kwargs)
+        assert pose is not None
+        assert pose.width_m is None and pose.center_m is None and pose.yaw_deg is None
+        assert pose.width_px == pytest.approx(12.0, rel=0.03)
+
+
+def test_debug_record_and_rgb_input() -> None:
+    frame = _frame(60.0, 12.0)
+    pose, dbg = estimate(frame, BOX, CAM, 3.0, return_debug=True)
+    assert pose is not None
+    for key in ("segments", "merged", "pair", "edges_raw", "crop_box", "width_range_px",
+                "timings_ms"):
+        assert key in dbg
+    assert dbg["segments"].shape[1] == 4 and len(dbg["merged"]) >= 2
+    assert set(dbg["timings_ms"]) == {"segments", "merge", "search", "refine", "projection"}
+    x0, y0, x1, y1 = dbg["crop_box"]
+    assert x0 <= BOX[0] and y0 <= BOX[1] and x1 >= BOX[2] and y1 >= BOX[3]
+    rgb = np.repeat(((frame - frame.min()) // 2).astype(np.uint8)[..., None], 3, axis=2)
+    assert estimate(rgb, BOX, CAM, 3.0).width_px == pytest.approx(pose.width_px, rel=0.02)
+
+
+def test_nothing_found_is_none() -> None:
+    blank = np.full(SHAPE, 1200, np.uint16)
+    assert estimate(blank, BOX, CAM, 3.0) is None
+    pose, dbg = estimate(blank, BOX, CAM, 3.0, return_debug=True)
+    assert pose is None and dbg["segments"].shape == (0, 4)
+    # a ledge much wider than the metric range allows at this altitude: not a ledge
+    assert estimate(_frame(0.0, 14.0), BOX, CAM, 40.0) is None
+
+
+def test_angle_prior_is_used() -> None:
+    # two equally good strips crossing the box; the prior picks one
+    img = np.maximum(draw_ledge(SHAPE, angle_deg=0.0, width_px=10.0, noise=0.0),
+                     draw_ledge(SHAPE, angle_deg=90.0, width_px=10.0, noise=0.0))
+    frame = (1000 + 300 * img).astype(np.uint16)
+    a = estimate(frame, BOX, CAM, 3.0, prior_deg=88.0)
+    b = estimate(frame, BOX, CAM, 3.0, prior_deg=2.0)
+    assert abs((a.orientation_deg - 90 + 90) % 180 - 90) < 1.0
+    assert abs((b.orientation_deg + 90) % 180 - 90) < 1.0
+
+
+@pytest.mark.parametrize("kwargs, exc, word", [
+    ({"frame": "x"}, TypeError, "frame"),
+    ({"frame": np.zeros((5, 5, 2), np.uint8)}, ValueError, "frame"),
+    ({"frame": np.zeros((0, 5), np.uint16)}, ValueError, "frame"),
+    ({"frame": np.full(SHAPE, np.nan, np.float32)}, ValueError, "frame"),
+    ({"frame": np.zeros(SHAPE, bool)}, TypeError, "frame"),
+    ({"box": (1, 2, 3)}, ValueError, "box"),
+    ({"box": (50, 50, 10, 10)}, ValueError, "box"),
+    ({"box": "abcd"}, TypeError, "box"),
+    ({"camera": "cam"}, TypeError, "camera"),
+    ({"camera": Camera(300.0, 300.0, 10.0, 10.0, 20, 20)}, ValueError, "camera"),
+    ({"altitude_m": -2.0}, ValueError, "altitude_m"),
+    ({"altitude_m": "up"}, TypeError, "altitude_m"),
+    ({"attitude_deg": (1.0, 2.0, 3.0)}, TypeError, "attitude_deg"),
+    ({"prior_deg": "north"}, TypeError, "prior_deg"),
+    ({"prior_deg": float("nan")}, ValueError, "prior_deg"),
+    ({"config": {"d_gap_px": 3}}, TypeError, "config"),
+])
+def test_bad_inputs_name_the_argument(kwargs: dict, exc: type, word: str) -> None:
+    args = {"frame": _frame(0.0, 12.0), "box": BOX, "camera": CAM, "altitude_m": 3.0}
+    args.update(kwargs)
+    with pytest.raises(exc, match=word):
+        estimate(**args)
+
+
+@pytest.mark.parametrize("fn", [paper_baseline, hough_baseline])
+def test_baselines_on_a_clean_strip(fn) -> None:
+    pose = fn(_frame(35.0, 14.0), BOX, CAM, 3.0)
+    assert pose is not None
+    assert abs((pose.orientation_deg - 35.0 + 90) % 180 - 90) < 1.0
+    assert pose.width_m == pytest.approx(14.0 * 3.0 / 300.0, rel=0.15)
+    assert fn(np.full(SHAPE, 1200, np.uint16), BOX, CAM, 3.0) is None
+
+
+def test_public_names() -> None:
+    for name in ("estimate", "detect_segments", "merge_segments", "find_ledge", "refine_edges",
+                 "back_project", "GeometryConfig", "SegmentConfig", "MergeConfig",
+                 "SearchConfig", "RefineConfig"):
+        assert hasattr(lp.geometry, name) and name in lp.geometry.__all__
+    assert isinstance(GeometryConfig().merge.d_gap_px, float)
+
+
+def test_rendered_scene_smoke() -> None:
+    thermal = pytest.importorskip("ledgepose.synth.thermal")
+    sc = thermal.render_scene(7, negative=False)
+    pose = estimate(sc.frame, sc.ledge.box, sc.camera, sc.altitude_m)
+    assert pose is None or (0.0 <= pose.orientation_deg < 180.0 and pose.width_m > 0)
