@@ -29,10 +29,13 @@ from ledgepose.geometry.estimate import (
 from ledgepose.geometry.merge import merge_segments_greedy
 from ledgepose.geometry.projection import undistort_pixels
 from ledgepose.geometry.search import LedgePair, find_ledge_longest
-from ledgepose.geometry.segments import detect_segments
+from ledgepose.geometry.segments import SegmentConfig, detect_segments
 from ledgepose.types import LedgePose
 
-__all__ = ["HoughConfig", "paper_baseline", "hough_baseline"]
+__all__ = ["HoughConfig", "paper_baseline", "hough_baseline", "PAPER_SEGMENTS"]
+
+# LSD exactly as OpenCV ships it (the paper tunes nothing)
+PAPER_SEGMENTS = SegmentConfig(lsd_quant=2.0)
 
 
 @dataclass(frozen=True)
@@ -79,7 +82,7 @@ def paper_baseline(frame: Any, box: Any, camera: Any = None, altitude_m: float |
     crop, bounds = prepare_crop(img, box_t, cfg)
     if not crop.size:
         return None
-    seg = detect_segments(crop, None, cfg.segments)
+    seg = detect_segments(crop, None, PAPER_SEGMENTS)
     return _finish(crop, seg, np.array(bounds[:2], np.float64), box_t, camera, alt,
                    attitude_deg, cfg)
 

@@ -183,12 +183,15 @@ def merge_segments_greedy(segments: Any, config: MergeConfig | None = None) -> n
     seg = seg[np.argsort(-segment_lengths(seg), kind="stable")]
     lines: list[np.ndarray] = []
     for s in seg:
-        for k, line in enumerate(lines):
-            if _pair_relation(np.stack([line, s]), cfg)[0, 1]:
-                t = (line[2:] - line[:2]) / max(np.hypot(*(line[2:] - line[:2])), 1e-12)
-                proj = [float(np.dot(p - line[:2], t)) for p in (line[:2], line[2:], s[:2], s[2:])]
-                lines[k] = np.concatenate([line[:2] + min(proj) * t, line[:2] + max(proj) * t])
-                break
+        hit = np.zeros(0, bool)
+        if lines:
+            hit = _pair_relation(np.vstack([np.asarray(lines), s[None]]), cfg)[-1, :-1]
+        if hit.any():
+            k = int(np.argmax(hit))  # the first line formed that accepts it
+            line = lines[k]
+            t = (line[2:] - line[:2]) / max(np.hypot(*(line[2:] - line[:2])), 1e-12)
+            proj = [float(np.dot(p - line[:2], t)) for p in (line[:2], line[2:], s[:2], s[2:])]
+            lines[k] = np.concatenate([line[:2] + min(proj) * t, line[:2] + max(proj) * t])
         else:
             lines.append(s.copy())
     out = np.array(lines, np.float64).reshape(-1, 4)

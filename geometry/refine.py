@@ -12,7 +12,7 @@ through the stations, re-centred and repeated ``iterations`` times, with station
 residual exceeds ``outlier_k`` robust sigmas dropped (occluders, ledge ends), is the
 refined edge.
 
-Everything after the (detached) polarity, window and outlier choices is smooth in the
+Everything after the (piecewise constant) polarity, window and outlier choices is smooth in the
 image values and the input endpoints, so the result is differentiable in both and passes
 ``torch.autograd.gradcheck`` in float64.
 """
@@ -150,7 +150,7 @@ def _edge_offsets(grad: torch.Tensor, base: torch.Tensor, nrm: torch.Tensor, hal
     pol = torch.sign(gn.detach().sum(dim=(1, 2)))
     pol = torch.where(pol == 0, torch.ones_like(pol), pol)
     v = gn * pol[:, None, None]
-    floor = cfg.floor_frac * v.detach().amax(-1, keepdim=True)
+    floor = cfg.floor_frac * v.amax(-1, keepdim=True)
     w = torch.relu(v - floor) ** 2
     strength = w.sum(-1)
     off = (w * o).sum(-1) / strength.clamp_min(1e-12)

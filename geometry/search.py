@@ -98,6 +98,10 @@ class SearchConfig:
         wall_split: split off a wall strip on the nadir side (needs ``nadir_px``).
         wall_min_frac: the splitting line keeps this fraction of the width from both edges.
         wall_min_overlap: ... and overlaps at least this fraction of the pair's overlap.
+        profile_stations: stations of the along-averaged profile that looks for a corner LSD
+            missed (when no interior line is found).
+        profile_snr, profile_rel: a profile edge counts above this many noise sigmas and
+            this fraction of the nadir-side edge's gradient.
     """
 
     delta_max_deg: float = 4.0
@@ -120,6 +124,9 @@ class SearchConfig:
     wall_split: bool = True
     wall_min_frac: float = 0.15
     wall_min_overlap: float = 0.3
+    profile_stations: int = 48
+    profile_snr: float = 6.0
+    profile_rel: float = 0.03
 
 
 @dataclass(frozen=True)
@@ -424,36 +431,101 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
     if not score[best] > 0:
         return None
     if nadir_px is not None and cfg.wall_split:
-        split = _wall_split(lines, p, best, np.asarray(nadir_px, np.float64), cfg, rng)
+        nadir = np.asarray(nadir_px, np.float64)
+        new = None
+        split = _wall_split(lines, p, best, nadir, cfg, rng)
         if split is not None:
-            p1, _ = _replace_edge(p, best, lines, split, np.asarray(nadir_px, np.float64))
+            new = (split[0], *_line_at(lines, split[0], p, best))
+        elif image is not None and cfg.use_image:
+            prof = _profile_split(img, p, best, nadir, cfg, rng)
+            if prof is not None:
+                new = (-1, *prof)
+        if new is not None:
+            p1 = _replace_edge(p, best, nadir, *new)
             t1 = {n: v[best:best + 1] for n, v in terms.items()}
-            t1["wall_split"] = np.array([1.0])
+            t1["wall_split"] = np.array([1.0 if new[0] >= 0 else 2.0])
             return _result(lines, p1, 0, float(score[best]), t1, n_cand)
     return _result(lines, p, best, float(score[best]), terms, n_cand)
 
 
-def _replace_edge(p: _Pairs, k: int, lines: np.ndarray, split: tuple[int, float],
-                  nadir: np.ndarray) -> tuple[_Pairs, int]:
-    """Pair ``k`` with its nadir-side edge replaced by line ``split[0]``."""
-    c, rho_c = split
+def _replace_edge(p: _Pairs, k: int, nadir: np.ndarray, index: int, rho_at: float,
+                  slope: float) -> _Pairs:
+    """Pair ``k`` (as a one-pair set) with its nadir-side edge moved to offset ``rho_at``
+    (at the overlap middle) with ``slope``; ``index`` is the new line's index (-1: none)."""
+    t = p.t[k]
+    rho_n = float(nadir @ np.array([-t[1], t[0]]))
+    near_i = abs(p.rho_i[k] - rho_n) < abs(p.rho_j[k] - rho_n)
+    f = {name: getattr(p, name)[k:k + 1].copy() for name in p.__dataclass_fields__}
+    if near_i:
+        f["i"][0], f["rho_i"][0], f["slope_i"][0] = index, rho_at, slope
+    else:
+        f["j"][0], f["rho_j"][0], f["slope_j"][0] = index, rho_at, slope
+    f["width"][0] = abs(f["rho_j"][0] - f["rho_i"][0])
+    return _Pairs(**f)
+
+
+def _line_at(lines: np.ndarray, c: int, p: _Pairs, k: int) -> tuple[float, float]:
+    """Offset at the overlap middle and slope of line ``c`` in pair ``k``'s frame."""
+    t = p.t[k]
+    nrm = np.array([-t[1], t[0]])
+    d = lines[c, 2:] - lines[c, :2]
+    u = d / max(float(np.hypot(*d)), 1e-12)
+    slope = float(u @ nrm) / (float(u @ t) if abs(u @ t) > 1e-9 else 1e-9)
+    mid = 0.5 * (lines[c, :2] + lines[c, 2:])
+    sm = 0.5 * (p.s0[k] + p.s1[k])
+    return float(mid @ nrm) + slope * (sm - float(mid @ t)), slope
+
+
+def _profile_split(img: np.ndarray, p: _Pairs, k: int, nadir: np.ndarray, cfg: SearchConfig,
+                   rng: tuple[float, float]) -> tuple[float, float] | None:
+    """The faint top/wall corner inside pair ``k``, from the profile across the pair
+    averaged along it (median over stations, far more sensitive than LSD).
+
+    Returns ``(rho at the overlap middle, slope)`` of the new nadir-side edge, or None."""
     t = p.t[k]
     nrm = np.array([-t[1], t[0]])
     rho_n = float(nadir @ nrm)
-    near_i = abs(p.rho_i[k] - rho_n) < abs(p.rho_j[k] - rho_n)
-    d = lines[c, 2:] - lines[c, :2]
-    u = d / max(np.hypot(*d), 1e-12)
-    slope = float(u @ nrm) / (float(u @ t) if abs(u @ t) > 1e-9 else 1e-9)
-    f = {name: getattr(p, name)[k:k + 1].copy() for name in p.__dataclass_fields__}
+    ri, rj = p.rho_i[k], p.rho_j[k]
+    lo, hi = min(ri, rj), max(ri, rj)
+    if lo <= rho_n <= hi:
+        return None
+    far_is_i = abs(ri - rho_n) > abs(rj - rho_n)
+    far, near = (ri, rj) if far_is_i else (rj, ri)
+    slope = float(p.slope_i[k] if far_is_i else p.slope_j[k])
+    sgn = 1.0 if near > far else -1.0
+    step = 0.5
+    r = np.arange(0.0, abs(near - far) + 3.0 + 1e-9, step)          # from the far edge on
+    kk = cfg.profile_stations
+    s = p.s0[k] + (p.s1[k] - p.s0[k]) * (0.05 + 0.9 * (np.arange(kk) + 0.5) / kk)
     sm = 0.5 * (p.s0[k] + p.s1[k])
-    s_mid = float(0.5 * (lines[c, :2] + lines[c, 2:]) @ t)
-    rho_at = rho_c + slope * (sm - s_mid)
-    if near_i:
-        f["i"][0], f["rho_i"][0], f["slope_i"][0] = c, rho_at, slope
+    rho = far + slope * (s[:, None] - sm) + sgn * r[None, :]
+    x = s[:, None] * t[0] + rho * nrm[0]
+    y = s[:, None] * t[1] + rho * nrm[1]
+    v, m = _bilinear(img, x, y)
+    good = m.all(axis=1)
+    if good.sum() < 4:
+        return None
+    prof = v[good]
+    g_st = np.gradient(prof, step, axis=1)
+    g = np.median(g_st, axis=0)
+    noise = 1.4826 * np.median(np.abs(g_st - g), axis=0) / np.sqrt(good.sum())
+    g_near = np.abs(g[r >= abs(near - far) - 1.5]).max()
+    thr = np.maximum(cfg.profile_snr * noise, cfg.profile_rel * g_near)
+    ag = np.abs(g)
+    peak = (ag > thr) & (ag >= np.roll(ag, 1)) & (ag >= np.roll(ag, -1))
+    gap = max(2.0, cfg.wall_min_frac * abs(near - far))
+    peak &= (r >= max(rng[0], gap)) & (r <= abs(near - far) - gap) & (r <= rng[1])
+    idx = np.nonzero(peak)[0]
+    if len(idx) == 0:
+        return None
+    q = int(idx[0])  # the first edge from the far side: the top ends where the wall begins
+    if 0 < q < len(r) - 1:  # parabolic sub-sample peak
+        a_, b_, c_ = ag[q - 1], ag[q], ag[q + 1]
+        den = a_ - 2 * b_ + c_
+        off = 0.5 * (a_ - c_) / den if den != 0 else 0.0
     else:
-        f["j"][0], f["rho_j"][0], f["slope_j"][0] = c, rho_at, slope
-    f["width"][0] = abs(f["rho_j"][0] - f["rho_i"][0])
-    return _Pairs(**f), 0
+        off = 0.0
+    return far + sgn * (r[q] + off * step), slope
 
 
 def _subset(p: _Pairs, keep: np.ndarray) -> _Pairs:

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import csv
 import importlib
-import inspect
 import io
 import json
 import math
@@ -237,13 +236,10 @@ def write_csv(rows: list[dict[str, Any]], path: str | Path) -> None:
 
 # ---------------------------------------------------------------------------- work
 def default_estimator(runtime: str = "onnx", threads: int | None = None) -> Any:
-    """The shipped estimator, ``threads`` intra-op threads for the detector when it takes it."""
-    from ledgepose.detector import LedgeDetector
+    """The shipped estimator; ``threads``: the detector's CPU threads (default: its own)."""
     from ledgepose.pipeline import LedgePoseEstimator
 
-    kwargs: dict[str, Any] = {}
-    if threads and "threads" in inspect.signature(LedgeDetector.from_pretrained).parameters:
-        kwargs["threads"] = threads
+    kwargs: dict[str, Any] = {"threads": int(threads)} if threads else {}
     return LedgePoseEstimator.from_pretrained(runtime=runtime, **kwargs)
 
 

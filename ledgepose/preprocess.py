@@ -40,6 +40,23 @@ class PreprocessConfig:
     pad_value: float = 0.5
 
 
+def _percentiles(img: np.ndarray, lo_pct: float, hi_pct: float) -> tuple[float, float]:
+    """Percentiles of the finite pixels of one image, on a regular subsample of at most
+    ~65k pixels (np.percentile, linear); full-frame sorting (``torch.quantile``) measured
+    ~25x slower on this CPU and changes the values by well under one count."""
+    step = max(1, int(np.ceil(np.sqrt(img.size / 65536.0))))
+    sub = img[::step, ::step]
+    vals = sub[np.isfinite(sub)]
+    if vals.size == 0:
+        vals = img[np.isfinite(img)]
+    if vals.size == 0:
+        return 0.0, 0.0
+    lo, hi = np.percentile(vals, [lo_pct, hi_pct])
+    if hi - lo < 1e-6:
+        lo, hi = float(vals.min()), float(vals.max())
+    return float(lo), float(hi)
+
+
 def normalize_batch(x: torch.Tensor, lo_pct: float = 1.0, hi_pct: float = 99.0) -> torch.Tensor:
     """Per-image percentile normalisation to [0, 1]; non-finite pixels become 0.
 
@@ -48,19 +65,16 @@ def normalize_batch(x: torch.Tensor, lo_pct: float = 1.0, hi_pct: float = 99.0) 
     if x.ndim != 4:
         raise ValueError(f"x must have shape (B, 1, H, W), got {describe(x)}")
     x = x.float()
-    finite = torch.isfinite(x)
-    flat = torch.where(finite, x, torch.nan).flatten(1)
-    q = torch.tensor([lo_pct / 100.0, hi_pct / 100.0], dtype=x.dtype, device=x.device)
-    lo, hi = torch.nanquantile(flat, q, dim=1)                      # (B,), (B,)
-    flat_lo = torch.where(finite, x, torch.inf).flatten(1).amin(1)
-    flat_hi = torch.where(finite, x, -torch.inf).flatten(1).amax(1)
-    narrow = (hi - lo) < 1e-6
-    lo = torch.where(narrow, flat_lo, lo)
-    hi = torch.where(narrow, flat_hi, hi)
+    arr = x.detach().cpu().numpy()
+    bounds = [_percentiles(arr[b].reshape(arr.shape[-2:]) if arr.shape[1] == 1 else arr[b],
+                           lo_pct, hi_pct) for b in range(arr.shape[0])]
+    lo = torch.tensor([b[0] for b in bounds], dtype=x.dtype, device=x.device)
+    hi = torch.tensor([b[1] for b in bounds], dtype=x.dtype, device=x.device)
+    flat_img = ((hi - lo) < 1e-6).reshape(-1, 1, 1, 1)
     span = (hi - lo).clamp(min=1e-6).reshape(-1, 1, 1, 1)
     out = ((x - lo.reshape(-1, 1, 1, 1)) / span).clamp(0.0, 1.0)
-    flat_img = ((hi - lo) < 1e-6).reshape(-1, 1, 1, 1)
-    return torch.where(finite & ~flat_img, out, torch.zeros_like(out))
+    keep = torch.isfinite(x) & ~flat_img
+    return torch.where(keep, out, torch.zeros_like(out))
 
 
 def letterbox_params(src_hw: tuple[int, int], out_hw: tuple[int, int],
@@ -86,9 +100,14 @@ def letterbox(x: torch.Tensor, out_hw: tuple[int, int], pad_value: float = 0.5,
     h, w = x.shape[-2:]
     s, px, py = letterbox_params((h, w), out_hw)
     nh, nw = int(round(h * s)), int(round(w * s))
-    if (nh, nw) != (h, w):
+    if (nh, nw) != (h, w) and s < 1.0:
+        # torch's native antialiased bilinear: kornia's Gaussian-prefilter antialias measured
+        # ~6x slower (17 ms vs 2.8 ms for 382x288 -> 255x192 on one core).
+        x = F.interpolate(x, size=(nh, nw), mode="bilinear", align_corners=False,
+                          antialias=True)
+    elif (nh, nw) != (h, w):
         x = kornia.geometry.transform.resize(x, (nh, nw), interpolation="bilinear",
-                                             align_corners=False, antialias=s < 1.0)
+                                             align_corners=False)
     oh, ow = out_hw
     pads = (int(px), ow - nw - int(px), int(py), oh - nh - int(py))
     out = F.pad(x, pads, value=pad_value)

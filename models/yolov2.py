@@ -120,6 +120,7 @@ class DecodedYOLOv2(nn.Module):
     def __init__(self, model: YOLOv2) -> None:
         super().__init__()
         self.model = model
+        self.train(model.training)  # a new Module defaults to training mode; mirror the model
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
         cfg = self.model.config

@@ -32,6 +32,7 @@ from ledgepose.synth.thermal import (
 # No noise, texture, distractors or edge wander: only the geometry shows.
 CLEAN = dict(netd_k_range=(0.0, 0.0), fpn_column_k_range=(0.0, 0.0),
              vignetting_k_range=(0.0, 0.0), edge_roughness_m_range=(0.0, 0.0), chip_rate=0.0,
+             gradient_k_std=0.0, dead_pixel_rate=0.0,
              occluder_rate=0.0, pipe_rate=0.0, roof_strip_rate=0.0, texture_gain=0.0,
              shadow_prob=0.0, gutter_prob=0.0, window_prob=0.0, road_prob=0.0,
              roof_drop_range_m=(0.05, 0.06),
@@ -79,6 +80,31 @@ def test_edges_match_rendered_gradient(seed: int, distortion: bool) -> None:
     for edge in scene.ledge.edges:
         off = _edge_offsets(scene, edge)
         assert np.median(np.abs(off)) < 0.06, off
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_box_matches_rendered_strip(seed: int) -> None:
+    cfg = SceneConfig(ledge_end_prob=0.0, **CLEAN)
+    scene = render_scene(seed, cfg, negative=False, preset="optris-pi450-o80",
+                         camera_offset_m=0.0, width_m=0.4, altitude_m=3.0)
+    cam, led, p = scene.camera, scene.ledge, scene.params
+    assert cam.has_distortion
+    t = counts_to_celsius(scene.frame)
+    # Each pixel is on the ground side or the roof side of the ledge's centre line (found
+    # through the true lens); it is ledge where it is past the 50 % level towards the ledge.
+    vv, uu = np.mgrid[0:cam.height, 0:cam.width]
+    und = undistort_pixels(np.stack([uu.ravel(), vv.ravel()], 1).astype(float), cam)
+    und = und * [cam.fx, cam.fy] + [cam.cx, cam.cy]
+    (g1, g2), (r1, _) = np.reshape(led.edges[0], (2, 2)), np.reshape(led.edges[1], (2, 2))
+    mid, d = (g1 + r1) / 2, (g2 - g1) / np.linalg.norm(g2 - g1)
+    side = np.sign((und - mid) @ [-d[1], d[0]]) == np.sign((r1 - mid) @ [-d[1], d[0]])
+    other = np.where(side, p["t_roof_c"], p["t_ground_c"]).reshape(t.shape)
+    ledge = np.abs(t - p["t_ledge_c"]) < 0.5 * np.abs(other - p["t_ledge_c"])
+    ys, xs = np.nonzero(ledge)
+    x1, y1, x2, y2 = led.box
+    # The box runs to the frame side (-0.5), the mask to the first pixel centre (0).
+    assert abs(xs.min() - x1) < 1.0 and abs(xs.max() - x2) < 1.0
+    assert abs(ys.min() - y1) < 1.0 and abs(ys.max() - y2) < 1.0
 
 
 def test_truth_geometry_by_construction() -> None:
@@ -159,7 +185,9 @@ def test_frame_format_per_preset(preset: str) -> None:
     cam = Camera.preset(preset)
     assert scene.frame.shape == (cam.height, cam.width) and scene.frame.dtype == np.uint16
     t = counts_to_celsius(scene.frame)
-    assert -20 < t.min() < t.max() < 150
+    assert -20 <= t.min() < t.max() <= 150  # dead pixels sit at the ends of the ADC span
+    lo, hi = np.percentile(t, [1, 99])
+    assert -10 < lo < hi < 90
     assert scene.camera.width == cam.width and scene.params["preset"] == preset
 
 

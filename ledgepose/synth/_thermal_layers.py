@@ -3,9 +3,9 @@
 Each pixel's undistorted ray ``(x, y, 1)`` meets the planes of the scene at known depths:
 ground ``Z = A + ground_drop``, roof ``Z = A + roof_drop``, ledge top ``Z = A`` (A the
 altitude), and the vertical walls of the parapet in between. In a nadir view the visibility
-order of these surfaces is fixed, so they are composited back to front (ground, roof, pipes,
-walls, ledge top, occluders), each with its analytic pixel coverage (see
-:mod:`ledgepose.synth._thermal_texture`). With ``q = x n_x + y n_y`` and
+order of these surfaces is fixed: ground, facade, then the building's bands across the ledge
+(ledge top, inner wall, roof with its pipes), then upright occluders, each with its analytic
+pixel coverage (see :mod:`ledgepose.synth._thermal_texture`). With ``q = x n_x + y n_y`` and
 ``p = x d_x + y d_y`` a ray meets depth ``Z`` at ``a = Z p``, ``s = Z q + s_cam``.
 """
 
@@ -102,11 +102,19 @@ def _ground_at(c: _Ctx, rng: np.random.Generator, q: np.ndarray, p: np.ndarray,
     t += F32(plan.t_ground_c)
     veg = fractal(rng, u, v, float(rng.uniform(6, 20)), 1.0, foot)
     veg -= F32(rng.uniform(-0.3, 0.6))
-    veg *= F32(2.5)
+    veg *= F32(rng.uniform(2.5, 8.0))  # lawn/paving boundaries, soft to crisp
     t += F32(plan.veg_delta_k) * ramp(veg)
     if plan.road is not None:
-        road = band(v, plan.road.s0_m, plan.road.s1_m, g)
+        r0, r1 = plan.road.s0_m, plan.road.s1_m
+        if plan.sidewalk_m:
+            walk = band(v, r0 - plan.sidewalk_m, r1 + plan.sidewalk_m, g)
+            _blend(t, walk, F32(plan.t_ground_c + plan.sidewalk_k))
+        road = band(v, r0, r1, g)
         _blend(t, road, F32(plan.t_ground_c + plan.road.delta_k))
+        if plan.road_marking_k:  # dashed centre line (reflective paint: cooler by day)
+            mid = 0.5 * (plan.road.s0_m + plan.road.s1_m)
+            dash = ramp((frac(u * F32(1 / 6.0)) - F32(0.5)) * F32(6.0) / g)
+            t += F32(plan.road_marking_k) * band(v, mid - 0.07, mid + 0.07, g) * dash
     for patch in plan.patches:
         t += F32(patch.delta_k) * _patch_cover(patch, u, v, g)
     for b in plan.ground_bands:
@@ -147,13 +155,23 @@ def _roof_field(c: _Ctx, rng: np.random.Generator) -> np.ndarray:
                  z / c.f)
     tr += F32(plan.t_roof_c)
     tr += _roof_pattern(c, a, s, g)
+    pad = 3.0 * z * float(c.gq_max)  # three pixels, in metres on the roof
+    flat_t, flat_a, flat_s, flat_g = tr.reshape(-1), a.reshape(-1), s.reshape(-1), g.reshape(-1)
     for b in plan.roof_bands:
-        tr += F32(b.delta_k) * band(s, b.s0_m, b.s1_m, g + F32(b.soft_m))
-    for patch in plan.roof_patches:  # shadows of objects standing on the roof
-        tr += F32(patch.delta_k) * _patch_cover(patch, a, s, g)
+        idx = np.flatnonzero(np.abs(flat_s - F32(0.5 * (b.s0_m + b.s1_m)))
+                             < F32(0.5 * (b.s1_m - b.s0_m) + 2 * b.soft_m + pad))
+        flat_t[idx] += F32(b.delta_k) * band(flat_s[idx], b.s0_m, b.s1_m,
+                                             flat_g[idx] + F32(b.soft_m))
+    for pt in plan.roof_patches:  # repairs, and shadows of objects standing on the roof
+        r = math.hypot(pt.half_u_m, pt.half_v_m) + 2 * pt.soft_m + pad
+        idx = np.flatnonzero((np.abs(flat_a - F32(pt.u_m)) < F32(r))
+                             & (np.abs(flat_s - F32(pt.v_m)) < F32(r)))
+        flat_t[idx] += F32(pt.delta_k) * _patch_cover(pt, flat_a[idx], flat_s[idx], flat_g[idx])
     if plan.roof_edge_k:  # warm/cool margin along the parapet (sheltered, heat-soaked)
-        margin = F32(1) - (s - F32(plan.geo.width_m / 2)) * F32(1 / plan.roof_edge_len_m)
-        tr += F32(plan.roof_edge_k) * np.clip(margin, 0, 1)
+        hw = plan.geo.width_m / 2
+        idx = np.flatnonzero(flat_s < F32(hw + plan.roof_edge_len_m))
+        margin = F32(1) - (flat_s[idx] - F32(hw)) * F32(1 / plan.roof_edge_len_m)
+        flat_t[idx] += F32(plan.roof_edge_k) * np.clip(margin, 0, 1)
     for pipe in plan.pipes:
         _pipe(c, tr, pipe, z)
     return tr
@@ -287,7 +305,8 @@ def _ledge_field(c: _Ctx, a: np.ndarray, q: np.ndarray, p: np.ndarray, idx: np.n
 
 
 def _occluder(c: _Ctx, t: np.ndarray, o: Occluder) -> None:
-    cam = c.camera
+    """An upright prism: its footprint swept from top to base depth (so its sides show
+    towards the frame edges), the top face at ``top_c``, the sides at ``side_c``."""
     box = _occluder_bbox(c, o)
     if box is None:
         return
@@ -299,7 +318,7 @@ def _occluder(c: _Ctx, t: np.ndarray, o: Occluder) -> None:
     shift = math.hypot(abs(o.a_m), abs(o.s_m - c.plan.geo.s_cam_m)) * o.height_m / o.base_z_m
     steps = int(np.clip(math.ceil(shift / max(0.5 * min(o.half_a_m, o.half_s_m), 1e-3)), 1, 16))
     cov_all = np.zeros(q.shape, np.float32)
-    cov_top = None
+    cov_top = hot = None
     for z in np.linspace(z_top, o.base_z_m, steps + 1):
         a = F32(z) * p - F32(o.a_m)
         s = F32(z) * q + F32(c.plan.geo.s_cam_m - o.s_m)
@@ -317,11 +336,10 @@ def _occluder(c: _Ctx, t: np.ndarray, o: Occluder) -> None:
                            / (F32(z) * g))
         np.maximum(cov_all, cov, out=cov_all)
     value = F32(o.side_c) + F32(o.top_c - o.side_c) * cov_top
-    if o.kind in ("person", "ac"):
+    if hot is not None:  # a head, a fan outlet
         value += F32(3.0 if o.kind == "person" else 8.0) * hot * cov_top
     sub = t[v0:v1, u0:u1]
     _blend(sub, cov_all, value)
-    del cam
 
 
 def _occluder_bbox(c: _Ctx, o: Occluder) -> tuple[int, int, int, int] | None:

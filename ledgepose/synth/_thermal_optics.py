@@ -223,15 +223,49 @@ def sample_camera(rng: np.random.Generator, preset: str, config: Any) -> Camera:
 
 @dataclass(frozen=True)
 class SensorDraw:
+    """The sensor parameters drawn for one frame (recorded in the truth)."""
+
     blur_sigma_px: float
+    blur_aspect: float
+    sharpen_k: float
     vignetting_k: float
+    gradient_k: tuple[float, float]
     fpn_col_k: float
     netd_k: float
+    dead_pixels: int
+
+
+def _optics(temp_c: np.ndarray, draw: SensorDraw) -> np.ndarray:
+    """Gaussian PSF (slightly anisotropic) and, sometimes, the camera's edge enhancement.
+
+    Both filters are symmetric, so the 50 % crossing of a straight edge does not move.
+    """
+    sx = draw.blur_sigma_px
+    t = cv2.GaussianBlur(temp_c, (0, 0), sx, sigmaY=sx * draw.blur_aspect,
+                         borderType=cv2.BORDER_REPLICATE)
+    if draw.sharpen_k:
+        low = cv2.GaussianBlur(t, (0, 0), 2.0 * sx, borderType=cv2.BORDER_REPLICATE)
+        t += np.float32(draw.sharpen_k) * (t - low)
+    return t
+
+
+def _draw_sensor(rng: np.random.Generator, config: Any) -> SensorDraw:
+    return SensorDraw(
+        blur_sigma_px=float(rng.uniform(*config.blur_sigma_px_range)),
+        blur_aspect=float(np.exp(rng.uniform(-0.2, 0.2))),
+        sharpen_k=float(rng.uniform(0.2, 0.8)) * float(rng.uniform() < config.sharpen_prob),
+        vignetting_k=float(rng.uniform(*config.vignetting_k_range)),
+        gradient_k=(float(rng.normal(0, config.gradient_k_std)),
+                    float(rng.normal(0, config.gradient_k_std))),
+        fpn_col_k=float(rng.uniform(*config.fpn_column_k_range)),
+        netd_k=float(rng.uniform(*config.netd_k_range)),
+        dead_pixels=int(rng.poisson(config.dead_pixel_rate)))
 
 
 def apply_sensor(temp_c: np.ndarray, rng: np.random.Generator, config: Any
                  ) -> tuple[np.ndarray, SensorDraw]:
-    """Blur, vignetting, column/row fixed-pattern noise, temporal noise, 14-bit ADC, counts.
+    """Optics (blur, edge enhancement), vignetting and a NUC-drift gradient, column/row
+    fixed-pattern noise, temporal noise, dead pixels, 14-bit ADC, Optris counts.
 
     Args:
         temp_c: ``(H, W)`` float32 scene temperature (degrees C) at the detector.
@@ -241,15 +275,17 @@ def apply_sensor(temp_c: np.ndarray, rng: np.random.Generator, config: Any
         ``(counts (H, W) uint16 = 10 * T + 1000, the drawn sensor parameters)``.
     """
     h, w = temp_c.shape
-    draw = SensorDraw(float(rng.uniform(*config.blur_sigma_px_range)),
-                      float(rng.uniform(*config.vignetting_k_range)),
-                      float(rng.uniform(*config.fpn_column_k_range)),
-                      float(rng.uniform(*config.netd_k_range)))
-    t = cv2.GaussianBlur(temp_c, (0, 0), draw.blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
+    draw = _draw_sensor(rng, config)
+    t = _optics(temp_c, draw)
     t += draw.vignetting_k * _radius2(h, w)
-    t += (rng.standard_normal(w, dtype=np.float32) * draw.fpn_col_k)[None, :]
-    t += (rng.standard_normal(h, dtype=np.float32) * (0.3 * draw.fpn_col_k))[:, None]
+    gu = np.linspace(-0.5, 0.5, w, dtype=np.float32) * np.float32(draw.gradient_k[0])
+    gv = np.linspace(-0.5, 0.5, h, dtype=np.float32) * np.float32(draw.gradient_k[1])
+    t += (rng.standard_normal(w, dtype=np.float32) * draw.fpn_col_k + gu)[None, :]
+    t += (rng.standard_normal(h, dtype=np.float32) * (0.3 * draw.fpn_col_k) + gv)[:, None]
     t += _noise_crop(rng, h, w) * np.float32(draw.netd_k)
+    if draw.dead_pixels:
+        t[rng.integers(0, h, draw.dead_pixels), rng.integers(0, w, draw.dead_pixels)] = (
+            rng.choice(np.asarray(config.adc_range_c, np.float32), draw.dead_pixels))
     t_min, t_max = config.adc_range_c
     lsb = (t_max - t_min) / (2**14 - 1)
     code = np.clip(np.rint((t - np.float32(t_min)) * np.float32(1 / lsb)), 0, 2**14 - 1)

@@ -122,6 +122,9 @@ class Plan:
     road: Band | None
     patches: list[Patch] = field(default_factory=list)
     roof_patches: list[Patch] = field(default_factory=list)
+    road_marking_k: float = 0.0
+    sidewalk_m: float = 0.0
+    sidewalk_k: float = 0.0
     sun_dir: tuple[float, float] | None = None  # (a, s) unit vector towards the sun
     sun_tan: float = 0.0  # tan of the sun's zenith angle
     shadow_k: float = 0.0
@@ -247,6 +250,10 @@ def _add_ground(rng: np.random.Generator, plan: Plan, fam: Family, config: Any,
         c = v0 + float(rng.uniform(-half, half))
         plan.road = Band(c, c + float(rng.uniform(3, 9)),
                          float(rng.uniform(2, 10) if fam.sun else rng.uniform(0.5, 3)))
+        plan.road_marking_k = float(-rng.uniform(1, 4)) * float(rng.uniform() < 0.6)
+        if rng.uniform() < 0.6:  # pavements along both kerbs
+            plan.sidewalk_m = float(rng.uniform(1.2, 3.5))
+            plan.sidewalk_k = _nonzero(rng, -5, 5, 1.0)
         for _ in range(int(rng.integers(0, 5))):
             plan.patches.append(Patch(
                 u0 + float(rng.uniform(-half, half)),
@@ -301,6 +308,13 @@ def _add_roof(rng: np.random.Generator, plan: Plan, fam: Family, config: Any) ->
         s0 = hw + float(rng.uniform(0.15, 3.0))
         plan.roof_bands.append(Band(s0, s0 + w * float(rng.uniform(0.6, 1.5)),
                                     _nonzero(rng, -8, 8, 1.0)))
+    for _ in range(int(rng.poisson(1.0))):  # repairs, hatches flush with the roof, stains
+        half = plan.geo.altitude_m * 0.8
+        plan.roof_patches.append(Patch(
+            float(rng.uniform(-half, half)), hw + float(rng.uniform(0.2, half)),
+            float(rng.uniform(0.2, 1.5)), float(rng.uniform(0.2, 1.5)),
+            float(rng.normal(0, 0.03)), _nonzero(rng, -4, 4, 0.5) * config.texture_gain,
+            float(rng.uniform(0.0, 0.1)), bool(rng.uniform() < 0.3)))
     for _ in range(int(rng.poisson(config.pipe_rate))):
         dia = w * float(rng.uniform(0.6, 1.4)) if rng.uniform() < 0.6 else float(
             rng.uniform(0.04, 0.4))

@@ -12,9 +12,21 @@ shadows, chipped and rough edges, ledge ends. The sensor adds optical blur, vign
 column fixed-pattern noise, temporal noise (NETD), 14-bit quantisation and writes Optris
 counts ``10 * T + 1000`` as uint16.
 
-Edges are antialiased by analytic coverage (a symmetric ramp), so after the symmetric blur
-the 50 % crossing of each ledge edge is at its geometric position: the truth is exact to
-far below 0.1 px (edge roughness, zero-mean, of a few millimetres is the only deviation).
+Families (``FAMILIES``; hold one out with ``SceneConfig(families=...)``): ``concrete``,
+``membrane`` (hot bitumen, welded seams), ``metal`` (low emissivity: the roof looks cold,
+standing seams), ``tiles``, ``gravel`` (sunny days: roof hotter than the ledge, shadows),
+``overcast`` (small contrasts, no shadows) and ``night`` (the contrast may invert: the
+ledge's thermal mass keeps it warmer than the roof, or not). A metal coping cap (cold in the
+sun) can replace the concrete ledge top in sunny families.
+
+Across the ledge a nadir view sees adjacent bands (ground, facade when the camera is outside
+the building, ledge top, inner parapet wall when it is above the roof, roof); they are
+composited as bands with analytic pixel coverage (a symmetric ramp), so after the
+symmetric blur the 50 % crossing of each ledge edge is at its geometric position: the truth
+is exact to far below 0.1 px (tested), the only deviation being a zero-mean edge wander of
+about a millimetre and rare chips. The ground (far below, no truth on it) is rendered at half
+resolution. Not modelled: corners (a second, perpendicular ledge arm), camera tilt (the
+camera looks straight down), reflections of the UAV.
 
 Conventions: pixels u right, v down, pixel centres at integers; boxes xyxy in raw
 (distorted) frame pixels, clipped to the frame ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``;
@@ -81,7 +93,10 @@ class SceneConfig:
         edge_roughness_m_range: std of the edge wander (metres, zero mean).
         blur_sigma_px_range: Gaussian PSF std; netd_k_range: temporal noise std;
         fpn_column_k_range: column offset std; vignetting_k_range: corner offset;
-        adc_range_c: the 14-bit ADC span.
+        adc_range_c: the 14-bit ADC span (dead pixels read its ends).
+        sharpen_prob: chance of the camera's edge enhancement (symmetric unsharp mask);
+        gradient_k_std: std of a frame-wide linear offset (NUC drift, kelvin edge to edge);
+        dead_pixel_rate: Poisson mean of stuck pixels per frame.
     """
 
     presets: tuple[str, ...] = tuple(Camera.presets())
@@ -118,6 +133,9 @@ class SceneConfig:
     fpn_column_k_range: tuple[float, float] = (0.01, 0.08)
     vignetting_k_range: tuple[float, float] = (-0.8, 1.5)
     adc_range_c: tuple[float, float] = (-20.0, 150.0)
+    sharpen_prob: float = 0.2
+    gradient_k_std: float = 0.3
+    dead_pixel_rate: float = 0.5
 
     def __post_init__(self) -> None:
         bad = [p for p in self.presets if p not in Camera.presets()]
@@ -195,7 +213,12 @@ class Scene:
         ledge: the ledge truth, None for negatives.
         family: scene family name (hold out whole families with ``SceneConfig.families``).
         seed: the seed that re-renders this scene alone.
-        params: JSON-ready scene parameters (temperatures, drops, distractors, sensor).
+        params: JSON-ready scene parameters: ``preset``, ``negative``, the plan
+            (``t_ledge_c``, ``t_roof_c``, ``t_ground_c``, ..., ``roof_drop_m``,
+            ``ground_drop_m``, ``geo`` with ``s_cam_m`` (camera offset from the centre line,
+            + towards the roof) and ``a_end_m`` (ledge end, None if none), ``pipes``,
+            ``roof_bands``, ``occluders``, ...) and ``sensor`` (blur, NETD, FPN, ...).
+            Useful to study failures by distractor; not a stable schema.
     """
 
     frame: np.ndarray

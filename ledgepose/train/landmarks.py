@@ -41,7 +41,8 @@ from ledgepose.models.landmark_net import (
 )
 from ledgepose.types import LANDMARK_CLASSES
 
-__all__ = ["TrainConfig", "load_folder", "augment_batch", "evaluate", "train", "cli"]
+__all__ = ["TrainConfig", "load_folder", "augment_batch", "evaluate", "train", "train_head",
+           "cli"]
 
 _IMAGE_EXT = (".jpg", ".jpeg", ".png", ".bmp")
 
@@ -201,14 +202,18 @@ def evaluate(model: torch.nn.Module, images_u8: torch.Tensor, boxes: torch.Tenso
     """Accuracy (label right and IoU >= 0.5, score above threshold) on landmark frames, mean
     IoU, and the rejection rate (score below threshold) on frames without a landmark."""
     model.eval()
-    outs = []
+    raws = []
     for i in range(0, len(images_u8), batch_size):
         x = (images_u8[i:i + batch_size].float() / 255).contiguous(
             memory_format=torch.channels_last)
-        outs.append(decode_landmarks(model(x).float()))
-    pb = torch.cat([o[0] for o in outs])
-    ps = torch.cat([o[1] for o in outs])
-    pc = torch.cat([o[2] for o in outs]).argmax(-1)
+        raws.append(model(x).float())
+    return _metrics(torch.cat(raws), boxes, classes, score_threshold)
+
+
+def _metrics(raw: torch.Tensor, boxes: torch.Tensor, classes: torch.Tensor,
+             score_threshold: float) -> dict[str, float]:
+    pb, ps, pcs = decode_landmarks(raw)
+    pc = pcs.argmax(-1)
     pos = classes >= 0
     iou = box_iou(pb, boxes)
     ok = pos & (pc == classes) & (iou >= 0.5) & (ps >= score_threshold)
@@ -218,7 +223,6 @@ def evaluate(model: torch.nn.Module, images_u8: torch.Tensor, boxes: torch.Tenso
     return res
 
 
-# ----------------------------------------------------------------------------- training
 class _Ema:
     """Exponential moving average of weights and buffers, with the usual warm-up of the decay
     (``min(decay, (1 + n) / (10 + n))``) so that early, far-off weights fade out quickly."""
@@ -312,6 +316,92 @@ def train(train_data: tuple, val_data: tuple, net_cfg: LandmarkNetConfig, cfg: T
     return ema.module, best
 
 
+@torch.inference_mode()
+def _features(model: LandmarkNet, images_u8: torch.Tensor, flip: bool = False,
+              batch_size: int = 64) -> torch.Tensor:
+    """C4 features ``(N, 6272)`` (bfloat16) of uint8 images, optionally mirrored."""
+    model.eval()
+    out = []
+    for i in range(0, len(images_u8), batch_size):
+        x = images_u8[i:i + batch_size].float() / 255
+        x = (x.flip(-1) if flip else x).contiguous(memory_format=torch.channels_last)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            f = model.c4(model.c3(model.c2(model.c1(x))))
+        out.append(f.flatten(1).to(torch.bfloat16))
+    return torch.cat(out)
+
+
+def _head(model: LandmarkNet, f: torch.Tensor) -> torch.Tensor:
+    h = torch.nn.functional.leaky_relu(model.fc1(f), 0.1)
+    return model.d1(model.drop(h)).view(f.shape[0], 7, 7, -1)
+
+
+def train_head(backbone: str | Path, train_data: tuple, val_data: tuple,
+               net_cfg: LandmarkNetConfig, cfg: TrainConfig, out_dir: str | Path,
+               log=print) -> tuple[LandmarkNet, dict]:
+    """Train only FC1 + D1 of a ``net_cfg`` network on the frozen C1-C4 of a trained checkpoint.
+
+    The cheap way to give the paper's FC-4096 size a fair-ish row in the benchmark when there
+    is no CPU time to train it end to end: C4 features of the training images and their
+    mirror images are computed once, then the head is trained on them (no other
+    augmentation). Writes ``best.pt`` / ``last.pt`` like :func:`train`.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    ck = torch.load(backbone, map_location="cpu", weights_only=True)
+    model = LandmarkNet(net_cfg).to(memory_format=torch.channels_last)
+    convs = {k: v for k, v in ck["model"].items() if k.split(".")[0] in ("c1", "c2", "c3", "c4")}
+    missing = model.load_state_dict(convs, strict=False).missing_keys
+    if not convs or any(not k.startswith(("fc1", "d1")) for k in missing):
+        raise ValueError(f"{backbone} does not hold the conv layers C1-C4 of a LandmarkNet")
+    images, boxes, classes = train_data
+    t0 = time.time()
+    feats = torch.cat([_features(model, images), _features(model, images, flip=True)])
+    fboxes = torch.cat([boxes, torch.stack([1 - boxes[:, 2], boxes[:, 1], 1 - boxes[:, 0],
+                                            boxes[:, 3]], -1)])
+    fclasses = torch.cat([classes, classes])
+    vfeats = _features(model, val_data[0])
+    log(f"features of {len(feats)} training and {len(vfeats)} validation images in "
+        f"{time.time() - t0:.0f} s")
+    params = list(model.fc1.parameters()) + list(model.d1.parameters())
+    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps = len(feats) // cfg.batch_size
+    total, budget_s = steps * cfg.epochs, (cfg.max_minutes or 1e9) * 60
+    t0, step, best, best_key = time.time(), 0, {}, (-1.0, -1.0)
+    for epoch in range(cfg.epochs):
+        model.train()
+        perm = torch.randperm(len(feats), generator=gen)
+        for i in range(steps):
+            idx = perm[i * cfg.batch_size:(i + 1) * cfg.batch_size]
+            progress = max(step / total, (time.time() - t0) / budget_s)
+            for g in opt.param_groups:
+                g["lr"] = cfg.lr * _lr_factor(progress, step, cfg.warmup_steps)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+                raw = _head(model, feats[idx].float())
+            loss = landmark_loss(raw.float(), fboxes[idx], fclasses[idx])["loss"]
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            step += 1
+        model.eval()
+        with torch.inference_mode():
+            raw = torch.cat([_head(model, vfeats[i:i + 256].float())
+                             for i in range(0, len(vfeats), 256)])
+        metrics = _metrics(raw, val_data[1], val_data[2], cfg.score_threshold)
+        metrics.update(epoch=epoch, step=step, minutes=(time.time() - t0) / 60,
+                       train_loss=float(loss.detach()), head_only_from=str(backbone))
+        log("val " + json.dumps(metrics))
+        _save(out / "last.pt", model, net_cfg, epoch, metrics)
+        if (metrics["accuracy"], metrics["mean_iou"]) > best_key:
+            best_key, best = (metrics["accuracy"], metrics["mean_iou"]), metrics
+            _save(out / "best.pt", model, net_cfg, epoch, metrics)
+        if progress >= 1.0:
+            break
+    return model, best
+
+
 def cli(argv: list[str]) -> int:
     """``ledgepose train landmarks --data DIR --val DIR --out RUN [--fc N | --paper] ...``."""
     p = argparse.ArgumentParser(prog="ledgepose train landmarks",
@@ -329,6 +419,8 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--fp32", action="store_true", help="no bfloat16 autocast")
+    p.add_argument("--head-only-from", default=None,
+                   help="train only FC1 + D1 on the frozen conv layers of this checkpoint")
     p.add_argument("--weights-out", default=None,
                    help="also write the best model as shipped weights (.pt) + manifest entry")
     args = p.parse_args(argv)
@@ -342,8 +434,12 @@ def cli(argv: list[str]) -> int:
     print(f"loaded {len(train_data[0])} training and {len(val_data[0])} validation images "
           f"in {time.time() - t0:.0f} s; config {asdict(net_cfg)}; recipe {asdict(cfg)}",
           flush=True)
-    _, best = train(train_data, val_data, net_cfg, cfg, args.out,
-                    log=lambda s: print(s, flush=True))
+    log = lambda s: print(s, flush=True)  # noqa: E731
+    if args.head_only_from:
+        _, best = train_head(args.head_only_from, train_data, val_data, net_cfg, cfg, args.out,
+                             log=log)
+    else:
+        _, best = train(train_data, val_data, net_cfg, cfg, args.out, log=log)
     print("best " + json.dumps(best), flush=True)
     if args.weights_out:
         from ledgepose.landmarks import export_weights

@@ -1,0 +1,178 @@
+"""LedgeDetector: weights + manifest (sha256), torch vs onnxruntime parity, export metadata,
+frame kinds and bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from ledgepose.models.yolov2 import DecodedYOLOv2, YOLOv2, YOLOv2Config
+
+from ledgepose.detector import (
+    DetectorConfig,
+    LedgeDetector,
+    cli_export,
+    load_weights,
+    read_manifest,
+    write_shipped_weights,
+)
+from ledgepose.export import OPSET, OnnxRunner, export_onnx, read_metadata
+from ledgepose.train.ledge import TrainConfig, export_weights
+from ledgepose.types import Detection
+
+INPUT_HW = (64, 96)
+
+
+@pytest.fixture(scope="module")
+def shipped(tmp_path_factory):
+    """A tiny random-weights detector shipped into a temporary weights folder."""
+    torch.manual_seed(0)
+    tmp = tmp_path_factory.mktemp("weights")
+    model = YOLOv2(YOLOv2Config(width=0.125, anchors=((1.0, 2.0), (2.0, 1.0))))
+    with torch.no_grad():  # make a few confident boxes so detections exist
+        model.head.bias[4::8] += 4.0
+    export_weights(model.eval(), tmp / "best.pt", TrainConfig(input_hw=INPUT_HW), {"ap50": 0.5})
+    path = write_shipped_weights(tmp / "best.pt", "tiny", {"epochs": 0}, {"ap50": 0.5},
+                                 out_dir=tmp)
+    return tmp, path, model
+
+
+def _frame(h=48, w=80, seed=0):
+    return (np.random.default_rng(seed).uniform(2000, 2600, (h, w))).astype(np.uint16)
+
+
+def test_manifest_entry(shipped):
+    tmp, path, _ = shipped
+    man = read_manifest(tmp / "manifest.json")
+    entry = man["models"]["tiny"]
+    assert man["default"] == "tiny" and entry["file"] == path.name
+    assert entry["input_hw"] == list(INPUT_HW) and entry["classes"] == ["ledge"]
+    assert len(entry["sha256"]) == 64 and len(entry["anchors"]) == 2
+
+
+@pytest.mark.parametrize("runtime", ["torch", "onnx"])
+def test_from_pretrained_runs(shipped, runtime, tmp_path, monkeypatch):
+    monkeypatch.setenv("LEDGEPOSE_CACHE", str(tmp_path))
+    tmp, _, _ = shipped
+    det = LedgeDetector.from_pretrained(runtime=runtime, manifest=tmp / "manifest.json",
+                                        score_threshold=0.3)
+    dets = det(_frame())
+    assert dets and all(isinstance(d, Detection) for d in dets)
+    scores = [d.score for d in dets]
+    assert scores == sorted(scores, reverse=True) and min(scores) > 0.3
+    for d in dets:
+        x1, y1, x2, y2 = d.box
+        assert -0.5 <= x1 <= x2 <= 79.5 and -0.5 <= y1 <= y2 <= 47.5
+        assert 0.0 <= d.angle_deg < 180.0 and d.label == "ledge"
+
+
+def test_torch_and_onnx_agree_on_detections(shipped, tmp_path, monkeypatch):
+    monkeypatch.setenv("LEDGEPOSE_CACHE", str(tmp_path))
+    tmp, _, _ = shipped
+    man = tmp / "manifest.json"
+    a = LedgeDetector.from_pretrained(runtime="torch", manifest=man)
+    b = LedgeDetector.from_pretrained(runtime="onnx", manifest=man)
+    frames = [_frame(seed=1), _frame(120, 160, seed=2).astype(np.float32) / 100]
+    for da, db in zip(a.batch(frames), b.batch(frames), strict=True):
+        assert len(da) == len(db)
+        for x, y in zip(da, db, strict=True):
+            np.testing.assert_allclose(x.box, y.box, rtol=1e-3, atol=1e-3)
+            assert abs(x.score - y.score) < 1e-4
+
+
+@pytest.mark.parametrize("hw", [(64, 96), (96, 160)])
+def test_onnx_parity_after_decode(shipped, hw, tmp_path):
+    _, _, model = shipped
+    dec = DecodedYOLOv2(model.eval())
+    path = export_onnx(dec, tmp_path / "m.onnx", (1, 1, *hw),
+                       output_names=("boxes", "scores", "labels", "angles"))
+    x = torch.rand(3, 1, *hw)  # batch 3: the batch axis is dynamic
+    with torch.no_grad():
+        ref = [t.numpy() for t in dec(x)]
+    got = OnnxRunner(path, threads=1)(x)
+    np.testing.assert_allclose(got[0], ref[0], rtol=1e-3, atol=1e-5)
+    np.testing.assert_allclose(got[1], ref[1], rtol=1e-3, atol=1e-5)
+    np.testing.assert_array_equal(got[2], ref[2])
+    # angles live on a circle mod 180: compare the doubled-angle unit vectors
+    for f in (np.sin, np.cos):
+        np.testing.assert_allclose(f(np.radians(2 * got[3])), f(np.radians(2 * ref[3])),
+                                   rtol=1e-3, atol=1e-4)
+
+
+def test_cli_export_writes_metadata(shipped, tmp_path):
+    tmp, path, _ = shipped
+    out = tmp_path / "ledge.onnx"
+    assert cli_export(["--onnx", str(out), "--weights", str(tmp / "best.pt")]) == 0
+    meta = read_metadata(out)
+    assert meta["input_hw"] == list(INPUT_HW) and meta["classes"] == ["ledge"]
+    assert len(meta["anchors"]) == 2
+    import onnx
+
+    proto = onnx.load(str(out))
+    assert proto.opset_import[0].version == OPSET
+    assert proto.graph.input[0].type.tensor_type.shape.dim[0].dim_param  # dynamic batch
+    assert cli_export(["--onnx", str(out), "--weights", str(tmp_path / "nope.pt")]) == 1
+
+
+def test_tampered_weights_fail_sha256(shipped, tmp_path):
+    tmp, path, _ = shipped
+    bad = tmp_path / "w"
+    bad.mkdir()
+    man = read_manifest(tmp / "manifest.json")
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (bad / path.name).write_bytes(bytes(data))
+    (bad / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(ValueError, match="sha256") as err:
+        LedgeDetector.from_pretrained(runtime="torch", manifest=bad / "manifest.json")
+    assert str(bad / path.name) in str(err.value)
+
+
+def test_missing_weights_and_manifest_errors(shipped, tmp_path):
+    tmp, path, _ = shipped
+    man = read_manifest(tmp / "manifest.json")
+    (tmp_path / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(ValueError, match="not found") as err:
+        LedgeDetector.from_pretrained(runtime="torch", manifest=tmp_path / "manifest.json")
+    assert str(tmp_path / path.name) in str(err.value)
+    with pytest.raises(ValueError, match="manifest not found"):
+        read_manifest(tmp_path / "nothing.json")
+    with pytest.raises(ValueError, match="no ledge detector 'other'"):
+        LedgeDetector.from_pretrained("other", runtime="torch", manifest=tmp / "manifest.json")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="junk.pt"):
+        load_weights(tmp_path / "junk.pt")
+
+
+def test_bad_frames_raise_clear_errors(shipped):
+    tmp, _, _ = shipped
+    det = LedgeDetector.from_pretrained(runtime="torch", manifest=tmp / "manifest.json")
+    with pytest.raises(TypeError, match="dtype"):
+        det(np.zeros((48, 80), bool))
+    with pytest.raises(ValueError, match="shape"):
+        det(np.zeros((2, 48, 80, 3), np.uint8))
+    with pytest.raises(ValueError, match="empty"):
+        det(np.zeros((0, 80), np.uint16))
+    with pytest.raises(ValueError, match="finite"):
+        det(np.full((48, 80), np.nan, np.float32))
+    with pytest.raises(TypeError, match="numpy array"):
+        det("frame.png")
+    with pytest.raises(ValueError, match="runtime"):
+        LedgeDetector(YOLOv2(YOLOv2Config(width=0.125)), INPUT_HW, runtime="tensorrt")
+    assert det.batch([]) == []
+
+
+def test_accepts_frame_kinds(shipped):
+    tmp, _, _ = shipped
+    det = LedgeDetector.from_pretrained(runtime="torch", manifest=tmp / "manifest.json",
+                                        config=DetectorConfig(score_threshold=0.0))
+    u16 = _frame()
+    from ledgepose.io import palette
+
+    idx = ((u16 - u16.min()) / (u16.max() - u16.min()) * 255).astype(np.uint8)
+    kinds = [u16, (u16 // 16).astype(np.uint8), (u16.astype(np.float32) - 1000) / 10,
+             palette("iron")[idx], torch.from_numpy(u16.astype(np.float32))]
+    out = det.batch(kinds)
+    assert len(out) == len(kinds) and all(len(d) > 0 for d in out)
