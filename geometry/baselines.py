@@ -18,7 +18,6 @@ from typing import Any
 import cv2
 import numpy as np
 import torch
-
 from ledgepose.geometry.estimate import (
     GeometryConfig,
     _pose,
@@ -30,6 +29,7 @@ from ledgepose.geometry.merge import merge_segments_greedy
 from ledgepose.geometry.projection import undistort_pixels
 from ledgepose.geometry.search import LedgePair, find_ledge_longest
 from ledgepose.geometry.segments import SegmentConfig, detect_segments
+
 from ledgepose.types import LedgePose
 
 __all__ = ["HoughConfig", "paper_baseline", "hough_baseline", "PAPER_SEGMENTS"]

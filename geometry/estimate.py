@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from ledgepose.geometry.merge import MergeConfig, merge_segments
 from ledgepose.geometry.projection import back_project, plane_normal, undistort_pixels
-from ledgepose.geometry.refine import RefineConfig, refine_edges
+from ledgepose.geometry.refine import RefineConfig, correct_wall_edge, refine_edges
 from ledgepose.geometry.search import LedgePair, SearchConfig, find_ledge, pixel_width_range
 from ledgepose.geometry.segments import SegmentConfig, detect_segments, normalize_roi, roi_bounds
 
@@ -41,6 +41,8 @@ class GeometryConfig:
         crop_margin_px: ... and by at least this many pixels.
         use_refine: run :func:`refine_edges` (off: the LSD edges are used as they are).
         unrefined_sigma_px: endpoint noise assumed for unrefined edges (uncertainty only).
+        wall_correction: move the nadir-side edge to the top/wall corner when a wall
+            broadens its step (:func:`correct_wall_edge`; needs a camera).
         undistort_crop: with a distorted camera, work on the crop resampled to undistorted
             pixels (straight edges); off: raw crop, endpoints undistorted at the end.
     """
@@ -54,6 +56,7 @@ class GeometryConfig:
     use_refine: bool = True
     unrefined_sigma_px: float = 0.5
     undistort_crop: bool = True
+    wall_correction: bool = True
 
 
 def check_inputs(frame: Any, box: Any, camera: Any, altitude_m: Any, attitude_deg: Any,
@@ -174,8 +177,8 @@ def _width_range(camera: Camera | None, alt: float | None, cfg: SearchConfig
     return max(lo, 2.0), hi
 
 
-def _edges(crop: _Crop, pair: LedgePair, camera: Camera | None, cfg: GeometryConfig
-           ) -> tuple[torch.Tensor, torch.Tensor]:
+def _edges(crop: _Crop, pair: LedgePair, camera: Camera | None, cfg: GeometryConfig,
+           nadir: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """(undistorted edges in frame px, endpoint sigma px) of the chosen pair."""
     lines = torch.as_tensor(pair.edges)
     sig = torch.full((2,), cfg.unrefined_sigma_px, dtype=torch.float64)
@@ -183,6 +186,8 @@ def _edges(crop: _Crop, pair: LedgePair, camera: Camera | None, cfg: GeometryCon
         ref, det = refine_edges(crop.image, pair.edges, cfg.refine, return_details=True)
         if bool((det["weights"].sum(1) > 0).all()):
             lines, sig = ref, det["endpoint_sigma_px"]
+    if cfg.wall_correction and nadir is not None:
+        lines = torch.as_tensor(correct_wall_edge(crop.image, lines.numpy(), nadir))
     lines = lines + torch.as_tensor(crop.origin, dtype=lines.dtype).repeat(2)
     if crop.camera is None and camera is not None and camera.has_distortion:
         lines = undistort_pixels(lines.reshape(4, 2), camera).reshape(2, 4)
@@ -279,14 +284,15 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
     merged = merge_segments(seg, cfg.merge)
     debug["merged"] = crop.to_raw(merged)
     lap("merge")
+    nadir = _nadir(camera, attitude_deg, crop)
     pair = find_ledge(merged, cfg.search, wr, prior_deg, image=crop.image, box=crop.box,
-                      nadir_px=_nadir(camera, attitude_deg, crop))
+                      nadir_px=nadir)
     debug["pair"] = pair
     lap("search")
     if pair is None:
         return None
     with torch.inference_mode():
-        und, sig = _edges(crop, pair, camera, cfg)
+        und, sig = _edges(crop, pair, camera, cfg, nadir)
     und = und.clone()
     debug["edges_raw"] = (und.numpy().copy() if camera is None or not camera.has_distortion
                           else distort_np(camera, und.numpy().reshape(-1, 2)).reshape(2, 4))

@@ -29,7 +29,8 @@ def as_segments(segments: Any, name: str = "segments") -> np.ndarray:
     try:
         arr = np.asarray(segments, dtype=np.float64)
     except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a numeric (N, 4) array, got {describe(segments)}") from None
+        raise TypeError(f"{name} must be a numeric (N, 4) array, got "
+                        f"{describe(segments)}") from None
     if arr.size == 0:
         return np.zeros((0, 4), np.float64)
     if arr.ndim == 1 and arr.shape[0] == 4:

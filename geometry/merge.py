@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
 from ledgepose.geometry.lines import (
     angle_diff_deg,
     as_segments,

@@ -29,7 +29,7 @@ from kornia.filters import gaussian_blur2d, spatial_gradient
 
 from ledgepose.checks import as_numpy_frame, describe
 
-__all__ = ["RefineConfig", "refine_edges", "fit_lines"]
+__all__ = ["RefineConfig", "refine_edges", "fit_lines", "correct_wall_edge"]
 
 
 @dataclass(frozen=True)
@@ -221,3 +221,100 @@ def _inliers(pts: torch.Tensor, wts: torch.Tensor, cfg: RefineConfig) -> torch.T
         mad = (r - med).abs().nanmedian(1, keepdim=True).values
         lim = cfg.outlier_k * (1.4826 * mad).clamp_min(0.05)
         return ((r - med).abs() <= lim).to(pts.dtype)
+
+
+def _crossings(f: np.ndarray, r: np.ndarray, levels: tuple[float, ...]) -> list[float]:
+    """First positions (from the inside, r ascending) where ``f`` reaches each level."""
+    out = []
+    for lev in levels:
+        idx = np.nonzero(f >= lev)[0]
+        if len(idx) == 0 or idx[0] == 0:
+            out.append(float("nan"))
+            continue
+        q = idx[0]
+        a, b = f[q - 1], f[q]
+        out.append(float(r[q - 1] + (lev - a) / (b - a + 1e-12) * (r[q] - r[q - 1])))
+    return out
+
+
+def _edge_profile(img: np.ndarray, line: np.ndarray, outward: np.ndarray, r: np.ndarray,
+                  n_along: int) -> np.ndarray:
+    import cv2
+
+    f = (np.arange(n_along) + 0.5) / n_along
+    base = line[:2][None] + f[:, None] * (line[2:] - line[:2])[None]
+    pts = base[:, None] + r[None, :, None] * outward[None, None]
+    v = cv2.remap(np.ascontiguousarray(img, np.float32), pts[..., 0].astype(np.float32),
+                  pts[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_REPLICATE)
+    return np.median(v, axis=0)
+
+
+def correct_wall_edge(image: Any, lines: Any, nadir_px: Any, max_shift_px: float = 4.0,
+                      min_broadening_px: float = 0.75, dip_frac: float = 0.05,
+                      n_along: int = 48) -> np.ndarray:
+    """Move the nadir-side edge to the top/wall corner when a wall broadens its step.
+
+    In a nadir view the wall below a ledge edge is visible only on the side facing the
+    image centre; a narrow wall at a temperature between the top's and the neighbour's
+    turns that edge into two steps closer than the blur, and the gradient maximum lands
+    between them. A wall colder (or warmer) than both makes the near-side profile first dip
+    the wrong way (by more than ``dip_frac`` of the step): the corner is put where that dip
+    reaches half its depth. Otherwise the far edge, which has no wall, gives the blur: when
+    the near-side 10-90 % rise is wider than the far side's by more than
+    ``min_broadening_px``, the near edge is put where a single step of the far edge's shape
+    starting at the near side's 10 % point would have its middle. Not differentiable (a
+    decision on top of :func:`refine_edges`); numpy in, numpy out.
+
+    Args:
+        image: ``(H, W)`` image, same pixel frame as ``lines``.
+        lines: ``(2, 4)`` the two refined edges.
+        nadir_px: ``(u, v)`` where the plane normal through the camera meets the image.
+
+    Returns:
+        ``(2, 4)`` float64 edges (a copy; unchanged when no correction applies).
+    """
+    img = np.asarray(image, np.float32)
+    e = np.array(lines, np.float64).reshape(2, 4)
+    t = e[0, 2:] - e[0, :2]
+    t /= max(np.linalg.norm(t), 1e-12)
+    nrm = np.array([-t[1], t[0]])
+    rho = [float((0.5 * (x[:2] + x[2:])) @ nrm) for x in e]
+    rn = float(np.asarray(nadir_px, np.float64) @ nrm)
+    if min(rho) <= rn <= max(rho):
+        return e
+    near = int(np.argmin([abs(x - rn) for x in rho]))
+    far = 1 - near
+    w = abs(rho[1] - rho[0])
+    inner = min(6.0, 0.5 * w)
+    r = np.arange(-inner, 8.0 + 1e-9, 0.25)
+    res, fnear = [], None
+    for k in (far, near):
+        out_dir = nrm * np.sign(rho[k] - rho[1 - k])
+        p = _edge_profile(img, e[k], out_dir, r, n_along)
+        lo = np.median(p[r <= -0.6 * inner]) if inner >= 2 else p[0]
+        hi = np.median(p[r >= 5.0])
+        if abs(hi - lo) < 1e-3:
+            return e
+        f = (p - lo) / (hi - lo)
+        res.append(_crossings(f, r, (0.1, 0.5, 0.9)))
+        fnear = f
+    (f10, f50, f90), (n10, n50, n90) = res
+    if not np.isfinite([f10, f50, f90, n10, n50, n90]).all():
+        return e
+    shift = None
+    # a wall colder (or hotter) than both the top and the neighbour: the profile first
+    # dips the wrong way; the corner is where that dip reaches half its depth
+    before = r < n50
+    q = int(np.argmin(np.where(before, fnear, np.inf)))
+    if fnear[q] < -dip_frac:
+        inside = np.nonzero((r < r[q]) & (fnear > 0.5 * fnear[q]))[0]
+        if len(inside):
+            shift = float(r[inside[-1]])
+    elif (n90 - n10) - (f90 - f10) >= min_broadening_px:
+        shift = n10 + (f50 - f10)  # a wall between the two temperatures: a broadened step
+    if shift is None or not (-max_shift_px <= shift <= 0.0):
+        return e
+    out_dir = nrm * np.sign(rho[near] - rho[far])
+    e[near] += np.tile(out_dir * shift, 2)
+    return e

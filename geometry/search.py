@@ -17,13 +17,18 @@ The score is a product of factors in [0, 1]:
 
 ``contrast``
     Profiles across the pair are sampled at ``n_along`` stations along the overlap:
-    inside the strip, and in a band beyond each edge. At every station both contrasts
-    ``inside - side_a`` and ``inside - side_b`` must have the pair's sign (the strip is
-    warmer, or cooler, than *both* sides, so the two edges have opposite polarity). A step
-    edge with a shadow or a roof border (one side brighter, one darker) fails this; two
-    seams on a plain roof (the "strip" equals its sides) have no contrast. The factor is
-    ``support * c / (c + contrast_scale)`` with ``support`` the fraction of stations that
-    pass and ``c`` the median of ``min(contrast_a, contrast_b)``.
+    inside the strip, and in a band beyond each edge. Each side keeps one sign of
+    ``inside - side`` along the whole ledge, and at every station the strip must differ
+    from *both* sides by more than ``station_min_contrast``; two seams on a plain roof (the
+    "strip" equals its sides) or a single step with a shadow beside it fail this. The
+    factor is ``support * c / (c + contrast_scale)`` with ``support`` the fraction of
+    stations that pass and ``c`` the median of ``min(|contrast_a|, |contrast_b|)``, times
+    ``step_factor`` when the two contrasts have opposite signs. Edge polarity is measured
+    (``polarity``: +1/-1 when the strip is warmer/cooler than both sides, i.e. opposite
+    edge polarity; 0 for a step). It is not required by default (``step_factor = 1``):
+    on the rendered scenes 57 % of true ledges lie *between* roof and ground temperature
+    (a sunlit roof, a cooler coping, cold ground), i.e. both edges have the same polarity,
+    and preferring opposite polarity lowered the success rate.
 ``homogeneity``
     ``c / (c + k * spread)`` where ``spread`` is the mean standard deviation of the samples
     across the strip at each station plus half the standard deviation of the station means
@@ -64,9 +69,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from ledgepose.geometry.lines import angle_diff_deg, as_segments, segment_angles_deg
 
 from ledgepose.checks import as_numpy_frame, describe
-from ledgepose.geometry.lines import angle_diff_deg, as_segments, segment_angles_deg
 
 __all__ = ["SearchConfig", "LedgePair", "find_ledge", "find_ledge_longest", "pixel_width_range",
            "pair_geometry"]
@@ -313,7 +318,8 @@ def _box_terms(box: tuple[float, ...], p: _Pairs) -> dict[str, np.ndarray]:
     half_ext = 0.5 * (np.abs(nrm[:, 0]) * bw + np.abs(nrm[:, 1]) * bh)
     chord = np.minimum(bw / np.maximum(np.abs(p.t[:, 0]), 1e-9),
                        bh / np.maximum(np.abs(p.t[:, 1]), 1e-9))
-    return {"d_center": d, "half_ext": half_ext, "coverage": np.sqrt(np.clip(p.overlap / chord, 0, 1))}
+    coverage = np.sqrt(np.clip(p.overlap / chord, 0, 1))
+    return {"d_center": d, "half_ext": half_ext, "coverage": coverage}
 
 
 def _clip_edges(lines: np.ndarray, p: _Pairs, k: int) -> np.ndarray:

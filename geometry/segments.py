@@ -59,7 +59,8 @@ class SegmentConfig:
 
     def __post_init__(self) -> None:
         if self.detector not in ("lsd", "fld"):
-            raise ValueError(f"SegmentConfig.detector must be 'lsd' or 'fld', got {self.detector!r}")
+            raise ValueError(
+                f"SegmentConfig.detector must be 'lsd' or 'fld', got {self.detector!r}")
 
 
 _DETECTORS: dict[tuple, Any] = {}

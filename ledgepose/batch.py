@@ -577,6 +577,10 @@ def _demo_table(rows: list[dict[str, Any]], sample: Path) -> str:
             v = d.get(k)
             return "-" if v is None else format(v, fmt)
 
+        if not row.get("error") and not pose:
+            what = "no ledge" + ("" if truth else " (truth: none)")
+            lines.append(f"{row['path']:<22}{what:>11}")
+            continue
         lines.append(f"{row['path']:<22}{num(pose, 'orientation_deg', '.1f'):>11}"
                      f"{num(truth, 'orientation_deg', '.1f'):>8}{num(pose, 'width_m', '.3f'):>9}"
                      f"{num(truth, 'width_m', '.3f'):>8}{num(pose, 'score', '.2f'):>7}"

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from ledgepose.geometry import GeometryConfig, estimate, hough_baseline, paper_baseline
+from ledgepose.geometry._synthetic import draw_ledge
 
 import ledgepose as lp
 from ledgepose.camera import Camera
-from ledgepose.geometry import GeometryConfig, estimate, hough_baseline, paper_baseline
-from ledgepose.geometry._synthetic import draw_ledge
 
 SHAPE = (120, 160)
 CAM = Camera(fx=300.0, fy=300.0, cx=79.5, cy=59.5, width=160, height=120)

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from ledgepose.geometry import MergeConfig, merge_segments, merge_segments_greedy
 from ledgepose.geometry.lines import segment_lengths
 

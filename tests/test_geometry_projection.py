@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 import torch
-
-from ledgepose.camera import Camera
 from ledgepose.geometry import back_project, undistort_pixels
 from ledgepose.geometry.projection import plane_normal
+
+from ledgepose.camera import Camera
 
 CAM = Camera(fx=300.0, fy=300.0, cx=100.0, cy=80.0, width=201, height=161)
 DIST = Camera(fx=300.0, fy=300.0, cx=100.0, cy=80.0, width=201, height=161,

@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from ledgepose.geometry import detect_segments, find_ledge, merge_segments, refine_edges
 from ledgepose.geometry._synthetic import draw_ledge, true_edges
 
@@ -14,7 +13,7 @@ from ledgepose.geometry._synthetic import draw_ledge, true_edges
 def _offsets(lines: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """Signed normal offsets of both endpoints of each line from its true line, (2, 2)."""
     out = []
-    for line, tr in zip(lines, truth):
+    for line, tr in zip(lines, truth, strict=True):
         t = tr[2:] - tr[:2]
         t = t / np.linalg.norm(t)
         n = np.array([-t[1], t[0]])

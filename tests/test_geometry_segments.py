@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from ledgepose.geometry import SegmentConfig, detect_segments
 from ledgepose.geometry._synthetic import draw_ledge
 from ledgepose.geometry.lines import segment_angles_deg, segment_lengths

@@ -15,8 +15,9 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -100,7 +101,8 @@ def format_table(report: dict[str, Any]) -> str:
     for m, s in report["summary"].items():
         lines.append(
             f"| {m} | {100 * s['success']:.1f} % | {100 * s['found']:.1f} % | "
-            f"{f(s['orientation_err_deg_median'], '.3f')} / {f(s['orientation_err_deg_p95'], '.3f')} | "
+            f"{f(s['orientation_err_deg_median'], '.3f')} / "
+            f"{f(s['orientation_err_deg_p95'], '.3f')} | "
             f"{f(s['width_rel_err_median'], '.2%')} / {f(s['width_rel_err_p95'], '.2%')} | "
             f"{f(s['center_err_m_median'], '.4f')} | {f(s['ms_per_crop_median'], '.2f')} |")
     return "\n".join(lines)

@@ -145,18 +145,19 @@ def _roof_pattern(c: _Ctx, a: np.ndarray, s: np.ndarray, g: np.ndarray) -> np.nd
     return np.zeros_like(a)
 
 
-def _roof_field(c: _Ctx, rng: np.random.Generator) -> np.ndarray:
-    """Roof temperature (with its pattern, bands and pipes) at every pixel."""
+def _roof_field(c: _Ctx, rng: np.random.Generator, where: np.ndarray) -> np.ndarray:
+    """Roof temperature (pattern, bands, patches, pipes), computed at the flat pixel indices
+    ``where`` (where the roof can be seen) and ``t_roof`` elsewhere; ``(H, W)`` float32."""
     plan, z = c.plan, c.z_roof
-    a, s = c.at(z)
-    g = F32(z) * c.gq
+    flat_a = F32(z) * c.p.reshape(-1)[where]
+    flat_s = F32(z) * c.q.reshape(-1)[where] + F32(plan.geo.s_cam_m)
+    flat_g = F32(z) * c.gq.reshape(-1)[where]
     gravel = plan.roof_kind == "gravel"
-    tr = fractal(rng, a, s, 0.1 if gravel else 2.0, plan.texture_gain * (0.7 if gravel else 1.2),
-                 z / c.f)
-    tr += F32(plan.t_roof_c)
-    tr += _roof_pattern(c, a, s, g)
+    flat_t = fractal(rng, flat_a, flat_s, 0.1 if gravel else 2.0,
+                     plan.texture_gain * (0.7 if gravel else 1.2), z / c.f)
+    flat_t += F32(plan.t_roof_c)
+    flat_t += _roof_pattern(c, flat_a, flat_s, flat_g)
     pad = 3.0 * z * float(c.gq_max)  # three pixels, in metres on the roof
-    flat_t, flat_a, flat_s, flat_g = tr.reshape(-1), a.reshape(-1), s.reshape(-1), g.reshape(-1)
     for b in plan.roof_bands:
         idx = np.flatnonzero(np.abs(flat_s - F32(0.5 * (b.s0_m + b.s1_m)))
                              < F32(0.5 * (b.s1_m - b.s0_m) + 2 * b.soft_m + pad))
@@ -172,6 +173,8 @@ def _roof_field(c: _Ctx, rng: np.random.Generator) -> np.ndarray:
         idx = np.flatnonzero(flat_s < F32(hw + plan.roof_edge_len_m))
         margin = F32(1) - (flat_s[idx] - F32(hw)) * F32(1 / plan.roof_edge_len_m)
         flat_t[idx] += F32(plan.roof_edge_k) * np.clip(margin, 0, 1)
+    tr = np.full(c.q.shape, F32(plan.t_roof_c))
+    tr.reshape(-1)[where] = flat_t
     for pipe in plan.pipes:
         _pipe(c, tr, pipe, z)
     return tr
@@ -260,15 +263,18 @@ def _building(c: _Ctx, t: np.ndarray, rng: np.random.Generator) -> None:
     """
     plan, geo = c.plan, c.plan.geo
     hw, s_cam, alt = geo.width_m / 2, geo.s_cam_m, c.alt
-    tr = _roof_field(c, rng)
-    r_lo, r_hi, a0, da = _roughness(c, rng)
-    draws = rng.uniform(size=3)
     b1, b2 = (-hw - s_cam) / alt, (hw - s_cam) / alt
     b3 = max(b2, (hw - s_cam) / c.z_roof) if s_cam > hw else b2
+    roof = np.flatnonzero(c.q > F32(b3 - 0.03 / alt) - F32(3.0) * c.gq_max)
+    tr = _roof_field(c, rng, roof)
+    r_lo, r_hi, a0, da = _roughness(c, rng)
+    draws = rng.uniform(size=3)
     idx = _band_pixels(c, b1 - 0.03 / alt, b3 + 0.03 / alt)
     before = t.reshape(-1)[idx].copy()
-    a_r = F32(c.z_roof) * c.p
-    _blend(t, ramp((c.q - F32(b3)) / c.gq) * c.end(a_r, c.z_roof), tr)
+    q_r, g_r, tf = c.q.reshape(-1)[roof], c.gq.reshape(-1)[roof], t.reshape(-1)
+    alpha = ramp((q_r - F32(b3)) / g_r) * c.end(F32(c.z_roof) * c.p.reshape(-1)[roof],
+                                                 c.z_roof, roof)
+    tf[roof] += alpha * (tr.reshape(-1)[roof] - tf[roof])
     if len(idx) == 0:
         return
     q, p, g = c.q.ravel()[idx], c.p.ravel()[idx], c.gq.ravel()[idx]

@@ -280,7 +280,7 @@ def _add_ground(rng: np.random.Generator, plan: Plan, fam: Family, config: Any,
 
 def _add_materials(rng: np.random.Generator, plan: Plan, fam: Family, config: Any) -> None:
     """Ledge material and the roof's warm/cool margin along the parapet."""
-    plan.roof_edge_k = float(rng.uniform(-3, 3)) * config.texture_gain
+    plan.roof_edge_k = float(rng.uniform(-2, 2)) * config.texture_gain
     plan.roof_edge_len_m = float(rng.uniform(0.1, 0.8))
     plan.ledge_profile_k = float(rng.uniform(-1, 1)) * config.texture_gain
     if fam.sun and rng.uniform() < config.metal_cap_prob:

@@ -73,6 +73,8 @@ def texture(tile: int, a_m: np.ndarray, b_m: np.ndarray, cell_m: float,
         m -= np.floor(m * np.float32(1.0 / _BANK_SIZE)) * np.float32(_BANK_SIZE)
     if mx.ndim == 1:  # remap wants 2D maps shorter than 32767: fold into rows of 1024
         n = len(mx)
+        if n == 0:
+            return np.zeros(0, np.float32)
         pad = (-n) % 1024
         mx2 = np.pad(mx, (0, pad)).reshape(-1, 1024)
         my2 = np.pad(my, (0, pad)).reshape(-1, 1024)

@@ -440,6 +440,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", nargs="?", const="auto", default=None,
                    help="checkpoint to resume (default OUT/last.ckpt)")
+    p.add_argument("--cache", type=Path, default=None,
+                   help="save the decoded training frames here / load them from here")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -447,10 +449,16 @@ def _parser() -> argparse.ArgumentParser:
 def _load_sets(a: argparse.Namespace, pre: PreprocessConfig, log: Callable[[str], None],
                ) -> tuple[DetectionSet, DetectionSet | None]:
     t0 = time.perf_counter()
-    if a.data is not None:
+    if a.cache is not None and a.cache.is_file():
+        d = torch.load(a.cache, weights_only=True)
+        ds = DetectionSet(d["images"], d["targets"], d["families"], d["names"])
+    elif a.data is not None:
         ds = load_folder(a.data, pre)
     else:
         ds = render_set(range(a.synth_seed, a.synth_seed + a.synth), pre, workers=a.workers)
+    if a.cache is not None and not a.cache.is_file():
+        torch.save({"images": ds.images, "targets": ds.targets, "families": ds.families,
+                    "names": ds.names}, a.cache)
     log(f"loaded {len(ds)} frames in {time.perf_counter() - t0:.1f} s")
     if a.val_data is not None:
         return ds, load_folder(a.val_data, pre)

@@ -1,0 +1,122 @@
+"""``ledgepose train ledge``: YOLO and VOC folders, checkpoints, --resume, plot, metrics, and
+an unchanged run under torchrun (DDP, gloo) with two CPU processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from ledgepose.data import write_voc_xml, write_yolo_labels
+from ledgepose.train.det_metrics import average_precision, detection_metrics
+from ledgepose.train.ledge import cli, lr_factor, multiscale_sizes
+from ledgepose.train.ledge_data import load_folder, split_set
+
+TINY = ["--epochs", "1", "--batch", "4", "--input", "64x96", "--warmup", "2", "--bf16", "off",
+        "--threads", "1", "--no-progress", "--val-frac", "0.25"]
+
+
+def _write_folder(root: Path, n: int = 8, voc: bool = False) -> Path:
+    """Synthetic labelled frames: a bright strip on a noisy background (uint16 PNG)."""
+    rng = np.random.default_rng(0)
+    (root / "images").mkdir(parents=True)
+    (root / ("annotations" if voc else "labels")).mkdir()
+    for i in range(n):
+        img = rng.normal(2500, 20, (60, 90)).astype(np.uint16)
+        x0 = 10 + 7 * i
+        img[5:55, x0:x0 + 6] = 2900
+        box = [(x0 - 0.5, 4.5, x0 + 5.5, 54.5)] if i % 4 != 3 else []
+        if box == []:
+            img[5:55, x0:x0 + 6] = 2500
+        cv2.imwrite(str(root / "images" / f"{i:03d}.png"), img)
+        if voc:
+            write_voc_xml(root / "annotations" / f"{i:03d}.xml", f"{i:03d}.png", box,
+                          ["ledge"] * len(box), 90, 60)
+        else:
+            write_yolo_labels(root / "labels" / f"{i:03d}.txt", box, [0] * len(box), 90, 60)
+    return root
+
+
+@pytest.mark.parametrize("voc", [False, True])
+def test_load_folder_reads_labels(tmp_path, voc):
+    from ledgepose.preprocess import PreprocessConfig
+
+    ds = load_folder(_write_folder(tmp_path / "d", voc=voc), PreprocessConfig(input_hw=(64, 96)))
+    assert ds.images.shape == (8, 1, 64, 96) and ds.images.dtype == torch.uint8
+    valid = ds.targets[..., 0] >= 0
+    assert int(valid.sum()) == 6  # two negatives
+    assert torch.isnan(ds.targets[valid][:, 5]).all()  # no truth JSON: angle unknown
+    tr, va = split_set(ds, 0.25, seed=0)
+    assert len(tr) + len(va) == 8 and len(va) == 2
+
+
+def test_cli_trains_checkpoints_and_resumes(tmp_path):
+    data = _write_folder(tmp_path / "d")
+    out = tmp_path / "run"
+    assert cli(["--data", str(data), "--out", str(out), *TINY]) == 0
+    for name in ("best.pt", "last.ckpt", "training.png", "history.json", "config.json"):
+        assert (out / name).is_file(), name
+    hist = json.loads((out / "history.json").read_text())
+    assert len(hist) == 1 and {"loss", "ap50", "recall", "img_s"} <= set(hist[0])
+    payload = torch.load(out / "best.pt", weights_only=True)
+    assert payload["input_hw"] == [64, 96] and len(payload["model"]["anchors"]) == 5
+    resume = [a if a != "1" else "2" for a in TINY]
+    assert cli(["--data", str(data), "--out", str(out), *resume, "--resume"]) == 0
+    hist = json.loads((out / "history.json").read_text())
+    assert [h["epoch"] for h in hist] == [1, 2] and hist[1]["seen"] > hist[0]["seen"]
+
+
+def test_cli_usage_errors(tmp_path):
+    assert cli(["--data", str(tmp_path / "missing"), "--out", str(tmp_path / "o"), *TINY]) == 2
+    data = _write_folder(tmp_path / "d")
+    assert cli(["--data", str(data), "--out", str(tmp_path / "o"), *TINY, "--resume"]) == 2
+    with pytest.raises(SystemExit):
+        cli(["--data", str(data), "--input", "100x96"])
+
+
+def test_torchrun_ddp_two_processes(tmp_path):
+    torchrun = Path(sys.executable).with_name("torchrun")
+    if not torchrun.exists():
+        pytest.skip("torchrun not installed")
+    data = _write_folder(tmp_path / "d")
+    out = tmp_path / "ddp"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [str(torchrun), "--standalone", "--nproc_per_node", "2", "-m", "ledgepose.cli",
+           "train", "ledge", "--data", str(data), "--out", str(out), *TINY]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    hist = json.loads((out / "history.json").read_text())
+    # 6 training frames, batch 4 per rank: one step per rank, 8 images seen in all
+    assert len(hist) == 1 and hist[0]["seen"] == 8
+    assert (out / "best.pt").is_file()
+    shutil.rmtree(out)
+
+
+def test_schedule_and_sizes():
+    assert lr_factor(0.0, 0, 10, 0.05) == pytest.approx(0.1)
+    assert lr_factor(0.0, 10, 10, 0.05) == pytest.approx(1.0)
+    assert lr_factor(1.0, 1000, 10, 0.05) == pytest.approx(0.05)
+    sizes = multiscale_sizes((288, 384), (0.78, 1.0, 1.22))
+    assert all(h % 32 == 0 and w % 32 == 0 for h, w in sizes) and (288, 384) in sizes
+
+
+def test_ap_by_hand():
+    # 3 truths; detections by score: TP, FP, TP -> precision envelope 1, 2/3
+    assert average_precision(np.array([0.9, 0.8, 0.7]), np.array([1, 0, 1]), 3) == \
+        pytest.approx(1 / 3 * 1.0 + 1 / 3 * 2 / 3)
+    m = detection_metrics(
+        [{"boxes": np.array([[0, 0, 10, 10.0]]), "scores": np.array([0.9]),
+          "angles": np.array([10.0])},
+         {"boxes": np.array([[0, 0, 5, 5.0]]), "scores": np.array([0.6]),
+          "angles": np.array([0.0])}],
+        [np.array([[0, 0, 10, 11.0]]), np.zeros((0, 4))], [np.array([178.0]), np.zeros(0)])
+    assert m["ap50"] == 1.0 and m["recall"] == 1.0 and m["fp_per_negative"] == 1.0
+    assert m["angle_err_median_deg"] == pytest.approx(12.0)
