@@ -149,11 +149,15 @@ def _undistorted_crop(img: np.ndarray, box: tuple[float, ...], camera: Camera,
     y0 = int(np.floor(max(ub[1] - my, -lim)))
     xe = int(np.ceil(min(ub[2] + mx, camera.width + lim))) + 1
     ye = int(np.ceil(min(ub[3] + my, camera.height + lim))) + 1
-    gx, gy = np.meshgrid(np.arange(x0, xe, dtype=np.float64), np.arange(y0, ye, dtype=np.float64))
-    raw = distort_np(camera, np.stack([gx, gy], -1)).astype(np.float32)
+    # OpenCV builds the undistorted -> raw map directly: same K, principal point moved to
+    # the crop origin (the closed-form model of distort_np, in C++)
+    new_k = camera.K.copy()
+    new_k[0, 2] -= x0
+    new_k[1, 2] -= y0
+    mx_, my_ = cv2.initUndistortRectifyMap(camera.K, np.asarray(camera.dist), None, new_k,
+                                           (xe - x0, ye - y0), cv2.CV_32FC1)
     src = np.ascontiguousarray(img, dtype=np.float32)
-    warped = cv2.remap(src, raw[..., 0], raw[..., 1], cv2.INTER_LINEAR,
-                       borderMode=cv2.BORDER_REPLICATE)
+    warped = cv2.remap(src, mx_, my_, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     norm = robust_normalize(warped, *cfg.segments.normalize_pct)
     origin = np.array([x0, y0], np.float64)
     box_c = (ub[0] - x0, ub[1] - y0, ub[2] - x0, ub[3] - y0)

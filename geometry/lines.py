@@ -14,7 +14,7 @@ import numpy as np
 from ledgepose.checks import describe
 
 __all__ = ["as_segments", "segment_angles_deg", "segment_lengths", "canonicalize",
-           "angle_diff_deg"]
+           "angle_diff_deg", "close_angle_pairs"]
 
 
 def as_segments(segments: Any, name: str = "segments") -> np.ndarray:
@@ -67,3 +67,32 @@ def canonicalize(seg: np.ndarray) -> np.ndarray:
     out = seg.copy()
     out[flip] = seg[flip][:, [2, 3, 0, 1]]
     return out
+
+
+def close_angle_pairs(ang: np.ndarray, tol_deg: float, strict: bool = False
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs ``i < j`` with undirected angle difference ``<= tol_deg`` (``<`` when
+    ``strict``), found by sorting (``O(N log N + pairs)``, not an ``N x N`` matrix).
+
+    Returns ``(i, j)`` sorted lexicographically.
+    """
+    n = len(ang)
+    if n < 2:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    order = np.argsort(ang, kind="stable")
+    a = ang[order]
+    ext = np.concatenate([a, a + 180.0])  # the wrap at 180
+    side = "left" if strict else "right"
+    hi = np.searchsorted(ext, a + tol_deg, side=side)
+    hi = np.minimum(hi, np.arange(n) + n)  # never pair with itself
+    cnt = hi - np.arange(n) - 1
+    src = np.repeat(np.arange(n), np.maximum(cnt, 0))
+    if len(src) == 0:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    start = np.repeat(np.cumsum(np.maximum(cnt, 0)) - np.maximum(cnt, 0), np.maximum(cnt, 0))
+    dst = (src + 1 + np.arange(len(src)) - start) % n
+    i, j = order[src], order[dst]
+    i, j = np.minimum(i, j), np.maximum(i, j)
+    keep = i != j
+    key = np.unique(i[keep] * n + j[keep])
+    return key // n, key % n

@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 from ledgepose.geometry.lines import (
-    angle_diff_deg,
     as_segments,
     canonicalize,
+    close_angle_pairs,
     segment_angles_deg,
     segment_lengths,
 )
@@ -59,9 +59,7 @@ class MergeConfig:
 def _pair_relation(seg: np.ndarray, cfg: MergeConfig) -> np.ndarray:
     """Boolean ``(N, N)``: pieces ``i`` and ``j`` belong to one line (symmetric, no diagonal)."""
     n = len(seg)
-    ang = segment_angles_deg(seg)
-    close = angle_diff_deg(ang[:, None], ang[None]) <= cfg.angle_tol_deg
-    i, j = np.nonzero(np.triu(close, 1))
+    i, j = close_angle_pairs(segment_angles_deg(seg), cfg.angle_tol_deg)
     rel = np.zeros((n, n), bool)
     if len(i) == 0:
         return rel

@@ -184,6 +184,27 @@ def refine_edges(image: Any, lines: Any, config: RefineConfig | None = None, *,
               else torch.float64)
     img = _as_image_tensor(image, dtype)
     cur = _as_lines_tensor(lines, dtype)
+    # the gradient is only needed in a band around the lines (crops can be large)
+    pad = max(cfg.half_window_px) + 3.0 + 3.0 * cfg.presmooth_sigma_px
+    xy = cur.detach().reshape(-1, 2)
+    h, w = img.shape[-2:]
+    x0 = int(max(0, np.floor(float(xy[:, 0].min()) - pad)))
+    y0 = int(max(0, np.floor(float(xy[:, 1].min()) - pad)))
+    x1 = int(min(w, np.ceil(float(xy[:, 0].max()) + pad) + 1))
+    y1 = int(min(h, np.ceil(float(xy[:, 1].max()) + pad) + 1))
+    if x1 - x0 < 3 or y1 - y0 < 3:
+        x0, y0, x1, y1 = 0, 0, w, h
+    shift = torch.tensor([x0, y0, x0, y0], dtype=dtype)
+    lines_out, det = _refine(img[..., y0:y1, x0:x1], cur - shift, cfg)
+    det["points"] = det["points"] + shift[:2]
+    det["ends"] = det["ends"] + shift[:2]
+    lines_out = lines_out + shift
+    return (lines_out, det) if return_details else lines_out
+
+
+def _refine(img: torch.Tensor, cur: torch.Tensor, cfg: RefineConfig
+            ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """The iterations of :func:`refine_edges` on a (1, 1, H, W) tensor."""
     if cfg.presmooth_sigma_px > 0:
         k = 2 * int(np.ceil(3 * cfg.presmooth_sigma_px)) + 1
         img = gaussian_blur2d(img, k, (cfg.presmooth_sigma_px, cfg.presmooth_sigma_px))
@@ -202,9 +223,7 @@ def refine_edges(image: Any, lines: Any, config: RefineConfig | None = None, *,
         cur, sig = fit_lines(pts, wts, ends)
         ends = cur.reshape(-1, 2, 2)
     sig = sig.clamp_min(cfg.min_sigma_px)
-    if return_details:
-        return cur, {"points": pts, "weights": wts, "ends": ends, "endpoint_sigma_px": sig}
-    return cur
+    return cur, {"points": pts, "weights": wts, "ends": ends, "endpoint_sigma_px": sig}
 
 
 def _inliers(pts: torch.Tensor, wts: torch.Tensor, cfg: RefineConfig) -> torch.Tensor:

@@ -43,8 +43,8 @@ The score is a product of factors in [0, 1]:
     the box centre to the pair's centre line and ``s = centrality_frac`` x the box's
     half-extent across the pair (plus half the width).
 ``coverage``
-    ``sqrt(min(1, overlap / chord))``: a ledge crosses its box; ``chord`` is the length of
-    the box's centre line in the pair's direction.
+    ``sqrt(min(1, overlap / diagonal))``: a ledge crosses its box (the diagonal rather than
+    the box's chord in the pair's direction, which rewards short pairs across thin boxes).
 ``width``
     A weak log-normal prior around the centre of the width range.
 ``prior``
@@ -69,7 +69,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from ledgepose.geometry.lines import angle_diff_deg, as_segments, segment_angles_deg
+from ledgepose.geometry.lines import (
+    angle_diff_deg,
+    as_segments,
+    close_angle_pairs,
+    segment_angles_deg,
+)
 
 from ledgepose.checks import as_numpy_frame, describe
 
@@ -194,8 +199,7 @@ class _Pairs:
 def pair_geometry(lines: np.ndarray, delta_max_deg: float,
                   width_range_px: tuple[float, float], min_overlap_frac: float) -> _Pairs:
     """All pairs passing Algorithm 1 (angle, separation, overlap), vectorised."""
-    ang = segment_angles_deg(lines)
-    i, j = np.nonzero(np.triu(angle_diff_deg(ang[:, None], ang[None]) < delta_max_deg, 1))
+    i, j = close_angle_pairs(segment_angles_deg(lines), delta_max_deg, strict=True)
     d = lines[:, 2:] - lines[:, :2]
     length = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
     u = d / length[:, None]
@@ -316,9 +320,9 @@ def _box_terms(box: tuple[float, ...], p: _Pairs) -> dict[str, np.ndarray]:
     rho_c = 0.5 * (p.rho_i + p.rho_j)
     d = np.abs(cx * nrm[:, 0] + cy * nrm[:, 1] - rho_c)
     half_ext = 0.5 * (np.abs(nrm[:, 0]) * bw + np.abs(nrm[:, 1]) * bh)
-    chord = np.minimum(bw / np.maximum(np.abs(p.t[:, 0]), 1e-9),
-                       bh / np.maximum(np.abs(p.t[:, 1]), 1e-9))
-    coverage = np.sqrt(np.clip(p.overlap / chord, 0, 1))
+    # the box diagonal, not the chord in the pair's direction: a short pair across a thin box
+    # has a short chord and would look like it spans the box
+    coverage = np.sqrt(np.clip(p.overlap / max(np.hypot(bw, bh), 1e-9), 0, 1))
     return {"d_center": d, "half_ext": half_ext, "coverage": coverage}
 
 

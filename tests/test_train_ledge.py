@@ -94,8 +94,8 @@ def test_torchrun_ddp_two_processes(tmp_path):
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
     hist = json.loads((out / "history.json").read_text())
-    # 6 training frames, batch 4 per rank: one step per rank, 8 images seen in all
-    assert len(hist) == 1 and hist[0]["seen"] == 8
+    # 6 training frames sharded over 2 ranks: one step of 3 frames per rank, 6 seen in all
+    assert len(hist) == 1 and hist[0]["seen"] == 6
     assert (out / "best.pt").is_file()
     shutil.rmtree(out)
 

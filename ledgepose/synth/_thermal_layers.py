@@ -265,15 +265,17 @@ def _building(c: _Ctx, t: np.ndarray, rng: np.random.Generator) -> None:
     hw, s_cam, alt = geo.width_m / 2, geo.s_cam_m, c.alt
     b1, b2 = (-hw - s_cam) / alt, (hw - s_cam) / alt
     b3 = max(b2, (hw - s_cam) / c.z_roof) if s_cam > hw else b2
-    roof = np.flatnonzero(c.q > F32(b3 - 0.03 / alt) - F32(3.0) * c.gq_max)
+    q_roof = b3
+    if math.isfinite(geo.a_end_m) and plan.end_kind == "parapet":
+        q_roof = min(b3, (-hw - s_cam) / c.z_roof)
+    roof = np.flatnonzero(c.q > F32(q_roof - 0.03 / alt) - F32(3.0) * c.gq_max)
     tr = _roof_field(c, rng, roof)
     r_lo, r_hi, a0, da = _roughness(c, rng)
     draws = rng.uniform(size=3)
     idx = _band_pixels(c, b1 - 0.03 / alt, b3 + 0.03 / alt)
     before = t.reshape(-1)[idx].copy()
     q_r, g_r, tf = c.q.reshape(-1)[roof], c.gq.reshape(-1)[roof], t.reshape(-1)
-    alpha = ramp((q_r - F32(b3)) / g_r) * c.end(F32(c.z_roof) * c.p.reshape(-1)[roof],
-                                                 c.z_roof, roof)
+    alpha = _roof_alpha(c, q_r, g_r, F32(b3), roof)
     tf[roof] += alpha * (tr.reshape(-1)[roof] - tf[roof])
     if len(idx) == 0:
         return
@@ -289,8 +291,25 @@ def _building(c: _Ctx, t: np.ndarray, rng: np.random.Generator) -> None:
         down = np.clip((q - F32(b2)) / F32(max(b3 - b2, 1e-9)), 0, 1)
         tw = F32(plan.t_inner_wall_c) + F32(0.3 * (plan.t_roof_c - plan.t_inner_wall_c)) * down
         _blend(tb, ramp((q - e2) / g) * c.end(a, alt, idx), tw)
-    _blend(tb, ramp((q - e3) / g) * c.end(F32(c.z_roof) * p, c.z_roof, idx), tr.ravel()[idx])
+    _blend(tb, _roof_alpha(c, q, g, e3, idx), tr.ravel()[idx])
     t.reshape(-1)[idx] = tb
+
+
+def _roof_alpha(c: _Ctx, q: np.ndarray, g: np.ndarray, start: np.ndarray | np.float32,
+                idx: np.ndarray) -> np.ndarray:
+    """Roof coverage at pixels ``idx``: from ``start`` (the ledge or inner wall) on; past a
+    ledge end the roof ends too ("building"), or runs on to its own bare edge at ``-w/2``
+    ("parapet": only the parapet ends)."""
+    plan = c.plan
+    z = c.z_roof
+    alpha = ramp((q - start) / g)
+    if not math.isfinite(plan.geo.a_end_m):
+        return alpha
+    inside = c.end(F32(z) * c.p.reshape(-1)[idx], z, idx)
+    if plan.end_kind == "parapet":
+        bare = F32((-plan.geo.width_m / 2 - plan.geo.s_cam_m) / z)
+        return alpha * inside + ramp((q - bare) / g) * (1 - inside)
+    return alpha * inside
 
 
 def _ledge_field(c: _Ctx, a: np.ndarray, q: np.ndarray, p: np.ndarray, idx: np.ndarray,

@@ -170,8 +170,8 @@ def _radial_lut(camera: Camera, r_max: float) -> np.ndarray:
     the radial polynomial ``r_d = r_u (1 + k1 r_u^2 + k2 r_u^4 + k3 r_u^6)``)."""
     k1, k2, _, _, k3 = (tuple(camera.dist) + (0.0,) * 5)[:5]
     rd = np.linspace(0.0, r_max, _LUT_SIZE)
-    ru = rd.copy()
-    for _ in range(30):
+    ru = rd * (1 - k1 * rd * rd)  # first-order inverse, then Newton (quadratic convergence)
+    for _ in range(8):
         r2 = ru * ru
         g = ru * (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) - rd
         dg = 1 + r2 * (3 * k1 + r2 * (5 * k2 + r2 * 7 * k3))
@@ -179,6 +179,13 @@ def _radial_lut(camera: Camera, r_max: float) -> np.ndarray:
     f = np.ones_like(rd)
     f[1:] = ru[1:] / rd[1:]
     return f
+
+
+@lru_cache(maxsize=4)
+def _zeros(h: int, w: int) -> np.ndarray:
+    z = np.zeros((h, w), np.float32)
+    z.flags.writeable = False
+    return z
 
 
 def _radial_rays(camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -196,8 +203,8 @@ def _radial_rays(camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     yd = ((np.arange(h) - camera.cy) / camera.fy).astype(np.float32)[:, None]
     r = np.sqrt(xd * xd + yd * yd)
     r *= np.float32((_LUT_SIZE - 1) / r_max)
-    f = cv2.remap(lut.astype(np.float32)[None], r, np.zeros_like(r), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE)
+    table = np.repeat(lut.astype(np.float32)[None], 2, 0)  # two rows: no border handling
+    f = cv2.remap(table, r, _zeros(h, w), cv2.INTER_LINEAR)
     x, y = xd * f, yd * f
     cxd = ((gu - camera.cx) / camera.fx)[None, :]
     cyd = ((gv - camera.cy) / camera.fy)[:, None]

@@ -128,6 +128,7 @@ class Plan:
     sun_dir: tuple[float, float] | None = None  # (a, s) unit vector towards the sun
     sun_tan: float = 0.0  # tan of the sun's zenith angle
     shadow_k: float = 0.0
+    end_kind: str = "building"  # at a_end: "building" ends (ground beyond) or "parapet" only
     roof_bands: list[Band] = field(default_factory=list)
     ground_bands: list[Band] = field(default_factory=list)
     pipes: list[Pipe] = field(default_factory=list)
@@ -222,6 +223,8 @@ def sample_plan(rng: np.random.Generator, cam: Camera, config: Any, negative: bo
         coping_joint_k=float(rng.uniform(-1.5, 1.5)) * config.texture_gain,
         rough_sigma_m=float(rng.uniform(*config.edge_roughness_m_range)),
     )
+    if rng.uniform() < 0.5:  # the roof runs on past the parapet's end, to a bare roof edge
+        plan.end_kind = "parapet"
     if fam.sun:
         phi = float(rng.uniform(0, 2 * math.pi))
         plan.sun_dir = (math.cos(phi), math.sin(phi))
@@ -345,7 +348,8 @@ def _add_occluders(rng: np.random.Generator, plan: Plan, config: Any, cam: Camer
         on_ledge = kind == "bird" or rng.uniform() < config.ledge_occlusion_prob
         a = float(rng.uniform(-1, 1) * alt * r_in * 1.2)
         occ = _occluder(rng, plan, kind, a, on_ledge, z_roof)
-        if occ.a_m + math.hypot(occ.half_a_m, occ.half_s_m) > geo.a_end_m:
+        if (occ.a_m + math.hypot(occ.half_a_m, occ.half_s_m) > geo.a_end_m
+                and plan.end_kind == "building"):
             continue  # it would stand beyond the end of the building
         if occ.base_z_m - occ.height_m > max(0.5, 0.35 * alt):
             _add_shadow(plan, occ, z_roof)
