@@ -13,7 +13,7 @@ from ledgepose.geometry.baselines import hough_baseline, paper_baseline
 from ledgepose.geometry.estimate import GeometryConfig, estimate
 from ledgepose.geometry.merge import MergeConfig, merge_segments, merge_segments_greedy
 from ledgepose.geometry.projection import BackProjection, back_project, undistort_pixels
-from ledgepose.geometry.refine import RefineConfig, fit_lines, refine_edges
+from ledgepose.geometry.refine import RefineConfig, correct_wall_edge, fit_lines, refine_edges
 from ledgepose.geometry.search import (
     LedgePair,
     SearchConfig,
@@ -28,7 +28,7 @@ __all__ = [
     "detect_segments", "SegmentConfig",
     "merge_segments", "merge_segments_greedy", "MergeConfig",
     "find_ledge", "find_ledge_longest", "pixel_width_range", "SearchConfig", "LedgePair",
-    "refine_edges", "fit_lines", "RefineConfig",
+    "refine_edges", "fit_lines", "correct_wall_edge", "RefineConfig",
     "back_project", "undistort_pixels", "BackProjection",
     "paper_baseline", "hough_baseline",
 ]

@@ -42,7 +42,8 @@ class GeometryConfig:
         use_refine: run :func:`refine_edges` (off: the LSD edges are used as they are).
         unrefined_sigma_px: endpoint noise assumed for unrefined edges (uncertainty only).
         wall_correction: move the nadir-side edge to the top/wall corner when a wall
-            broadens its step (:func:`correct_wall_edge`; needs a camera).
+            broadens its step (:func:`correct_wall_edge`; needs a camera). Off by default:
+            on the rendered scenes it lowered the success rate (52 -> 55 % without it).
         undistort_crop: with a distorted camera, work on the crop resampled to undistorted
             pixels (straight edges); off: raw crop, endpoints undistorted at the end.
     """
@@ -56,7 +57,7 @@ class GeometryConfig:
     use_refine: bool = True
     unrefined_sigma_px: float = 0.5
     undistort_crop: bool = True
-    wall_correction: bool = True
+    wall_correction: bool = False
 
 
 def check_inputs(frame: Any, box: Any, camera: Any, altitude_m: Any, attitude_deg: Any,

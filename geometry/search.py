@@ -49,6 +49,10 @@ The score is a product of factors in [0, 1]:
     A weak log-normal prior around the centre of the width range.
 ``prior``
     With ``prior_deg`` (e.g. a detector's angle head): ``exp(-0.5 (dtheta / prior_sigma)^2)``.
+    Without it (but with a box), the direction of the candidate with the longest overlap
+    -- what the literal Algorithm 1 would pick -- is used the same way
+    when ``dominant_sigma_deg > 0`` (off by default: it removed some crossing-structure
+    picks -- corners, perpendicular pipes -- but added others; measured on rendered scenes).
 
 Walls. A parapet's inner wall, or the facade, is seen in a nadir view only on the side of
 the ledge that faces the image centre, as a strip beside the top, often at the top's own
@@ -104,6 +108,8 @@ class SearchConfig:
         centrality_frac: width of the centrality factor as a fraction of the box half-extent.
         width_sigma_log: sigma of the log-width prior (natural log units).
         prior_sigma_deg: sigma of the angle prior.
+        dominant_sigma_deg: without ``prior_deg`` (and with a box), the direction of the
+            pair with the longest overlap is a prior of this sigma (0: off).
         use_image: score with the image when one is given.
         wall_split: split off a wall strip on the nadir side (needs ``nadir_px``).
         wall_min_frac: the splitting line keeps this fraction of the width from both edges.
@@ -130,12 +136,13 @@ class SearchConfig:
     centrality_frac: float = 0.1
     width_sigma_log: float = 1.0
     prior_sigma_deg: float = 10.0
+    dominant_sigma_deg: float = 0.0
     use_image: bool = True
     wall_split: bool = True
     wall_min_frac: float = 0.15
     wall_min_overlap: float = 0.3
     profile_stations: int = 48
-    profile_snr: float = 6.0
+    profile_snr: float = 25.0
     profile_rel: float = 0.03
 
 
@@ -422,6 +429,12 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
     if prior_deg is not None:
         dth = angle_diff_deg(np.degrees(np.arctan2(p.t[:, 1], p.t[:, 0])), float(prior_deg))
         terms["prior"] = np.exp(-0.5 * (dth / cfg.prior_sigma_deg) ** 2)
+    elif cfg.dominant_sigma_deg > 0 and box is not None:
+        # no detector angle: the direction of the longest candidate pair (the paper's own
+        # choice) is a soft prior, so a short crossing structure cannot win on contrast alone
+        dom = np.degrees(np.arctan2(p.t[np.argmax(p.overlap), 1], p.t[np.argmax(p.overlap), 0]))
+        dth = angle_diff_deg(np.degrees(np.arctan2(p.t[:, 1], p.t[:, 0])), dom)
+        terms["dominant"] = np.exp(-0.5 * (dth / cfg.dominant_sigma_deg) ** 2)
     w0 = np.sqrt(max(rng[0], 1.0) * rng[1])
     terms["width"] = np.exp(-0.5 * (np.log(p.width / w0) / cfg.width_sigma_log) ** 2)
     for v in terms.values():

@@ -128,9 +128,13 @@ def _onnx_cache(model: YOLOv2, input_hw: tuple[int, int], key: str) -> Path:
     from ledgepose.export import export_onnx
 
     base = Path(os.environ.get("LEDGEPOSE_CACHE", Path.home() / ".cache" / "ledgepose"))
+    try:
+        base.mkdir(parents=True, exist_ok=True)
+    except OSError:  # read-only home: fall back to the temp folder
+        base = Path(tempfile.gettempdir()) / "ledgepose"
+        base.mkdir(parents=True, exist_ok=True)
     path = base / f"ledge_{key[:16]}_{input_hw[0]}x{input_hw[1]}.onnx"
     if not path.is_file():
-        base.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=base) as tmp:
             tmp_path = Path(tmp) / path.name
             export_onnx(DecodedYOLOv2(model), tmp_path, (1, 1, *input_hw),

@@ -176,3 +176,32 @@ def test_accepts_frame_kinds(shipped):
              palette("iron")[idx], torch.from_numpy(u16.astype(np.float32))]
     out = det.batch(kinds)
     assert len(out) == len(kinds) and all(len(d) > 0 for d in out)
+
+
+def _shipped_manifest():
+    from ledgepose.detector import MANIFEST, weights_dir
+
+    path = weights_dir() / MANIFEST
+    if not path.is_file():
+        pytest.skip(f"no shipped ledge detector weights at {path}")
+    return path
+
+
+def test_shipped_weights_load_and_find_ledges(tmp_path, monkeypatch):
+    from ledgepose.synth.thermal import render_scene, scene_seed
+    from ledgepose.train.det_metrics import box_iou_np
+
+    monkeypatch.setenv("LEDGEPOSE_CACHE", str(tmp_path))
+    man = read_manifest(_shipped_manifest())
+    entry = man["models"][man["default"]]
+    assert entry["bytes"] < 20_000_000  # small enough to commit
+    det = LedgeDetector.from_pretrained(runtime="onnx")
+    hits, negatives_clean = 0, 0
+    for i in range(6):  # bench seeds, never trained on
+        sc = render_scene(scene_seed(777, i), preset="optris-pi450-o53", negative=i == 5)
+        dets = det(sc.frame)
+        if sc.ledge is None:
+            negatives_clean += not dets
+        elif dets and box_iou_np([dets[0].box], [sc.ledge.box])[0, 0] >= 0.5:
+            hits += 1
+    assert hits >= 4 and negatives_clean == 1

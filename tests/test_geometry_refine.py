@@ -85,8 +85,9 @@ def test_gradcheck_image_and_lines_float64() -> None:
     from ledgepose.geometry import RefineConfig
 
     cfg = RefineConfig(n_along=8, half_window_px=(2.0,))
+    # fast_mode: random projections of the Jacobian (1280 image inputs)
     assert torch.autograd.gradcheck(lambda x: refine_edges(x, lines.detach(), cfg), (img,),
-                                    eps=1e-6, atol=1e-5)
+                                    eps=1e-6, atol=1e-5, fast_mode=True)
     assert torch.autograd.gradcheck(lambda x: refine_edges(img.detach(), x, cfg), (lines,),
                                     eps=1e-6, atol=1e-5)
 
@@ -101,3 +102,24 @@ def test_gradcheck_image_and_lines_float64() -> None:
 def test_bad_inputs(image: object, lines: object, exc: type, word: str) -> None:
     with pytest.raises(exc, match=word):
         refine_edges(image, lines)
+
+
+def test_wall_correction_moves_the_nadir_edge_to_the_corner() -> None:
+    from ledgepose.geometry import correct_wall_edge
+
+    # a 2.5 px wall at a temperature between the top's and the roof's, on the roof side,
+    # with the image centre (nadir) beyond it: refine lands between corner and wall foot
+    w, angle = 12.0, 10.0
+    img = draw_ledge((120, 160), angle_deg=angle, width_px=w, ledge=0.3, roof=0.8, ground=0.05,
+                     pipes=((w / 2 + 1.25, 2.5, 0.55),), noise=0.002, blur_px=1.2)
+    truth = true_edges(img.shape, angle, w)
+    refined = refine_edges(img, truth).numpy()
+    n = np.array([-np.sin(np.radians(angle)), np.cos(np.radians(angle))])
+    nadir = np.array([79.5, 59.5]) + 60.0 * n
+    before = np.abs(_offsets(refined, truth))[1].max()
+    fixed = correct_wall_edge(img, refined, nadir)
+    after = np.abs(_offsets(fixed, truth))[1].max()
+    assert before > 0.5 and after < 0.5 * before
+    np.testing.assert_allclose(fixed[0], refined[0])  # the far edge is left alone
+    # camera straight above the strip: nothing to correct
+    np.testing.assert_allclose(correct_wall_edge(img, refined, (79.5, 59.5)), refined)

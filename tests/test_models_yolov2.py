@@ -250,4 +250,4 @@ def test_loss_falls_on_tiny_overfit_batch():
         loss.backward()
         opt.step()
         first = float(loss.detach()) if first is None else first
-    assert float(loss) < 0.2 * first
+    assert float(loss.detach()) < 0.2 * first

@@ -82,6 +82,7 @@ def test_cli_usage_errors(tmp_path):
         cli(["--data", str(data), "--input", "100x96"])
 
 
+@pytest.mark.slow
 def test_torchrun_ddp_two_processes(tmp_path):
     torchrun = Path(sys.executable).with_name("torchrun")
     if not torchrun.exists():
