@@ -14,6 +14,11 @@ Optimiser: AdamW with a cosine schedule and a linear warm-up, and an exponential
 of the weights that is the model validated and saved. The paper uses plain SGD; AdamW converges
 in the CPU time available here. The schedule runs on ``max(step / steps, elapsed / budget)`` so
 that a time budget (``--max-minutes``) ends the run with a fully decayed learning rate.
+
+Known weakness of this recipe: the scenes already carry the paper's brightness scale, so an
+exposure factor of 1.5 on a frame rendered at brightness >= ~85 can clip it to plain white
+(about 2 % of the samples carry no information). A smaller factor, or jitter applied before
+the brightness scale in the renderer, avoids it.
 """
 
 from __future__ import annotations

@@ -1,0 +1,32 @@
+"""``ledgepose bench geometry`` runs end to end on two scenes and writes its report."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+
+def test_bench_geometry_cli_small(tmp_path, capsys) -> None:
+    pytest.importorskip("ledgepose.synth.thermal")
+    from ledgepose.bench.geometry import METHODS, cli
+
+    out = tmp_path / "g.json"
+    assert cli(["--n", "2", "--seed", "3", "--json", str(out), "--quiet"]) == 0
+    table = capsys.readouterr().out
+    for m in METHODS:
+        assert f"| {m} |" in table
+    report = json.loads(out.read_text())
+    assert report["n"] == 2 and set(report["summary"]) == set(METHODS)
+    for m in METHODS:
+        s = report["summary"][m]
+        assert 0.0 <= s["success"] <= s["found"] <= 1.0
+        assert len(report["scenes"][m]) == 2 and s["ms_per_crop_median"] > 0
+
+
+def test_bench_geometry_usage_error() -> None:
+    from ledgepose.bench.geometry import cli
+
+    with pytest.raises(SystemExit) as exc:
+        cli(["--n", "0"])
+    assert exc.value.code == 2
