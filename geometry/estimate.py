@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import cv2
 import numpy as np
 import torch
+from ledgepose.geometry.boxfit import BoxFrame, make_box_frame
 from ledgepose.geometry.merge import MergeConfig, merge_segments
 from ledgepose.geometry.projection import back_project, plane_normal, undistort_pixels
 from ledgepose.geometry.refine import RefineConfig, correct_wall_edge, refine_edges
@@ -46,6 +47,10 @@ class GeometryConfig:
             on the rendered scenes it lowered the success rate (52 -> 55 % without it).
         undistort_crop: with a distorted camera, work on the crop resampled to undistorted
             pixels (straight edges); off: raw crop, endpoints undistorted at the end.
+        box_fit: treat the box as tight around the ledge top and score each candidate by
+            how well its strip explains the box (:mod:`ledgepose.geometry.boxfit`); turn it
+            off for loose boxes.
+        box_fit_delta_px: margin of the grown box of that test (raw pixels).
     """
 
     segments: SegmentConfig = field(default_factory=SegmentConfig)
@@ -58,6 +63,12 @@ class GeometryConfig:
     unrefined_sigma_px: float = 0.5
     undistort_crop: bool = True
     wall_correction: bool = False
+    box_fit: bool = True
+    coarse_min_width_px: float = 8.0
+    coarse_min_area_px: int = 20000
+    coarse_factor: float = 0.5
+    coarse_min_score: float = 0.3
+    box_fit_delta_px: float = 6.0
 
 
 def check_inputs(frame: Any, box: Any, camera: Any, altitude_m: Any, attitude_deg: Any,
@@ -247,7 +258,8 @@ def estimate(frame: Any, box: Any, camera: Camera | None = None, altitude_m: flo
     debug["crop_box"] = _raw_box(crop)
     pose = None
     if crop.image.size and min(crop.image.shape) >= 3:
-        pose = _run(crop, box_t, camera, alt, attitude_deg, prior_deg, wr, cfg, debug, t0)
+        pose = _run(crop, box_t, camera, alt, attitude_deg, prior_deg, wr, cfg, debug, t0,
+                    img.shape)
     return (pose, debug) if return_debug else pose
 
 
@@ -259,6 +271,39 @@ def _nadir(camera: Camera | None, attitude_deg: Any, crop: _Crop) -> np.ndarray 
     n = plane_normal(attitude_deg).numpy()
     uv = np.array([camera.fx * n[0] / n[2] + camera.cx, camera.fy * n[1] / n[2] + camera.cy])
     return uv - crop.origin
+
+
+def _segment_configs(cfg: GeometryConfig, shape: tuple[int, ...], wr: tuple[float, float]
+                     ) -> list[SegmentConfig]:
+    """LSD passes to try in turn: on a large crop that may hold a wide ledge, first LSD at a
+    coarser scale (its cost scales with the pixels; a wide ledge's edges are found as well
+    and are refined at full resolution anyway), then, when that finds no wide pair, LSD at
+    the configured scale."""
+    sc = cfg.segments
+    if (cfg.coarse_min_width_px > 0 and wr[1] >= cfg.coarse_min_width_px
+            and shape[0] * shape[1] >= cfg.coarse_min_area_px and sc.detector == "lsd"):
+        return [replace(sc, lsd_scale=sc.lsd_scale * cfg.coarse_factor), sc]
+    return [sc]
+
+
+def _box_frame(crop: _Crop, box: tuple[float, ...], cfg: GeometryConfig,
+               frame_hw: tuple[int, int]) -> BoxFrame:
+    """The raw-frame box as a :class:`BoxFrame` for the crop's working pixels."""
+    cam, o = crop.camera, crop.origin
+
+    def to_box(pts: np.ndarray) -> np.ndarray:
+        q = np.asarray(pts, np.float64) + o
+        return q if cam is None else distort_np(cam, q)
+
+    def to_work(pts: np.ndarray) -> np.ndarray:
+        q = np.asarray(pts, np.float64)
+        if cam is not None:
+            q = cv2.undistortPoints(q.reshape(-1, 1, 2), cam.K, np.asarray(cam.dist), None,
+                                    None, cam.K, _CRIT).reshape(-1, 2)
+        return q - o
+
+    clip = (-0.5, -0.5, frame_hw[1] - 0.5, frame_hw[0] - 0.5)
+    return make_box_frame(box, to_box, to_work, cfg.box_fit_delta_px, clip=clip)
 
 
 def _raw_box(crop: _Crop) -> tuple[float, float, float, float]:
@@ -274,26 +319,33 @@ def _raw_box(crop: _Crop) -> tuple[float, float, float, float]:
 
 def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float | None,
          attitude_deg: Any, prior_deg: float | None, wr: tuple[float, float],
-         cfg: GeometryConfig, debug: dict[str, Any], t0: float) -> LedgePose | None:
+         cfg: GeometryConfig, debug: dict[str, Any], t0: float,
+         frame_hw: tuple[int, ...]) -> LedgePose | None:
     timings = debug["timings_ms"]
 
     def lap(name: str) -> None:
         nonlocal t0
         t1 = time.perf_counter()
-        timings[name] = 1e3 * (t1 - t0)
+        timings[name] = timings.get(name, 0.0) + 1e3 * (t1 - t0)  # summed over passes
         t0 = t1
 
-    seg = detect_segments(crop.image, None, cfg.segments)
-    debug["segments"] = crop.to_raw(seg)
-    lap("segments")
-    merged = merge_segments(seg, cfg.merge)
-    debug["merged"] = crop.to_raw(merged)
-    lap("merge")
     nadir = _nadir(camera, attitude_deg, crop)
-    pair = find_ledge(merged, cfg.search, wr, prior_deg, image=crop.image, box=crop.box,
-                      nadir_px=nadir)
+    bf = _box_frame(crop, box, cfg, frame_hw) if cfg.box_fit else None
+    pair = None
+    for seg_cfg in _segment_configs(cfg, crop.image.shape, wr):
+        seg = detect_segments(crop.image, None, seg_cfg)
+        debug["segments"] = crop.to_raw(seg)
+        lap("segments")
+        merged = merge_segments(seg, cfg.merge)
+        debug["merged"] = crop.to_raw(merged)
+        lap("merge")
+        pair = find_ledge(merged, cfg.search, wr, prior_deg, image=crop.image, box=crop.box,
+                          nadir_px=nadir, box_frame=bf)
+        lap("search")
+        if pair is not None and pair.width_px >= cfg.coarse_min_width_px \
+                and pair.score >= cfg.coarse_min_score:
+            break  # the coarse pass found a wide ledge: no full-resolution LSD needed
     debug["pair"] = pair
-    lap("search")
     if pair is None:
         return None
     with torch.inference_mode():

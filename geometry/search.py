@@ -73,6 +73,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from ledgepose.geometry.boxfit import BoxFrame, box_fit_deviation
 from ledgepose.geometry.lines import (
     angle_diff_deg,
     as_segments,
@@ -144,6 +145,12 @@ class SearchConfig:
     profile_stations: int = 48
     profile_snr: float = 25.0
     profile_rel: float = 0.03
+    fit_sigma_px: float = 1.0
+    fit_sigma_frac: float = 0.005
+    wall_fit_keep: float = 0.8
+    wall_fit_weak_max: float = 0.6
+    wall_weak_snr: float = 4.0
+    wall_fit_gain: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -388,7 +395,8 @@ def _wall_split(lines: np.ndarray, p: _Pairs, k: int, nadir: np.ndarray, cfg: Se
 
 def find_ledge(lines: Any, config: SearchConfig | None = None,
                width_range_px: tuple[float, float] | None = None, prior_deg: float | None = None,
-               *, image: Any = None, box: Any = None, nadir_px: Any = None) -> LedgePair | None:
+               *, image: Any = None, box: Any = None, nadir_px: Any = None,
+               box_frame: BoxFrame | None = None) -> LedgePair | None:
     """Find the ledge as the best-scoring pair of near-parallel lines.
 
     Args:
@@ -435,6 +443,8 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
         dom = np.degrees(np.arctan2(p.t[np.argmax(p.overlap), 1], p.t[np.argmax(p.overlap), 0]))
         dth = angle_diff_deg(np.degrees(np.arctan2(p.t[:, 1], p.t[:, 0])), dom)
         terms["dominant"] = np.exp(-0.5 * (dth / cfg.dominant_sigma_deg) ** 2)
+    if box_frame is not None:
+        terms["fit"] = _fit_term(box_frame, p, cfg)
     w0 = np.sqrt(max(rng[0], 1.0) * rng[1])
     terms["width"] = np.exp(-0.5 * (np.log(p.width / w0) / cfg.width_sigma_log) ** 2)
     for v in terms.values():
@@ -454,21 +464,60 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
     if not score[best] > 0:
         return None
     if nadir_px is not None and cfg.wall_split:
-        nadir = np.asarray(nadir_px, np.float64)
-        new = None
-        split = _wall_split(lines, p, best, nadir, cfg, rng)
+        img_u = img if image is not None and cfg.use_image else None
+        split = _split_wall(lines, p, best, np.asarray(nadir_px, np.float64), cfg, rng, img_u,
+                            box_frame, terms)
         if split is not None:
-            new = (split[0], *_line_at(lines, split[0], p, best))
-        elif image is not None and cfg.use_image:
-            prof = _profile_split(img, p, best, nadir, cfg, rng)
-            if prof is not None:
-                new = (-1, *prof)
-        if new is not None:
-            p1 = _replace_edge(p, best, nadir, *new)
+            p1, kind = split
             t1 = {n: v[best:best + 1] for n, v in terms.items()}
-            t1["wall_split"] = np.array([1.0 if new[0] >= 0 else 2.0])
+            t1["wall_split"] = np.array([kind])
+            if box_frame is not None:
+                t1["fit"] = _fit_term(box_frame, p1, cfg)
             return _result(lines, p1, 0, float(score[best]), t1, n_cand)
     return _result(lines, p, best, float(score[best]), terms, n_cand)
+
+
+def _split_wall(lines: np.ndarray, p: _Pairs, best: int, nadir: np.ndarray, cfg: SearchConfig,
+                rng: tuple[float, float], img: np.ndarray | None, box_frame: BoxFrame | None,
+                terms: dict[str, np.ndarray]) -> tuple[_Pairs, float] | None:
+    """The chosen pair with its nadir-side edge moved to the top/wall corner, or None.
+
+    Kinds: 1 an interior LSD line, 2 a strong profile edge, 3 a weak profile edge chosen
+    because the strip it leaves explains the tight box much better (``box_frame``)."""
+    new = None
+    kind = 0.0
+    split = _wall_split(lines, p, best, nadir, cfg, rng)
+    if split is not None:
+        new, kind = (split[0], *_line_at(lines, split[0], p, best)), 1.0
+    elif img is not None:
+        prof = _profile_split(img, p, best, nadir, cfg, rng)
+        if prof is not None:
+            new, kind = (-1, *prof), 2.0
+    fit0 = float(terms["fit"][best]) if box_frame is not None else 1.0
+    if new is not None:
+        p1 = _replace_edge(p, best, nadir, *new)
+        if box_frame is None or _fit_term(box_frame, p1, cfg)[0] >= cfg.wall_fit_keep * fit0:
+            return p1, kind
+    if box_frame is None or img is None or fit0 > cfg.wall_fit_weak_max:
+        return None
+    peaks = _profile_peaks(img, p, best, nadir, cfg, rng, cfg.wall_weak_snr, 0.0)
+    if not peaks:
+        return None
+    cands = [_replace_edge(p, best, nadir, -1, r, sl) for r, sl in peaks]
+    fits = np.array([_fit_term(box_frame, c, cfg)[0] for c in cands])
+    j = int(np.argmax(fits))
+    if fits[j] >= cfg.wall_fit_gain * max(fit0, 1e-3) and fits[j] >= 0.5:
+        return cands[j], 3.0
+    return None
+
+
+def _fit_term(bf: BoxFrame, p: _Pairs, cfg: SearchConfig) -> np.ndarray:
+    """``exp(-0.5 (dev / sigma)^2)`` of the tight-box deviation (:mod:`.boxfit`)."""
+    sm = 0.5 * (p.s0 + p.s1)
+    dev = box_fit_deviation(bf, p.t, p.rho_i, p.slope_i, p.rho_j, p.slope_j, sm)
+    x1, y1, x2, y2 = bf.box
+    sig = cfg.fit_sigma_px + cfg.fit_sigma_frac * float(np.hypot(x2 - x1, y2 - y1))
+    return np.exp(-0.5 * (np.minimum(dev, 1e6) / sig) ** 2)
 
 
 def _replace_edge(p: _Pairs, k: int, nadir: np.ndarray, index: int, rho_at: float,
@@ -505,13 +554,23 @@ def _profile_split(img: np.ndarray, p: _Pairs, k: int, nadir: np.ndarray, cfg: S
     averaged along it (median over stations, far more sensitive than LSD).
 
     Returns ``(rho at the overlap middle, slope)`` of the new nadir-side edge, or None."""
+    peaks = _profile_peaks(img, p, k, nadir, cfg, rng, cfg.profile_snr, cfg.profile_rel)
+    return peaks[0] if peaks else None
+
+
+def _profile_peaks(img: np.ndarray, p: _Pairs, k: int, nadir: np.ndarray, cfg: SearchConfig,
+                   rng: tuple[float, float], snr: float, rel: float
+                   ) -> list[tuple[float, float]]:
+    """Every edge of the along-averaged profile inside pair ``k`` on its nadir side (above
+    ``snr`` noise sigmas and ``rel`` x the nadir-side edge's gradient), ordered from the
+    far edge on: ``[(rho at the overlap middle, slope), ...]`` (empty when none)."""
     t = p.t[k]
     nrm = np.array([-t[1], t[0]])
     rho_n = float(nadir @ nrm)
     ri, rj = p.rho_i[k], p.rho_j[k]
     lo, hi = min(ri, rj), max(ri, rj)
     if lo <= rho_n <= hi:
-        return None
+        return []
     far_is_i = abs(ri - rho_n) > abs(rj - rho_n)
     far, near = (ri, rj) if far_is_i else (rj, ri)
     slope = float(p.slope_i[k] if far_is_i else p.slope_j[k])
@@ -527,28 +586,26 @@ def _profile_split(img: np.ndarray, p: _Pairs, k: int, nadir: np.ndarray, cfg: S
     v, m = _bilinear(img, x, y)
     good = m.all(axis=1)
     if good.sum() < 4:
-        return None
+        return []
     prof = v[good]
     g_st = np.gradient(prof, step, axis=1)
     g = np.median(g_st, axis=0)
     noise = 1.4826 * np.median(np.abs(g_st - g), axis=0) / np.sqrt(good.sum())
     g_near = np.abs(g[r >= abs(near - far) - 1.5]).max()
-    thr = np.maximum(cfg.profile_snr * noise, cfg.profile_rel * g_near)
+    thr = np.maximum(snr * noise, rel * g_near)
     ag = np.abs(g)
     peak = (ag > thr) & (ag >= np.roll(ag, 1)) & (ag >= np.roll(ag, -1))
     gap = max(2.0, cfg.wall_min_frac * abs(near - far))
     peak &= (r >= max(rng[0], gap)) & (r <= abs(near - far) - gap) & (r <= rng[1])
-    idx = np.nonzero(peak)[0]
-    if len(idx) == 0:
-        return None
-    q = int(idx[0])  # the first edge from the far side: the top ends where the wall begins
-    if 0 < q < len(r) - 1:  # parabolic sub-sample peak
-        a_, b_, c_ = ag[q - 1], ag[q], ag[q + 1]
-        den = a_ - 2 * b_ + c_
-        off = 0.5 * (a_ - c_) / den if den != 0 else 0.0
-    else:
+    out = []
+    for q in np.nonzero(peak)[0]:  # from the far side: the top ends where the wall begins
         off = 0.0
-    return far + sgn * (r[q] + off * step), slope
+        if 0 < q < len(r) - 1:  # parabolic sub-sample peak
+            a_, b_, c_ = ag[q - 1], ag[q], ag[q + 1]
+            den = a_ - 2 * b_ + c_
+            off = 0.5 * (a_ - c_) / den if den != 0 else 0.0
+        out.append((far + sgn * (r[q] + off * step), slope))
+    return out
 
 
 def _subset(p: _Pairs, keep: np.ndarray) -> _Pairs:
