@@ -51,6 +51,12 @@ class GeometryConfig:
             how well its strip explains the box (:mod:`ledgepose.geometry.boxfit`); turn it
             off for loose boxes.
         box_fit_delta_px: margin of the grown box of that test (raw pixels).
+        coarse_min_width_px: when > 0 and the width range reaches it, a large crop
+            (>= ``coarse_min_area_px``) is first searched with LSD at ``coarse_factor`` x
+            its scale, and the full-scale LSD runs only when that finds no pair this wide
+            scoring >= ``coarse_min_score``. Off by default: measured on 100 rendered
+            scenes (CPU time, busy machine) it saved ~18 % with ``coarse_min_score=0`` but
+            cost 1.3 points of success, and with a score gate both passes ran too often.
     """
 
     segments: SegmentConfig = field(default_factory=SegmentConfig)
@@ -64,7 +70,7 @@ class GeometryConfig:
     undistort_crop: bool = True
     wall_correction: bool = False
     box_fit: bool = True
-    coarse_min_width_px: float = 8.0
+    coarse_min_width_px: float = 0.0
     coarse_min_area_px: int = 20000
     coarse_factor: float = 0.5
     coarse_min_score: float = 0.3

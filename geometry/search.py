@@ -45,6 +45,17 @@ The score is a product of factors in [0, 1]:
 ``coverage``
     ``sqrt(min(1, overlap / diagonal))``: a ledge crosses its box (the diagonal rather than
     the box's chord in the pair's direction, which rewards short pairs across thin boxes).
+``fit``
+    With a ``box_frame`` (the box taken as *tight* around the ledge top, in raw frame
+    pixels; see :mod:`ledgepose.geometry.boxfit`): ``f + (1 - f) exp(-0.5 (dev / s)^2)``
+    (``f = fit_floor``) with ``dev``
+    the deviation of ``bbox(strip ∩ grown box ∩ frame)`` from the box on the sides the
+    strip does not leave through the frame, ``s = fit_sigma_px + fit_sigma_frac`` x the box
+    diagonal. The strip beside the ledge, a narrower strip inside it, a crossing structure
+    or (for a box thin across the ledge, or a ledge cut by the frame) the top plus its wall
+    do not explain the box. Measured on 150 rendered scenes (bench seeds 0..149, true
+    boxes): success 66 -> 76 %; held-out scenes 150..299: 59 -> 72 %. It relies on a tight
+    box: turn it off (``GeometryConfig.box_fit``) or widen ``fit_sigma_*`` for loose boxes.
 ``width``
     A weak log-normal prior around the centre of the width range.
 ``prior``
@@ -61,7 +72,12 @@ one homogeneous, wider strip with the faint top/wall corner inside it. So when t
 pair holds an interior line parallel to it, the camera is not straight above the strip,
 and the line lies on the nadir side at a separation inside the width range, the
 nadir-side edge is replaced by that line (``nadir_px``: where the plane normal through the
-camera meets the image; the principal point for a nadir camera).
+camera meets the image; the principal point for a nadir camera). With a ``box_frame`` a
+split that explains the tight box worse (fit below ``wall_fit_keep`` x the pair's) is not
+made, and when the pair explains the box poorly (fit <= ``wall_fit_weak_max``) the weak
+profile edges (above ``wall_weak_snr`` noise sigmas) on the nadir side are tried as the
+corner and the one that explains the box best is taken if it raises the fit by
+``wall_fit_gain`` times to at least 0.5 (the corner must still be an edge in the image).
 
 Without an image only the geometric factors are used, and with neither box nor image the
 score is the literal "longest pair" (sum of the overlap-clipped lengths).
@@ -119,6 +135,14 @@ class SearchConfig:
             missed (when no interior line is found).
         profile_snr, profile_rel: a profile edge counts above this many noise sigmas and
             this fraction of the nadir-side edge's gradient.
+        fit_sigma_px, fit_sigma_frac: sigma of the tight-box factor: pixels plus a fraction
+            of the box diagonal.
+        fit_floor: the factor's floor (a box that no candidate explains, e.g. a loose one,
+            leaves the ranking to the other factors instead of rejecting every pair).
+        wall_fit_keep: a wall split is kept only if its box fit is at least this fraction
+            of the pair's.
+        wall_fit_weak_max, wall_weak_snr, wall_fit_gain: the box-guided split on weak
+            profile edges (see the module doc on walls).
     """
 
     delta_max_deg: float = 4.0
@@ -147,6 +171,7 @@ class SearchConfig:
     profile_rel: float = 0.03
     fit_sigma_px: float = 1.0
     fit_sigma_frac: float = 0.005
+    fit_floor: float = 1e-4
     wall_fit_keep: float = 0.8
     wall_fit_weak_max: float = 0.6
     wall_weak_snr: float = 4.0
@@ -411,6 +436,9 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
         nadir_px: optional ``(u, v)`` where the plane normal through the camera meets the
             image (the principal point for a nadir camera), same frame; enables the wall
             split (see module doc).
+        box_frame: optional :class:`ledgepose.geometry.boxfit.BoxFrame`, the box as tight
+            around the ledge top (raw frame) with the maps from this frame; enables the
+            ``fit`` factor.
 
     Returns:
         :class:`LedgePair`, or ``None`` when no pair passes Algorithm 1 or every candidate
@@ -517,7 +545,8 @@ def _fit_term(bf: BoxFrame, p: _Pairs, cfg: SearchConfig) -> np.ndarray:
     dev = box_fit_deviation(bf, p.t, p.rho_i, p.slope_i, p.rho_j, p.slope_j, sm)
     x1, y1, x2, y2 = bf.box
     sig = cfg.fit_sigma_px + cfg.fit_sigma_frac * float(np.hypot(x2 - x1, y2 - y1))
-    return np.exp(-0.5 * (np.minimum(dev, 1e6) / sig) ** 2)
+    g = np.exp(-0.5 * (np.minimum(dev, 1e6) / sig) ** 2)
+    return cfg.fit_floor + (1.0 - cfg.fit_floor) * g  # a loose box only levels the field
 
 
 def _replace_edge(p: _Pairs, k: int, nadir: np.ndarray, index: int, rho_at: float,

@@ -82,6 +82,22 @@ def test_edges_match_rendered_gradient(seed: int, distortion: bool) -> None:
         assert np.median(np.abs(off)) < 0.06, off
 
 
+@pytest.mark.parametrize("offset_m", [2.0, -2.0])
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_edges_match_rendered_gradient_with_wall_in_view(seed: int, offset_m: float) -> None:
+    """Camera over the roof (the parapet's inner wall shows beside the top, ~20 px wide
+    here) or outside the building (the facade shows): the truth edges stay at the top's
+    own edges, not at the wall's foot (regression test for a suspected truth offset)."""
+    clean = dict(CLEAN, roof_drop_range_m=(0.5, 0.6))
+    cfg = SceneConfig(distortion=True, **clean)
+    scene = render_scene(seed, cfg, negative=False, preset="optris-pi450-o53",
+                         width_m=0.3, altitude_m=4.0, camera_offset_m=offset_m)
+    assert scene.ledge is not None
+    for edge in scene.ledge.edges:
+        off = _edge_offsets(scene, edge)
+        assert np.median(np.abs(off)) < 0.25, off
+
+
 @pytest.mark.parametrize("seed", [1, 4])
 def test_box_matches_rendered_strip(seed: int) -> None:
     cfg = SceneConfig(ledge_end_prob=0.0, **CLEAN)

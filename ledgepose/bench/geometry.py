@@ -4,10 +4,13 @@ Each scene (``ledgepose.synth.thermal.render_scene(scene_seed(seed, i), negative
 is handed to every method with its true box, true camera and true altitude. Rows: this
 stage (:func:`ledgepose.geometry.estimate`), the paper read literally
 (:func:`ledgepose.geometry.paper_baseline`) and Canny + HoughLinesP
-(:func:`ledgepose.geometry.hough_baseline`). A scene succeeds when a pose is returned with
-orientation error < 2 deg and width error < 10 %. Error statistics are over the scenes
-where the method returned a pose (``found``); time is the median wall time of one call,
-one thread (``torch.set_num_threads(1)``, ``cv2.setNumThreads(1)``).
+(:func:`ledgepose.geometry.hough_baseline`); a fourth, labelled row ``geometry_truthprior``
+is this stage given an angle prior that is the *true* orientation plus N(0, 3 deg) noise (a
+stand-in for the detector's angle head; it uses truth, the main row does not). A scene
+succeeds when a pose is returned with orientation error < 2 deg and width error < 10 %.
+Error statistics are over the scenes where the method returned a pose (``found``); time is
+the median wall time of one call, one thread (``torch.set_num_threads(1)``,
+``cv2.setNumThreads(1)``).
 """
 
 from __future__ import annotations
@@ -23,13 +26,22 @@ import numpy as np
 
 __all__ = ["cli", "run_bench", "format_table", "METHODS"]
 
-METHODS: tuple[str, ...] = ("geometry", "paper_literal", "canny_hough")
+METHODS: tuple[str, ...] = ("geometry", "paper_literal", "canny_hough", "geometry_truthprior")
+PRIOR_NOISE_DEG = 3.0
 
 
 def _methods() -> dict[str, Callable[..., Any]]:
     from ledgepose.geometry import estimate, hough_baseline, paper_baseline
 
-    return {"geometry": estimate, "paper_literal": paper_baseline, "canny_hough": hough_baseline}
+    return {"geometry": estimate, "paper_literal": paper_baseline, "canny_hough": hough_baseline,
+            "geometry_truthprior": estimate}
+
+
+def _truth_prior(truth: Any, seed: int) -> float:
+    """The true orientation plus N(0, PRIOR_NOISE_DEG): a stand-in for the detector's angle
+    head, used only by the row ``geometry_truthprior`` (which therefore uses truth)."""
+    noise = np.random.default_rng([int(seed), 7]).normal(0.0, PRIOR_NOISE_DEG)
+    return float((truth.orientation_deg + noise) % 180.0)
 
 
 def _errors(pose: Any, truth: Any) -> tuple[float, float, float]:
@@ -74,8 +86,9 @@ def run_bench(n: int = 500, seed: int = 0, methods: tuple[str, ...] = METHODS,
         sc = render_scene(scene_seed(seed, i), negative=False)
         truth = sc.ledge
         for m in methods:
+            kw = {"prior_deg": _truth_prior(truth, sc.seed)} if m == "geometry_truthprior" else {}
             t0 = time.perf_counter()
-            pose = fns[m](sc.frame, truth.box, camera=sc.camera, altitude_m=sc.altitude_m)
+            pose = fns[m](sc.frame, truth.box, camera=sc.camera, altitude_m=sc.altitude_m, **kw)
             ms = 1e3 * (time.perf_counter() - t0)
             row: dict[str, Any] = {"scene": i, "seed": sc.seed, "family": sc.family,
                                    "ms": ms, "found": pose is not None}
