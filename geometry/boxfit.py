@@ -55,7 +55,7 @@ class BoxFrame:
 
 def make_box_frame(box: tuple[float, ...], to_box: Callable[[np.ndarray], np.ndarray],
                    to_work: Callable[[np.ndarray], np.ndarray], delta_px: float = 4.0,
-                   n_side: int = 48, clip: tuple[float, float, float, float] | None = None
+                   n_side: int = 24, clip: tuple[float, float, float, float] | None = None
                    ) -> BoxFrame:
     """Sample the outline of ``box`` grown by ``delta_px`` and map it to the working frame.
 

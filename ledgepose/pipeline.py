@@ -166,7 +166,8 @@ class LedgePoseEstimator:
 
     Example:
         >>> est = LedgePoseEstimator.from_pretrained()            # doctest: +SKIP
-        >>> pose = est(frame, camera=Camera.preset("optris-pi450-o53"), altitude_m=3.0)
+        >>> pose = est(frame, camera=Camera.preset("optris-pi450-o53"),
+        ...            altitude_m=3.0)                             # doctest: +SKIP
     """
 
     def __init__(self, detector: _Detector | Callable[[np.ndarray], list[Detection]],

@@ -80,3 +80,30 @@ def test_find_ledge_uses_the_box_against_a_parallel_band() -> None:
     pair2 = find_ledge(lines, cfg, (5.0, 30.0), image=img, box=wrong_box, box_frame=bf2)
     assert pair2 is not None and sorted(pair2.index) == [1, 2]
     assert pair.terms["fit"] > 0.99
+
+
+def test_box_guides_a_missing_edge_to_the_image_edge() -> None:
+    """LSD missed the ledge's second edge; the tight box picks the image edge that
+    explains it among the profile's edges (and only an image edge: a box with no edge of
+    the image at its side leaves the pair as it was)."""
+    h, w = 120, 160
+    rng = np.random.default_rng(0)
+    img = np.full((h, w), 0.2, np.float32)
+    img[50:62] = 0.8
+    img[62:74] = 0.5
+    img += rng.normal(0, 0.01, img.shape).astype(np.float32)
+    lines = np.array([[0, 49.5, 159, 49.5], [0, 73.5, 159, 73.5]], np.float64)
+    frame = (-0.5, -0.5, w - 0.5, h - 0.5)
+    cfg = SearchConfig()
+    box = (-0.5, 49.5, w - 0.5, 61.5)
+    bf = make_box_frame(box, _identity, _identity, 6.0, clip=frame)
+    pair = find_ledge(lines, cfg, (5.0, 30.0), image=img, box=box, box_frame=bf)
+    assert pair is not None and pair.terms.get("box_guided") == 1.0
+    assert abs(pair.width_px - 12.0) < 0.6 and pair.terms["fit"] > 0.5
+    off = find_ledge(lines, SearchConfig(box_guided=False), (5.0, 30.0), image=img, box=box,
+                     box_frame=bf)
+    assert off is not None and abs(off.width_px - 24.0) < 1e-6
+    nowhere = (-0.5, 49.5, w - 0.5, 66.5)  # no image edge at row 66.5
+    bf3 = make_box_frame(nowhere, _identity, _identity, 6.0, clip=frame)
+    pair3 = find_ledge(lines, cfg, (5.0, 30.0), image=img, box=nowhere, box_frame=bf3)
+    assert pair3 is not None and "box_guided" not in pair3.terms
