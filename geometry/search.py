@@ -53,9 +53,12 @@ The score is a product of factors in [0, 1]:
     strip does not leave through the frame, ``s = fit_sigma_px + fit_sigma_frac`` x the box
     diagonal. The strip beside the ledge, a narrower strip inside it, a crossing structure
     or (for a box thin across the ledge, or a ledge cut by the frame) the top plus its wall
-    do not explain the box. Measured on 150 rendered scenes (bench seeds 0..149, true
-    boxes): success 66 -> 76 %; held-out scenes 150..299: 59 -> 72 %. It relies on a tight
-    box: turn it off (``GeometryConfig.box_fit``) or widen ``fit_sigma_*`` for loose boxes.
+    do not explain the box. Measured with :func:`ledgepose.geometry.estimate` on rendered
+    scenes with their true boxes (``ledgepose bench geometry`` seed 0), all box-fit steps
+    together (this factor, the gated and weak wall splits, ``box_guided``) against
+    ``GeometryConfig(box_fit=False)`` (the previous behaviour): scenes 0..149 66 -> 76 %,
+    150..299 59 -> 75 %, 300..449 63 -> 78 %. It relies on a tight box: a detector's looser
+    box gains less; turn it off (``GeometryConfig.box_fit``) or widen ``fit_sigma_*``.
 ``width``
     A weak log-normal prior around the centre of the width range.
 ``prior``
@@ -83,8 +86,8 @@ Missing edges. When LSD missed an edge (a faint top/wall corner, a ledge edge br
 shadows), no candidate explains the tight box; with ``box_guided`` the chosen pair then has
 one of its edges moved to a weak edge of the along-averaged profile (from either kept edge,
 over the whole width range) if that raises the box fit by ``wall_fit_gain`` times to at
-least 0.5. The box only chooses among edges the image shows. Measured on the same scenes:
-76 -> 76 % (bench scenes 0..149), 72.7 -> 74 % (150..299), width error p95 0.83 -> 0.62.
+least 0.5. The box only chooses among edges the image shows. Measured alone: 76 -> 76 %
+(bench scenes 0..149), 72.7 -> 74 % (150..299), width error p95 0.83 -> 0.62 (0..149).
 
 Without an image only the geometric factors are used, and with neither box nor image the
 score is the literal "longest pair" (sum of the overlap-clipped lengths).
