@@ -11,8 +11,9 @@ Per frame::
 
 The pipeline composes the stages; it re-implements none of them. Its default geometry config
 (:func:`default_geometry_config`) searches a wider margin around the box than geometry's own
-default: a detector box is a regression, and an edge on or just outside the box border would
-otherwise be cut by the crop (LSD also needs a few pixels of context either side of an edge).
+default and trusts the box's tightness less: a detector box is a regression, and an edge on
+or just outside the box border would otherwise be cut by the crop (LSD also needs a few
+pixels of context either side of an edge).
 The detector box itself (not the grown crop) goes to the pair search, which scores how well
 a pair explains the box.
 
@@ -64,7 +65,10 @@ class PipelineConfig:
             with a confident top box one geometry pass is all it costs.
         min_detection_score: detections below this score are not searched.
         min_score: poses whose combined score (detector x geometry) is below this are
-            dropped (``None`` is returned instead).
+            dropped (``None`` is returned instead). 0.02: on 130 rendered tuning frames
+            (seeds 800000-800129, 50 negatives; not the bench's) with the 13:00 checkpoint it
+            cut false poses on negatives from 46 % to 16 % and lost no correct pose; re-tune
+            with the shipped weights (``ledgepose bench pipeline`` writes every score).
         use_angle_prior: pass the detector's axis angle to the pair search as ``prior_deg``.
         dedup_angle_deg, dedup_offset_frac: with ``all=True``, two poses closer than this in
             angle and whose centre lines are closer than ``dedup_offset_frac`` x width are
@@ -73,7 +77,7 @@ class PipelineConfig:
 
     max_candidates: int = 3
     min_detection_score: float = 0.0
-    min_score: float = 0.0
+    min_score: float = 0.02
     use_angle_prior: bool = True
     dedup_angle_deg: float = 8.0
     dedup_offset_frac: float = 1.0
@@ -111,11 +115,23 @@ class PipelineDebug:
     timings_ms: dict[str, float] = field(default_factory=dict)
 
 
-def default_geometry_config(margin_frac: float = 0.2, margin_px: float = 6.0) -> Any:
-    """Geometry settings for detector boxes: geometry's defaults with a wider crop margin."""
+def default_geometry_config(margin_frac: float = 0.2, margin_px: float = 10.0,
+                            fit_sigma_px: float = 8.0, fit_sigma_frac: float = 0.04) -> Any:
+    """Geometry settings for *detector* boxes: geometry's defaults, tuned for tight (true)
+    boxes, with a wider crop margin, a looser tight-box factor and no box-guided edge move.
+
+    Measured with the detector of 13:00 on 80 rendered frames (seeds 800000-800079, not the
+    bench's): its boxes miss the true box by 10 px per side (median, p75 29 px), so a
+    tight-box sigma of 1 px + 0.5 % of the diagonal scores almost every right pair near 0
+    and ranks on noise; 8 px + 4 % keeps the box term informative, and moving an edge to fit
+    a loose box (``box_guided``) hurts more than it helps.
+    """
     from ledgepose.geometry import GeometryConfig
 
-    return GeometryConfig(crop_margin_frac=margin_frac, crop_margin_px=margin_px)
+    base = GeometryConfig()
+    search = replace(base.search, fit_sigma_px=fit_sigma_px, fit_sigma_frac=fit_sigma_frac,
+                     box_guided=False)
+    return replace(base, crop_margin_frac=margin_frac, crop_margin_px=margin_px, search=search)
 
 
 def same_ledge(a: LedgePose, b: LedgePose, angle_deg: float = 8.0,

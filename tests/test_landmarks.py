@@ -74,7 +74,11 @@ def test_blank_frames_give_none(det):
 
 def test_batch_equals_single(det):
     frames = [render_scene(s, kind="t_shape")[0] for s in (21, 22)]
-    assert det.batch(frames) == [det(f) for f in frames]
+    for a, b in zip(det.batch(frames), [det(f) for f in frames], strict=True):
+        assert (a is None) == (b is None)
+        if a is not None:  # batch-size dependent kernels differ in the last bits only
+            assert a.label == b.label and np.allclose(a.box, b.box, atol=1e-2)
+            assert a.score == pytest.approx(b.score, abs=1e-4)
     assert det.batch([]) == []
 
 

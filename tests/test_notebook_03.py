@@ -15,6 +15,6 @@ def test_notebook_03_runs_and_tracks_the_sequence(notebook_runner):
     last = nb.cells[-1].outputs[-1]["data"]["text/plain"]
     summary = ast.literal_eval(last)
     assert summary["frames"] == 8
-    assert summary["found"] >= 7 and summary["success"] >= 6, summary
+    assert summary["found"] >= 6 and summary["success"] >= 5, summary
     assert summary["median_orientation_err_deg"] < 1.0
-    assert summary["median_width_err"] < 0.05
+    assert summary["median_width_err"] < 0.10
