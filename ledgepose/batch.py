@@ -304,7 +304,10 @@ def _init_worker(job: _Job) -> None:
     torch.set_num_threads(job.threads)
     cv2.setNumThreads(job.threads)
     _WORKER["job"] = job
-    _WORKER["est"] = _load_factory(job.factory)(runtime=job.runtime, threads=job.threads)
+    try:
+        _WORKER["est"] = _load_factory(job.factory)(runtime=job.runtime, threads=job.threads)
+    except (ValueError, OSError) as exc:  # missing / corrupt weights: say so, no traceback
+        raise UsageError(f"could not load the estimator: {exc}") from None
 
 
 def _work(item: tuple[str, float | None]) -> dict[str, Any]:
@@ -322,6 +325,7 @@ def _results(job: _Job, items: list[tuple[str, float | None]],
         yield from map(_work, items)
         return
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
 
     ctx = mp.get_context("spawn")  # fork after torch/onnxruntime threads start can hang
     todo = iter(enumerate(items))
@@ -341,7 +345,12 @@ def _results(job: _Job, items: list[tuple[str, float | None]],
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
-                ready[pending.pop(fut)] = fut.result()  # BrokenProcessPool propagates
+                try:
+                    ready[pending.pop(fut)] = fut.result()
+                except BrokenProcessPool:
+                    raise UsageError("a worker process died or could not load the estimator; "
+                                     "the rows written so far are kept (--resume continues)"
+                                     ) from None
             while nxt in ready:
                 yield ready.pop(nxt)
                 nxt += 1

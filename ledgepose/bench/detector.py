@@ -3,7 +3,7 @@
 Accuracy on frames rendered from seeds never trained on (``scene_seed(777, i)``; training
 used dataset seeds 101/102 and validation 201/202), every camera preset in turn (160x120 to
 640x512, random lens distortion), every scene family (including any held out of training),
-every tenth frame a negative; plus a heavy-clutter set and frames from a deliberately
+every tenth frame of each preset a negative (10 %); plus a heavy-clutter set and frames from a deliberately
 different renderer (:mod:`ledgepose.bench._alt_renderer`). Metrics: AP50, recall at IoU 0.5
 at the detector's score threshold, false positives per negative frame, angle error.
 
@@ -55,6 +55,11 @@ def _scene_sample(scene: Any, source: str) -> Sample:
     return Sample(scene.frame, boxes, angles, scene.params["preset"], scene.family, source)
 
 
+def _negative(i: int, n_presets: int) -> bool:
+    """Every tenth frame of each preset's turn is a negative (10 %, spread over presets)."""
+    return (i // n_presets) % 10 == 9
+
+
 def render_samples(n: int, n_clutter: int, n_alt: int, seed: int = BENCH_SEED) -> list[Sample]:
     """The benchmark frames: ``n`` main, ``n_clutter`` heavy clutter, ``n_alt`` other renderer."""
     from ledgepose.bench._alt_renderer import render_alt_scene
@@ -65,13 +70,13 @@ def render_samples(n: int, n_clutter: int, n_alt: int, seed: int = BENCH_SEED) -
     out = []
     for i in range(n):
         sc = render_scene(scene_seed(seed, i), preset=presets[i % len(presets)],
-                          negative=i % 10 == 9)
+                          negative=_negative(i, len(presets)))
         out.append(_scene_sample(sc, "main"))
     clutter = SceneConfig(occluder_rate=3.0, pipe_rate=2.5, roof_strip_rate=1.5,
                           texture_gain=1.6, ledge_occlusion_prob=0.4)
     for i in range(n_clutter):
         sc = render_scene(scene_seed(seed + 1, i), clutter, preset=presets[i % len(presets)],
-                          negative=i % 10 == 9)
+                          negative=_negative(i, len(presets)))
         out.append(_scene_sample(sc, "clutter"))
     for i in range(n_alt):
         alt = render_alt_scene(scene_seed(seed + 2, i), negative=i % 10 == 9)
