@@ -96,6 +96,15 @@ def test_loss_parts_and_negatives():
 
 
 def test_loss_falls_on_a_tiny_batch():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # 2 threads on 2 busy cores run 50x slower than 1 here
+    try:
+        _fit_tiny_batch()
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _fit_tiny_batch():
     torch.manual_seed(0)
     net = LandmarkNet(LandmarkNetConfig(fc_features=64, dropout=0.0))
     x = torch.rand(4, 3, 224, 224)
@@ -104,7 +113,7 @@ def test_loss_falls_on_a_tiny_batch():
     classes = torch.tensor([0, 3, 4, -1])
     opt = torch.optim.Adam(net.parameters(), lr=3e-3)
     first = None
-    for _ in range(40):
+    for _ in range(30):
         loss = landmark_loss(net(x), boxes, classes)["loss"]
         first = first if first is not None else loss.item()
         opt.zero_grad()

@@ -3,8 +3,8 @@
 Accuracy on frames rendered from seeds never trained on (``scene_seed(777, i)``; training
 used dataset seeds 101/102 and validation 201/202), every camera preset in turn (160x120 to
 640x512, random lens distortion), every scene family (including any held out of training),
-every tenth frame of each preset a negative (10 %); plus a heavy-clutter set and frames from a deliberately
-different renderer (:mod:`ledgepose.bench._alt_renderer`). Metrics: AP50, recall at IoU 0.5
+every tenth frame of each preset a negative (10 %); plus a heavy-clutter set and frames from
+a deliberately different renderer (:mod:`ledgepose.bench._alt_renderer`). Metrics: AP50, recall at IoU 0.5
 at the detector's score threshold, false positives per negative frame, angle error.
 
 Speed: ms per 382x288 frame end to end (normalise, letterbox, network, decode, NMS) and
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from collections import defaultdict
 from dataclasses import dataclass
@@ -113,23 +114,28 @@ def evaluate_samples(det: LedgeDetector, samples: list[Sample]) -> dict[str, Any
     return report
 
 
-def _time_ms(fn, reps: int) -> float:
+def _time_ms(fn, reps: int) -> tuple[float, float]:
+    """(median, best) wall ms over ``reps`` calls after one warm-up. On a shared machine the
+    best-of is the closer estimate of the uncontended cost; both are reported."""
     fn()
     times = []
     for _ in range(reps):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
-    return 1000.0 * float(np.median(times))
+    return 1000.0 * float(np.median(times)), 1000.0 * float(np.min(times))
 
 
 def measure_latency(det: LedgeDetector, frame: np.ndarray, reps: int) -> dict[str, float]:
-    """Median ms per frame: end to end (``det(frame)``) and network only (decode included)."""
+    """ms per frame, median and best-of: end to end (``det(frame)``) and network only
+    (decode included)."""
     from ledgepose.preprocess import preprocess_frames
 
     x, _ = preprocess_frames([frame], det.pre)
-    return {"end_to_end_ms": _time_ms(lambda: det(frame), reps),
-            "network_ms": _time_ms(lambda: det.raw_outputs(x), reps)}
+    e2e = _time_ms(lambda: det(frame), reps)
+    net = _time_ms(lambda: det.raw_outputs(x), reps)
+    return {"end_to_end_ms": e2e[0], "end_to_end_best_ms": e2e[1], "network_ms": net[0],
+            "network_best_ms": net[1]}
 
 
 def _latency_table(shipped: LedgeDetector, reps: int, full_width: bool, threads: int,
@@ -152,7 +158,8 @@ def _latency_table(shipped: LedgeDetector, reps: int, full_width: bool, threads:
                      "params_m": sum(p.numel() for p in model.parameters()) / 1e6,
                      **measure_latency(det, frame, reps if width < 1 else max(3, reps // 4))}
                 log(f"  latency width {width} {hw[0]}x{hw[1]} {runtime}: "
-                    f"{r['end_to_end_ms']:.1f} ms end to end, {r['network_ms']:.1f} ms network")
+                    f"{r['end_to_end_ms']:.1f} ms end to end (best {r['end_to_end_best_ms']:.1f})"
+                    f", {r['network_ms']:.1f} ms network (best {r['network_best_ms']:.1f})")
                 rows.append(r)
     return rows
 
@@ -168,7 +175,8 @@ def run(det: LedgeDetector, n: int = 550, n_clutter: int = 100, n_alt: int = 100
     acc = evaluate_samples(det, samples)
     log(f"measuring latency (382x288 frame, {det.threads} threads)")
     lat = _latency_table(det, reps, full_width, det.threads, log)
-    return {"detector": det.name, "input_hw": list(det.input_hw),
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return {"detector": det.name, "input_hw": list(det.input_hw), "load_avg_1min": load,
             "score_threshold": det.config.score_threshold, "threads": det.threads,
             "seed": seed, "n_main": n, "n_clutter": n_clutter, "n_alt": n_alt,
             "accuracy": acc, "latency": lat}
@@ -184,11 +192,12 @@ def format_report(rep: dict[str, Any]) -> str:
         lines.append(f"{name:34s} {m['n_frames']:6d} {m['ap50']:6.3f} {m['recall']:6.3f} "
                      f"{m['fp_per_negative']:6.3f} {m['angle_err_median_deg']:11.2f} deg")
     lines += ["", f"{'width':>5s} {'input':>8s} {'runtime':>8s} {'params M':>8s} "
-                  f"{'end-to-end ms':>13s} {'network ms':>10s}"]
+                  f"{'end-to-end ms (best)':>21s} {'network ms (best)':>18s}"]
     for r in rep["latency"]:
         lines.append(f"{r['width']:5.2f} {r['input_hw'][0]:>4d}x{r['input_hw'][1]:<3d} "
-                     f"{r['runtime']:>8s} {r['params_m']:8.2f} {r['end_to_end_ms']:13.1f} "
-                     f"{r['network_ms']:10.1f}")
+                     f"{r['runtime']:>8s} {r['params_m']:8.2f} {r['end_to_end_ms']:12.1f} "
+                     f"({r['end_to_end_best_ms']:6.1f}) {r['network_ms']:10.1f} "
+                     f"({r['network_best_ms']:5.1f})")
     return "\n".join(lines)
 
 
