@@ -4,8 +4,9 @@ Accuracy on frames rendered from seeds never trained on (``scene_seed(777, i)``;
 used dataset seeds 101/102 and validation 201/202), every camera preset in turn (160x120 to
 640x512, random lens distortion), every scene family (including any held out of training),
 every tenth frame of each preset a negative (10 %); plus a heavy-clutter set and frames from
-a deliberately different renderer (:mod:`ledgepose.bench._alt_renderer`). Metrics: AP50, recall at IoU 0.5
-at the detector's score threshold, false positives per negative frame, angle error.
+a deliberately different renderer (:mod:`ledgepose.bench._alt_renderer`). Metrics: AP50,
+recall at IoU 0.5 at the detector's score threshold, false positives per negative frame,
+angle error.
 
 Speed: ms per 382x288 frame end to end (normalise, letterbox, network, decode, NMS) and
 network only, torch eager vs onnxruntime (2 threads), for the shipped width and for the
