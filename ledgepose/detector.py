@@ -155,9 +155,12 @@ class LedgeDetector:
     """Ledge boxes (with the axis angle) in thermal frames.
 
     Example:
-        >>> det = LedgeDetector.from_pretrained(runtime="torch")  # doctest: +SKIP
+        >>> import numpy as np
+        >>> det = LedgeDetector.from_pretrained(runtime="torch")
+        >>> frame = np.full((288, 382), 1250, np.uint16)  # uint16 Optris counts, 25 degC
         >>> dets = det(frame)        # list[Detection], best first; [] when no ledge
-        >>> dets[0].box, dets[0].score, dets[0].angle_deg  # doctest: +SKIP
+        >>> isinstance(dets, list) and all(d.label == "ledge" for d in dets)
+        True
 
     Args:
         model: the YOLOv2 network (eval mode).
