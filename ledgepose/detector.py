@@ -32,6 +32,8 @@ import torch
 from ledgepose.models.yolov2 import DecodedYOLOv2, YOLOv2, YOLOv2Config, postprocess
 from ledgepose.preprocess import PreprocessConfig, boxes_from_network, preprocess_frames
 from ledgepose.types import Detection
+from ledgepose.weights import read_manifest as _read_manifest
+from ledgepose.weights import sha256_file, weights_dir
 
 __all__ = ["LedgeDetector", "DetectorConfig", "read_manifest", "sha256_file", "load_weights",
            "weights_dir", "write_shipped_weights", "cli_export", "MANIFEST", "OUTPUT_NAMES"]
@@ -57,34 +59,10 @@ class DetectorConfig:
     batch_size: int = 16
 
 
-def weights_dir() -> Path:
-    """The folder of shipped weights (``ledgepose/models/weights``)."""
-    import ledgepose.models
-
-    return Path(ledgepose.models.__file__).resolve().parent / "weights"
-
-
-def sha256_file(path: str | Path) -> str:
-    """Hex sha256 of a file."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def read_manifest(path: str | Path | None = None) -> dict[str, Any]:
     """The detector weights manifest; ``ValueError`` naming the path when missing/invalid."""
     path = Path(path) if path else weights_dir() / MANIFEST
-    if not path.is_file():
-        raise ValueError(f"ledge detector weights manifest not found: {path}")
-    try:
-        man = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"ledge detector manifest {path} is not valid JSON: {exc}") from None
-    if not isinstance(man, dict) or "default" not in man or "models" not in man:
-        raise ValueError(f"ledge detector manifest {path} lacks 'default' / 'models'")
-    return man
+    return _read_manifest(path, "ledge detector weights")
 
 
 def load_weights(path: str | Path, sha256: str | None = None) -> dict[str, Any]:

@@ -41,6 +41,8 @@ from ledgepose.models.landmark_net import (
     fuse_bn,
 )
 from ledgepose.types import LANDMARK_CLASSES, Landmark
+from ledgepose.weights import read_manifest as _read_manifest
+from ledgepose.weights import sha256_file, weights_dir
 
 __all__ = [
     "LandmarkDetector", "MANIFEST", "weights_dir", "sha256_file", "load_weights",
@@ -51,34 +53,9 @@ MANIFEST = "landmarks_manifest.json"  # in ledgepose.models' weights/ folder
 DEFAULT_SCORE_THRESHOLD = 0.25
 
 
-def weights_dir() -> Path:
-    """``models/weights`` of the installed package (editable or not)."""
-    import ledgepose.models
-
-    return Path(ledgepose.models.__file__).resolve().parent / "weights"
-
-
-def sha256_file(path: str | Path) -> str:
-    """Hex sha256 of a file."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def read_manifest(path: str | Path | None = None) -> dict[str, Any]:
     """The landmark weights manifest (``{"default": name, "models": {name: entry}}``)."""
-    path = Path(path) if path else weights_dir() / MANIFEST
-    if not path.is_file():
-        raise ValueError(f"landmark weights manifest not found: {path}")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"landmark weights manifest {path} is not valid JSON: {exc}") from None
-    if not isinstance(data, dict) or "models" not in data or "default" not in data:
-        raise ValueError(f"landmark weights manifest {path} lacks 'default' / 'models'")
-    return data
+    return _read_manifest(Path(path) if path else weights_dir() / MANIFEST, "landmark weights")
 
 
 def load_weights(path: str | Path, sha256: str | None = None

@@ -1,0 +1,46 @@
+"""Shipped weights on disk: where they live, their sha256, and the manifests that list them.
+
+Shared by the ledge detector (``models/weights/manifest.json``) and the landmark detector
+(``models/weights/landmarks_manifest.json``); both manifests are
+``{"default": name, "models": {name: {"file", "sha256", ...}}}``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+__all__ = ["weights_dir", "sha256_file", "read_manifest"]
+
+
+def weights_dir() -> Path:
+    """The folder of shipped weights (``ledgepose/models/weights``, editable or installed)."""
+    import ledgepose.models
+
+    return Path(ledgepose.models.__file__).resolve().parent / "weights"
+
+
+def sha256_file(path: str | Path) -> str:
+    """Hex sha256 of a file, read in 1 MiB chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def read_manifest(path: str | Path, what: str) -> dict[str, Any]:
+    """Read a weights manifest; ``ValueError`` naming ``what`` and the path when it is
+    missing, not JSON, or lacks ``default`` / ``models``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} manifest not found: {path}")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{what} manifest {path} is not valid JSON: {exc}") from None
+    if not isinstance(data, dict) or "default" not in data or "models" not in data:
+        raise ValueError(f"{what} manifest {path} lacks 'default' / 'models'")
+    return data
