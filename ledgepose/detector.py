@@ -168,7 +168,8 @@ class LedgeDetector:
             from ledgepose.export import OnnxRunner
 
             path = onnx_path or _onnx_cache(model, self.input_hw, key or _state_key(model))
-            self._runner = OnnxRunner(path, threads=self.threads)
+            # ORT_ENABLE_ALL measured 10.5 ms vs 13.9 ms (EXTENDED) per frame here (w 0.25)
+            self._runner = OnnxRunner(path, threads=self.threads, optimization="all")
 
     @classmethod
     def from_pretrained(cls, name: str | None = None, runtime: str = "onnx",
