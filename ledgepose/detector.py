@@ -32,8 +32,8 @@ import torch
 from ledgepose.models.yolov2 import DecodedYOLOv2, YOLOv2, YOLOv2Config, postprocess
 from ledgepose.preprocess import PreprocessConfig, boxes_from_network, preprocess_frames
 from ledgepose.types import Detection
+from ledgepose.weights import manifest_entry, sha256_file, weights_dir
 from ledgepose.weights import read_manifest as _read_manifest
-from ledgepose.weights import sha256_file, weights_dir
 
 __all__ = ["LedgeDetector", "DetectorConfig", "read_manifest", "sha256_file", "load_weights",
            "weights_dir", "write_shipped_weights", "cli_export", "MANIFEST", "OUTPUT_NAMES"]
@@ -184,13 +184,9 @@ class LedgeDetector:
                 (``score_threshold=0.5``). The default threshold is the manifest's.
         """
         man = read_manifest(manifest)
-        name = name or man["default"]
-        if name not in man["models"]:
-            raise ValueError(f"no ledge detector {name!r} in the manifest; have "
-                             f"{sorted(man['models'])}")
-        entry = man["models"][name]
         base = Path(manifest).parent if manifest else weights_dir()
-        payload = load_weights(base / entry["file"], entry["sha256"])
+        name, entry, path = manifest_entry(man, name, base, "ledge detector")
+        payload = load_weights(path, entry["sha256"])
         cfg = config or DetectorConfig(score_threshold=float(entry.get("score_threshold", 0.25)))
         cfg = replace(cfg, **overrides) if overrides else cfg
         return cls(_model_from_payload(payload), tuple(entry["input_hw"]), runtime, cfg,

@@ -41,8 +41,8 @@ from ledgepose.models.landmark_net import (
     fuse_bn,
 )
 from ledgepose.types import LANDMARK_CLASSES, Landmark
+from ledgepose.weights import manifest_entry, sha256_file, weights_dir
 from ledgepose.weights import read_manifest as _read_manifest
-from ledgepose.weights import sha256_file, weights_dir
 
 __all__ = [
     "LandmarkDetector", "MANIFEST", "weights_dir", "sha256_file", "load_weights",
@@ -173,13 +173,9 @@ class LandmarkDetector:
             ValueError: unknown name, missing or corrupt weights (the path is named).
         """
         data = read_manifest(manifest)
-        name = name or data["default"]
-        if name not in data["models"]:
-            raise ValueError(f"unknown landmark model {name!r}; the manifest has "
-                             f"{sorted(data['models'])}")
-        entry = data["models"][name]
         base = Path(manifest).parent if manifest else weights_dir()
-        state, config = load_weights(base / entry["file"], entry["sha256"])
+        name, entry, path = manifest_entry(data, name, base, "landmark model")
+        state, config = load_weights(path, entry["sha256"])
         model = LandmarkNet(config)
         model.load_state_dict(state)
         thr = entry.get("score_threshold", DEFAULT_SCORE_THRESHOLD)

@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-__all__ = ["weights_dir", "sha256_file", "read_manifest"]
+__all__ = ["weights_dir", "sha256_file", "read_manifest", "manifest_entry"]
 
 
 def weights_dir() -> Path:
@@ -44,3 +44,15 @@ def read_manifest(path: str | Path, what: str) -> dict[str, Any]:
     if not isinstance(data, dict) or "default" not in data or "models" not in data:
         raise ValueError(f"{what} manifest {path} lacks 'default' / 'models'")
     return data
+
+
+def manifest_entry(manifest: dict[str, Any], name: str | None, base: Path,
+                   what: str) -> tuple[str, dict[str, Any], Path]:
+    """``(name, entry, weights path)`` of model ``name`` (default: the manifest's default);
+    ``ValueError`` "unknown <what> '<name>'" listing the names the manifest has."""
+    name = name or manifest["default"]
+    if name not in manifest["models"]:
+        raise ValueError(f"unknown {what} {name!r}; the manifest has "
+                         f"{sorted(manifest['models'])}")
+    entry = manifest["models"][name]
+    return name, entry, base / entry["file"]

@@ -139,7 +139,7 @@ def test_missing_weights_and_manifest_errors(shipped, tmp_path):
     assert str(tmp_path / path.name) in str(err.value)
     with pytest.raises(ValueError, match="manifest not found"):
         read_manifest(tmp_path / "nothing.json")
-    with pytest.raises(ValueError, match="no ledge detector 'other'"):
+    with pytest.raises(ValueError, match="unknown ledge detector 'other'"):
         LedgeDetector.from_pretrained("other", runtime="torch", manifest=tmp / "manifest.json")
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="junk.pt"):
