@@ -187,13 +187,13 @@ def _to_xyxy(box: torch.Tensor) -> torch.Tensor:
 
 
 def box_iou(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Element-wise IoU of broadcastable xyxy boxes ``(..., 4)`` -> ``(...)``."""
-    lt = torch.maximum(a[..., :2], b[..., :2])
-    rb = torch.minimum(a[..., 2:], b[..., 2:])
-    inter = (rb - lt).clamp(min=0).prod(-1)
-    area_a = (a[..., 2:] - a[..., :2]).clamp(min=0).prod(-1)
-    area_b = (b[..., 2:] - b[..., :2]).clamp(min=0).prod(-1)
-    return inter / (area_a + area_b - inter).clamp(min=1e-12)
+    """Element-wise IoU of broadcastable xyxy boxes ``(..., 4)`` -> ``(...)``.
+
+    The pairwise IoU of :mod:`ledgepose.models.yolov2` on one box against one box.
+    """
+    from ledgepose.models.yolov2 import box_iou as pairwise_iou
+
+    return pairwise_iou(a[..., None, :], b[..., None, :])[..., 0, 0]
 
 
 def decode_landmarks(raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
