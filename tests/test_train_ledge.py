@@ -121,3 +121,31 @@ def test_ap_by_hand():
         [np.array([[0, 0, 10, 11.0]]), np.zeros((0, 4))], [np.array([178.0]), np.zeros(0)])
     assert m["ap50"] == 1.0 and m["recall"] == 1.0 and m["fp_per_negative"] == 1.0
     assert m["angle_err_median_deg"] == pytest.approx(12.0)
+
+
+def test_cli_init_fine_tunes_from_weights(tmp_path):
+    data = _write_folder(tmp_path / "d")
+    assert cli(["--data", str(data), "--out", str(tmp_path / "a"), *TINY]) == 0
+    init = torch.load(tmp_path / "a" / "best.pt", weights_only=True)
+    init["model"]["anchors"] = [[w * 1.25, h * 0.8] for w, h in init["model"]["anchors"]]
+    key = "backbone.stage4.0.0.weight"  # the first convolution of the backbone
+    init["state_dict"][key] = init["state_dict"][key] + 0.5
+    torch.save(init, tmp_path / "init.pt")
+    out = tmp_path / "b"
+    assert cli(["--data", str(data), "--out", str(out), *TINY, "--lr", "0",
+                "--init", str(tmp_path / "init.pt")]) == 0
+    tuned = torch.load(out / "best.pt", weights_only=True)
+    assert np.allclose(tuned["model"]["anchors"], init["model"]["anchors"])
+    # lr 0: the convolution weights stay the init's (the EMA of an unchanged tensor)
+    assert torch.allclose(tuned["state_dict"][key], init["state_dict"][key], atol=1e-6)
+
+
+def test_cli_init_errors(tmp_path):
+    data = _write_folder(tmp_path / "d")
+    assert cli(["--data", str(data), "--out", str(tmp_path / "a"), *TINY]) == 0
+    best = tmp_path / "a" / "best.pt"
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a torch file")
+    for args in (["--init", str(bad)], ["--init", str(tmp_path / "none.pt")],
+                 ["--init", str(best), "--width", "0.5"]):
+        assert cli(["--data", str(data), "--out", str(tmp_path / "o"), *TINY, *args]) == 2

@@ -40,7 +40,7 @@ from ledgepose.train.det_metrics import detection_metrics
 from ledgepose.train.ledge_data import DetectionSet, load_folder, render_set, split_set
 
 __all__ = ["TrainConfig", "train", "evaluate", "cli", "multiscale_sizes", "lr_factor",
-           "measure_autocast"]
+           "measure_autocast", "load_init"]
 
 
 @dataclass(frozen=True)
@@ -311,18 +311,45 @@ def _run_epoch(ctx: dict[str, Any], epoch: int) -> tuple[float, float, bool]:
         time.perf_counter() - t_ep, 1e-9), stop
 
 
-def _build(cfg: TrainConfig, train_set: DetectionSet, resume: Path | None,
-           log: Callable[[str], None],
-           ) -> tuple[YOLOv2, torch.optim.Optimizer, dict, dict[str, torch.Tensor]]:
-    ck = torch.load(resume, map_location="cpu", weights_only=True) if resume else None
-    ema = None
-    if ck is not None:
-        state = ck["state"]
+def load_init(path: Path, cfg: TrainConfig) -> dict[str, Any]:
+    """A weights file written by training (``best.pt`` or a shipped file) to fine-tune from.
+
+    Raises:
+        ValueError: when the file is not such a payload or its width differs from ``cfg``.
+    """
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise
+    except Exception as exc:  # truncated, not a torch file, or unsafe pickle content
+        raise ValueError(f"--init {path}: cannot be read as weights ({type(exc).__name__})"
+                         ) from None
+    if not isinstance(payload, dict) or "state_dict" not in payload or "model" not in payload:
+        raise ValueError(f"--init {path}: not a ledgepose weights file (best.pt or shipped .pt)")
+    if abs(float(payload["model"]["width"]) - cfg.width) > 1e-9:
+        raise ValueError(f"--init {path}: weights have width {payload['model']['width']}, "
+                         f"training asks for --width {cfg.width}")
+    return payload
+
+
+def _fresh_state(cfg: TrainConfig, train_set: DetectionSet, init: dict[str, Any] | None,
+                 log: Callable[[str], None]) -> dict[str, Any]:
+    if init is not None:
+        anchors, iou = tuple(tuple(a) for a in init["model"]["anchors"]), float("nan")
+        log(f"fine-tuning from --init weights; their anchors (grid cells): {anchors}")
     else:
         anchors, iou = fit_anchors(train_set, cfg.num_anchors, cfg.seed)
         log(f"k-means anchors (grid cells): {anchors}  mean best IoU {iou:.3f}")
-        state = {"epoch": 0, "step": 0, "seen": 0, "history": [], "best_ap": -1.0,
-                 "elapsed_s": 0.0, "anchors": [list(a) for a in anchors], "anchor_iou": iou}
+    return {"epoch": 0, "step": 0, "seen": 0, "history": [], "best_ap": -1.0,
+            "elapsed_s": 0.0, "anchors": [list(a) for a in anchors], "anchor_iou": iou}
+
+
+def _build(cfg: TrainConfig, train_set: DetectionSet, resume: Path | None,
+           log: Callable[[str], None], init: dict[str, Any] | None = None,
+           ) -> tuple[YOLOv2, torch.optim.Optimizer, dict, dict[str, torch.Tensor]]:
+    ck = torch.load(resume, map_location="cpu", weights_only=True) if resume else None
+    ema = None
+    state = ck["state"] if ck is not None else _fresh_state(cfg, train_set, init, log)
     anchors = tuple(tuple(float(v) for v in a) for a in state["anchors"])
     model = YOLOv2(YOLOv2Config(width=cfg.width, anchors=anchors))
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -331,6 +358,8 @@ def _build(cfg: TrainConfig, train_set: DetectionSet, resume: Path | None,
         opt.load_state_dict(ck["opt"])
         ema = ck.get("ema")
         log(f"resumed from {resume} at epoch {state['epoch']}, step {state['step']}")
+    elif init is not None:
+        model.load_state_dict(init["state_dict"])
     if ema is None:
         ema = {k: v.detach().clone() for k, v in model.state_dict().items()}
     return model, opt, state, ema
@@ -367,8 +396,12 @@ def _end_epoch(ctx: dict[str, Any], epoch: int, loss: float, img_s: float) -> No
 
 def train(train_set: DetectionSet, val_set: DetectionSet | None, cfg: TrainConfig,
           out_dir: str | Path, resume: str | Path | None = None,
-          log: Callable[[str], None] = print, progress: bool = True) -> dict[str, Any]:
+          log: Callable[[str], None] = print, progress: bool = True,
+          init: dict[str, Any] | None = None) -> dict[str, Any]:
     """Train; returns the final state (history, best AP50, anchors, steps, bf16 choice).
+
+    ``init``: a payload from :func:`load_init` to start from (fine-tuning: its weights and
+    anchors, a fresh optimiser and schedule); ignored when resuming a checkpoint.
 
     Under ``torchrun`` (``WORLD_SIZE > 1``) each rank trains on its shard of every epoch's
     permutation, gradients are averaged by DDP (gloo), and rank 0 validates and writes.
@@ -380,7 +413,8 @@ def train(train_set: DetectionSet, val_set: DetectionSet | None, cfg: TrainConfi
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     log = log if rank == 0 else (lambda s: None)
-    model, opt, state, ema = _build(cfg, train_set, Path(resume) if resume else None, log)
+    model, opt, state, ema = _build(cfg, train_set, Path(resume) if resume else None, log,
+                                    init)
     model = model.to(memory_format=torch.channels_last)  # ~30% faster convs on CPU (oneDNN)
     if "bf16" not in state:
         state["bf16"], state["autocast_s_per_step"] = _choose_bf16(cfg, model, log)
@@ -440,6 +474,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", nargs="?", const="auto", default=None,
                    help="checkpoint to resume (default OUT/last.ckpt)")
+    p.add_argument("--init", type=Path, default=None,
+                   help="weights to fine-tune from (best.pt or models/weights/*.pt)")
     p.add_argument("--cache", type=Path, default=None,
                    help="save the decoded training frames here / load them from here")
     p.add_argument("--no-progress", action="store_true")
@@ -483,6 +519,7 @@ def cli(argv: list[str]) -> int:
                   batch_size=a.batch, lr=a.lr, warmup_steps=a.warmup, max_minutes=a.max_minutes,
                   bf16=a.bf16, threads=threads, seed=a.seed)
     try:
+        init = load_init(a.init, cfg) if a.init is not None else None
         train_set, val_set = _load_sets(a, PreprocessConfig(input_hw=a.input), log)
     except (ValueError, FileNotFoundError) as exc:
         print(f"ledgepose train ledge: {exc}", flush=True)
@@ -491,7 +528,8 @@ def cli(argv: list[str]) -> int:
     if resume is not None and not Path(resume).is_file():
         print(f"ledgepose train ledge: no checkpoint to resume at {resume}", flush=True)
         return 2
-    state = train(train_set, val_set, cfg, a.out, resume, log, progress=not a.no_progress)
+    state = train(train_set, val_set, cfg, a.out, resume, log, progress=not a.no_progress,
+                  init=init)
     log(f"done: best AP50 {state['best_ap']:.4f}; weights {a.out / 'best.pt'}")
     if world > 1:
         torch.distributed.destroy_process_group()
