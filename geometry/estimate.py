@@ -287,7 +287,7 @@ def _segment_configs(cfg: GeometryConfig, shape: tuple[int, ...], wr: tuple[floa
     the configured scale."""
     sc = cfg.segments
     if (cfg.coarse_min_width_px > 0 and wr[1] >= cfg.coarse_min_width_px
-            and shape[0] * shape[1] >= cfg.coarse_min_area_px and sc.detector == "lsd"):
+            and shape[0] * shape[1] >= cfg.coarse_min_area_px and "lsd" in sc.detector):
         return [replace(sc, lsd_scale=sc.lsd_scale * cfg.coarse_factor), sc]
     return [sc]
 

@@ -10,7 +10,7 @@ pair search reads the polarity from the image itself).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import cv2
@@ -27,8 +27,15 @@ class SegmentConfig:
     """Settings of :func:`detect_segments`.
 
     Attributes:
-        detector: ``"lsd"`` (OpenCV LSD, sub-pixel, the paper's choice) or ``"fld"``
-            (``cv2.ximgproc`` fast line detector, about 2x faster, less precise).
+        detector: ``"lsd"`` (OpenCV LSD, sub-pixel, the paper's choice), ``"fld"``
+            (``cv2.ximgproc`` fast line detector, about 2x faster, less precise) or
+            ``"lsd+fld"`` (both, concatenated; the merge joins their duplicates). The
+            default is both: FLD's Canny edges find faint or narrow ledge edges LSD's
+            region growing misses and the other way round. Measured with
+            :func:`ledgepose.geometry.estimate` on rendered scenes with their true boxes
+            (success, orientation < 2 deg and width < 10 %): scenes 0..199 of seed 0
+            75.5 -> 77.0 %, 0..299 of seed 1 73.0 -> 74.7 % (ledges under 12 px: 41 ->
+            48 %), width error p95 0.74 -> 0.67, for about 6 % more time.
         lsd_scale: LSD image scale (OpenCV default 0.8).
         lsd_sigma_scale: LSD Gaussian sigma factor (default 0.6).
         lsd_quant: LSD gradient quantisation bound (OpenCV default 2.0; 1.0 finds the faint
@@ -43,7 +50,7 @@ class SegmentConfig:
         normalize_pct: percentiles of the robust normalisation inside the roi.
     """
 
-    detector: str = "lsd"
+    detector: str = "lsd+fld"
     lsd_scale: float = 0.8
     lsd_sigma_scale: float = 0.6
     lsd_quant: float = 1.0
@@ -58,9 +65,9 @@ class SegmentConfig:
     normalize_pct: tuple[float, float] = (1.0, 99.0)
 
     def __post_init__(self) -> None:
-        if self.detector not in ("lsd", "fld"):
-            raise ValueError(
-                f"SegmentConfig.detector must be 'lsd' or 'fld', got {self.detector!r}")
+        if self.detector not in ("lsd", "fld", "lsd+fld"):
+            raise ValueError("SegmentConfig.detector must be 'lsd', 'fld' or 'lsd+fld', "
+                             f"got {self.detector!r}")
 
 
 _DETECTORS: dict[tuple, Any] = {}
@@ -162,11 +169,15 @@ def detect_segments(image: Any, roi: Any = None, config: SegmentConfig | None = 
     img8 = _to_uint8(crop, config)
     if int(img8.max()) == int(img8.min()):
         return np.zeros((0, 4), np.float32)
-    found = _detector(config).detect(img8)
-    lines = found[0] if isinstance(found, tuple) else found
-    if lines is None or len(lines) == 0:
-        return np.zeros((0, 4), np.float32)
-    seg = np.asarray(lines, np.float32).reshape(-1, 4)
+    parts = [np.zeros((0, 4), np.float32)]
+    for name in config.detector.split("+"):
+        found = _detector(replace(config, detector=name)).detect(img8)
+        lines = found[0] if isinstance(found, tuple) else found
+        if lines is not None and len(lines):
+            parts.append(np.asarray(lines, np.float32).reshape(-1, 4))
+    seg = np.concatenate(parts)
+    if len(seg) == 0:
+        return seg
     seg += np.array([x0, y0, x0, y0], np.float32)
     length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
     return np.ascontiguousarray(seg[length >= config.min_length_px])

@@ -20,7 +20,7 @@ def _near_line(seg: np.ndarray, angle_deg: float, offset_px: float, center: tupl
     return (np.abs(d1) < tol_px) & (np.abs(d2) < tol_px)
 
 
-@pytest.mark.parametrize("detector", ["lsd", "fld"])
+@pytest.mark.parametrize("detector", ["lsd", "fld", "lsd+fld"])
 @pytest.mark.parametrize("angle", [0.0, 33.0, 90.0, 147.0])
 def test_finds_both_edges_of_a_drawn_strip(detector: str, angle: float) -> None:
     img = draw_ledge((120, 160), angle_deg=angle, width_px=12.0, noise=0.005)
