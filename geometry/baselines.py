@@ -35,7 +35,7 @@ from ledgepose.types import LedgePose
 __all__ = ["HoughConfig", "paper_baseline", "hough_baseline", "PAPER_SEGMENTS"]
 
 # LSD exactly as OpenCV ships it (the paper tunes nothing)
-PAPER_SEGMENTS = SegmentConfig(lsd_quant=2.0)
+PAPER_SEGMENTS = SegmentConfig(detector="lsd", lsd_quant=2.0)
 
 
 @dataclass(frozen=True)
