@@ -18,6 +18,7 @@ COMMANDS: dict[tuple[str, str | None], str] = {
     ("synth", "landmarks"): "ledgepose.synth.landmarks:cli",
     ("train", "ledge"): "ledgepose.train.ledge:cli",
     ("train", "landmarks"): "ledgepose.train.landmarks:cli",
+    ("train", "landmark-refiner"): "ledgepose.train.landmark_refiner:cli",
     ("export", "ledge"): "ledgepose.detector:cli_export",
     ("export", "landmarks"): "ledgepose.landmarks:cli_export",
     ("bench", "geometry"): "ledgepose.bench.geometry:cli",

@@ -11,6 +11,12 @@ Boxes: ``(x1, y1, x2, y2)`` float pixels of the input image; a box in network un
 labels use). The frame is resized to 224 x 224 without keeping the aspect ratio, as in the
 paper.
 
+Second stage (beyond the paper): when the manifest entry has a ``"refiner"`` sub-entry, every
+frame whose network score reaches its ``proposal_threshold`` is cropped around the network's
+box from the original frame and passed to :class:`ledgepose.models.landmark_refiner.
+LandmarkRefiner`, whose class, box and probability are returned (``None`` when it rejects:
+the fake, or nothing). ``from_pretrained(refine=False)`` is the paper's single stage.
+
 Example:
     >>> import numpy as np, ledgepose as lp
     >>> det = lp.LandmarkDetector.from_pretrained()
@@ -40,17 +46,28 @@ from ledgepose.models.landmark_net import (
     decode_landmarks,
     fuse_bn,
 )
+from ledgepose.models.landmark_refiner import (
+    REJECT,
+    LandmarkRefiner,
+    RefinerConfig,
+    crop_square,
+    crop_to_frame_boxes,
+    decode_refiner,
+)
 from ledgepose.types import LANDMARK_CLASSES, Landmark
 from ledgepose.weights import manifest_entry, sha256_file, weights_dir
 from ledgepose.weights import read_manifest as _read_manifest
 
 __all__ = [
     "LandmarkDetector", "MANIFEST", "weights_dir", "sha256_file", "load_weights",
-    "export_weights", "read_manifest", "cli_export",
+    "export_weights", "read_manifest", "cli_export", "load_refiner",
 ]
 
 MANIFEST = "landmarks_manifest.json"  # in ledgepose.models' weights/ folder
 DEFAULT_SCORE_THRESHOLD = 0.25
+DEFAULT_PROPOSAL_THRESHOLD = 0.05  # detector score above which the refiner looks again
+DEFAULT_REFINER_THRESHOLD = 0.5  # refiner class probability below it: no landmark
+DEFAULT_REFINER_PASSES = 2  # on lm_val the second pass gains 1.5 points of accuracy
 
 
 def read_manifest(path: str | Path | None = None) -> dict[str, Any]:
@@ -78,6 +95,38 @@ def load_weights(path: str | Path, sha256: str | None = None
     if not isinstance(blob, dict) or "model" not in blob or "config" not in blob:
         raise ValueError(f"{path} is not a landmark weights file (needs 'model' and 'config')")
     return blob["model"], LandmarkNetConfig(**blob["config"])
+
+
+def load_refiner(path: str | Path, sha256: str | None = None) -> LandmarkRefiner:
+    """Read a shipped refiner file (``{"model", "config"}``), checking its sha256.
+
+    Raises:
+        ValueError: missing file, sha256 mismatch, or a file that is not a refiner file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"landmark refiner weights not found: {path}")
+    if sha256 is not None and sha256_file(path) != sha256:
+        raise ValueError(f"landmark refiner weights {path} are corrupt: sha256 "
+                         f"{sha256_file(path)} does not match the manifest's {sha256}")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+        model = LandmarkRefiner(RefinerConfig(**blob["config"]))
+        model.load_state_dict(blob["model"])
+    except Exception as exc:  # torch raises several types for a bad file
+        raise ValueError(f"could not read landmark refiner weights {path}: {exc}") from None
+    return model.eval()
+
+
+def _valid_box(box: np.ndarray) -> bool:
+    return bool(np.isfinite(box).all() and box[2] - box[0] >= 1 and box[3] - box[1] >= 1)
+
+
+def _refiner_path(base: Path, file: str) -> Path:
+    """The refiner file beside the manifest, else the shipped one (a copied manifest that
+    names only the main weights still finds it; its sha256 is checked either way)."""
+    path = base / file
+    return path if path.is_file() or not (weights_dir() / file).is_file() else weights_dir() / file
 
 
 def export_weights(checkpoint: str | Path, out_path: str | Path, name: str | None = None,
@@ -130,15 +179,37 @@ class LandmarkDetector:
         threads: CPU threads: onnxruntime's intra-op threads, or for torch the process-wide
             ``torch.set_num_threads``; ``None``: leave torch's setting, 2 for onnxruntime.
         onnx_path: an exported model to use for ``runtime="onnx"`` (default: export ``model``).
+        refiner: an optional second stage (:class:`ledgepose.models.landmark_refiner.
+            LandmarkRefiner`): every frame whose network score reaches ``proposal_threshold``
+            is cropped around the network's box from the original frame and looked at again;
+            the refiner's class, box and probability replace the network's, and its "reject"
+            (or a probability below ``refiner_threshold``) gives ``None``.
+            Without it the detector is the paper's single stage.
+        proposal_threshold: network score from which a frame goes to the refiner.
+        refiner_threshold: refiner class probability below which a frame gives ``None``.
+        refiner_passes: refiner passes; each pass after the first crops around the previous
+            pass's box (a well-centred, well-scaled crop), and the last pass decides.
     """
 
     def __init__(self, model: LandmarkNet, runtime: str = "torch",
                  score_threshold: float = DEFAULT_SCORE_THRESHOLD, threads: int | None = None,
-                 onnx_path: str | Path | None = None) -> None:
+                 onnx_path: str | Path | None = None, refiner: LandmarkRefiner | None = None,
+                 proposal_threshold: float = DEFAULT_PROPOSAL_THRESHOLD,
+                 refiner_threshold: float = DEFAULT_REFINER_THRESHOLD,
+                 refiner_passes: int = DEFAULT_REFINER_PASSES) -> None:
         if runtime not in ("torch", "onnx"):
             raise ValueError(f"runtime must be 'torch' or 'onnx', got {runtime!r}")
-        if not 0 <= float(score_threshold) <= 1:
-            raise ValueError(f"score_threshold must be in [0, 1], got {score_threshold}")
+        for arg, val in (("score_threshold", score_threshold),
+                         ("proposal_threshold", proposal_threshold),
+                         ("refiner_threshold", refiner_threshold)):
+            if not 0 <= float(val) <= 1:
+                raise ValueError(f"{arg} must be in [0, 1], got {val}")
+        if isinstance(refiner_passes, bool) or not isinstance(refiner_passes, int) \
+                or refiner_passes < 1:
+            raise ValueError(f"refiner_passes must be an int >= 1, got {refiner_passes!r}")
+        if refiner is not None and not isinstance(refiner, LandmarkRefiner):
+            raise TypeError(f"refiner must be a LandmarkRefiner or None, got "
+                            f"{type(refiner).__name__}")
         # channels-last: oneDNN's faster convolution layout on CPU (about 1.5x here)
         self.model = fuse_bn(model).eval().to(memory_format=torch.channels_last)
         self.runtime = runtime
@@ -154,12 +225,28 @@ class LandmarkDetector:
 
             path = Path(onnx_path) if onnx_path else self._export_cached()
             self._runner = OnnxRunner(path, threads=threads, optimization="all")
+        self.proposal_threshold = float(proposal_threshold)
+        self.refiner_threshold = float(refiner_threshold)
+        self.refiner_passes = int(refiner_passes)
+        self.refiner: LandmarkRefiner | None = None
+        self.refiner_sha256: str | None = None
+        self._refiner_runner = None
+        if refiner is not None:
+            # channels-last: at batch 1 and 64 px torch otherwise picks its slow conv (2.6x)
+            self.refiner = fuse_bn(refiner).eval().to(memory_format=torch.channels_last)
+            if runtime == "onnx":
+                from ledgepose.export import OnnxRunner
+
+                px = self.refiner.config.input_px
+                path = self._export_cached(self.refiner, "landmark-refiner", px)
+                self._refiner_runner = OnnxRunner(path, threads=threads, optimization="all")
 
     # ---------------------------------------------------------------- construction
     @classmethod
     def from_pretrained(cls, name: str | None = None, runtime: str = "torch",
                         score_threshold: float | None = None, threads: int | None = None,
-                        manifest: str | Path | None = None) -> LandmarkDetector:
+                        manifest: str | Path | None = None, refine: bool = True
+                        ) -> LandmarkDetector:
         """The shipped detector (CPU, no network access).
 
         Args:
@@ -168,6 +255,10 @@ class LandmarkDetector:
             score_threshold: override the manifest's threshold.
             threads: CPU threads (see the class).
             manifest: another manifest file (its weights are looked up beside it).
+            refine: load the entry's ``"refiner"`` sub-entry when it has one (its file is
+                looked up beside the manifest, then among the shipped weights; the sha256 is
+                checked like the network's; its ``proposal_threshold``, ``score_threshold``
+                and ``passes``); ``False``: the single-stage detector.
 
         Raises:
             ValueError: unknown name, missing or corrupt weights (the path is named).
@@ -179,23 +270,34 @@ class LandmarkDetector:
         model = LandmarkNet(config)
         model.load_state_dict(state)
         thr = entry.get("score_threshold", DEFAULT_SCORE_THRESHOLD)
-        det = cls(model, runtime=runtime, threads=threads,
-                  score_threshold=thr if score_threshold is None else score_threshold)
+        sub = entry.get("refiner") if refine else None
+        refiner = load_refiner(_refiner_path(base, sub["file"]), sub["sha256"]) if sub else None
+        extra = {} if not sub else {
+            "proposal_threshold": sub.get("proposal_threshold", DEFAULT_PROPOSAL_THRESHOLD),
+            "refiner_threshold": sub.get("score_threshold", DEFAULT_REFINER_THRESHOLD),
+            "refiner_passes": int(sub.get("passes", DEFAULT_REFINER_PASSES))}
+        det = cls(model, runtime=runtime, threads=threads, refiner=refiner,
+                  score_threshold=thr if score_threshold is None else score_threshold, **extra)
         det.name, det.sha256 = name, entry["sha256"]
+        det.refiner_sha256 = sub["sha256"] if sub else None
         return det
 
-    def _export_cached(self) -> Path:
+    def _export_cached(self, model: torch.nn.Module | None = None, prefix: str = "landmarks",
+                       input_px: int | None = None) -> Path:
+        """Export ``model`` (default: the network) once into a cache file named by a digest
+        of its weights."""
         from ledgepose.export import export_onnx
 
+        model = self.model if model is None else model
+        px = self.input_px if input_px is None else input_px
         digest = hashlib.sha256()
-        for v in self.model.state_dict().values():
+        for v in model.state_dict().values():
             digest.update(v.detach().cpu().numpy().tobytes())
         cache = Path(tempfile.gettempdir()) / "ledgepose"
-        path = cache / f"landmarks-{digest.hexdigest()[:16]}.onnx"
+        path = cache / f"{prefix}-{digest.hexdigest()[:16]}.onnx"
         if not path.is_file():
             tmp = path.with_suffix(f".{os.getpid()}.tmp.onnx")
-            export_onnx(self.model, tmp, (1, 3, self.input_px, self.input_px),
-                        metadata={"classes": list(LANDMARK_CLASSES)})
+            export_onnx(model, tmp, (1, 3, px, px), metadata={"classes": list(LANDMARK_CLASSES)})
             tmp.replace(path)
         return path
 
@@ -232,8 +334,62 @@ class LandmarkDetector:
         prepped = [self._prep(f, f"frames[{i}]") for i, f in enumerate(frames)]
         x = np.stack([p[0] for p in prepped])
         boxes, scores, class_scores = decode_landmarks(self.raw(x))
+        if self.refiner is not None:
+            return self._refine(frames, boxes, scores, [p[1:] for p in prepped])
         return [self._landmark(boxes[i], float(scores[i]), class_scores[i], w, h)
                 for i, (_, w, h) in enumerate(prepped)]
+
+    def refiner_raw(self, crops: np.ndarray) -> torch.Tensor:
+        """Refiner output ``(B, 10)`` for a ``(B, 3, S, S)`` float32 batch of crops in [0, 1]."""
+        if self.refiner is None:
+            raise ValueError("this detector has no refiner")
+        if self._refiner_runner is not None:
+            return torch.from_numpy(self._refiner_runner(crops)[0])
+        with torch.inference_mode():
+            x = torch.from_numpy(crops).contiguous(memory_format=torch.channels_last)
+            return self.refiner(x).contiguous()
+
+    def _refine(self, frames: Sequence[Any], boxes: torch.Tensor, scores: torch.Tensor,
+                sizes: list[tuple[int, int]]) -> list[Landmark | None]:
+        """Second stage: crop the original frames around the network's boxes and refine
+        (``refiner_passes`` times, each pass cropping around the previous pass's box)."""
+        picks, props = [], []
+        for i, ((w, h), box) in enumerate(zip(sizes, boxes.tolist(), strict=True)):
+            px = np.array(box) * (w, h, w, h)
+            if float(scores[i]) >= self.proposal_threshold and _valid_box(px):
+                picks.append(i)
+                props.append(px)
+        out: list[Landmark | None] = [None] * len(frames)
+        if not picks:
+            return out
+        images = [np.ascontiguousarray(as_numpy_frame(frames[i])) for i in picks]
+        for _ in range(self.refiner_passes):
+            probs, refined = self._refine_once(images, props)
+            props = [r if _valid_box(r) else p for r, p in zip(refined, props, strict=True)]
+        for j, i in enumerate(picks):
+            p = probs[j]
+            cls = int(p.argmax())
+            if cls == REJECT or float(p[cls]) < self.refiner_threshold:
+                continue
+            x1, y1, x2, y2 = (float(v) for v in refined[j])
+            out[i] = Landmark(label=LANDMARK_CLASSES[cls], box=(x1, y1, x2, y2),
+                              score=float(p[cls]),
+                              class_scores={c: float(s) for c, s in zip(
+                                  LANDMARK_CLASSES, p[:REJECT].tolist(), strict=True)},
+                              center_px=((x1 + x2) / 2, (y1 + y2) / 2))
+        return out
+
+    def _refine_once(self, images: list[np.ndarray], boxes_px: list[np.ndarray]
+                     ) -> tuple[torch.Tensor, list[np.ndarray]]:
+        """One refiner pass: class probabilities ``(N, 6)`` and boxes (frame px) ``N x (4,)``."""
+        cfg = self.refiner.config
+        crops, affines = zip(*[crop_square(f, b, cfg) for f, b in zip(images, boxes_px,
+                                                                        strict=True)],
+                             strict=True)
+        x = np.ascontiguousarray(np.stack(crops).transpose(0, 3, 1, 2), np.float32) / 255
+        probs, fracs = decode_refiner(self.refiner_raw(x).float())
+        return probs, [crop_to_frame_boxes(f, a, cfg.input_px)
+                       for f, a in zip(fracs.numpy(), affines, strict=True)]
 
     def __call__(self, rgb: Any) -> Landmark | None:
         """Detect the landmark in one HxWx3 uint8 RGB frame of any size.

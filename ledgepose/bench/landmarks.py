@@ -1,6 +1,8 @@
 """``ledgepose bench landmarks``: the landmark detector on fresh synthetic scenes.
 
-Measures, for the shipped network and for the paper's FC-4096 size in the same run:
+Measures, for the shipped network alone, the shipped network with its second-stage refiner
+(:mod:`ledgepose.models.landmark_refiner`, when the manifest ships one; same frames) and for
+the paper's FC-4096 size in the same run:
 accuracy (label right and IoU >= 0.5 with the true board box; a ``None`` counts as wrong),
 mean IoU over landmark frames (``None`` counts 0), accuracy at each brightness 10, 20 .. 90,
 how often the asymmetric fake is taken for the concentric circles, how often it is rejected,
@@ -24,7 +26,13 @@ import numpy as np
 import torch
 
 from ledgepose.landmarks import LandmarkDetector
-from ledgepose.models.landmark_net import PAPER_CONFIG, LandmarkNet, box_iou, count_parameters
+from ledgepose.models.landmark_net import (
+    PAPER_CONFIG,
+    LandmarkNet,
+    box_iou,
+    count_parameters,
+    decode_landmarks,
+)
 from ledgepose.synth.landmarks import LandmarkSceneConfig, render_scene
 from ledgepose.types import LANDMARK_CLASSES
 
@@ -112,8 +120,11 @@ def _paper_model(checkpoint: str | None) -> tuple[LandmarkNet, bool, dict]:
 def _model_row(det_torch: LandmarkDetector, det_onnx: LandmarkDetector, frames, truths,
                frame, trained: bool, n_time: int) -> dict[str, Any]:
     params = count_parameters(det_torch.model)
+    if det_torch.refiner is not None:
+        params += count_parameters(det_torch.refiner)
     row: dict[str, Any] = {"parameters": params, "size_mb_fp32": params * 4 / 1e6,
-                           "fc_features": det_torch.model.config.fc_features, "trained": trained}
+                           "fc_features": det_torch.model.config.fc_features, "trained": trained,
+                           "refiner": det_torch.refiner is not None}
     row.update(score_detector(det_torch, frames, truths) if trained else {})
     row["torch"] = time_detector(det_torch, frame, n_time)
     row["onnxruntime"] = time_detector(det_onnx, frame, n_time)
@@ -128,10 +139,22 @@ def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int =
     frames, truths = make_scenes(n_per_level, n_fake, seed)
     render_s = time.time() - t0
     frame, _ = render_scene(seed, LandmarkSceneConfig(image_sizes_px=((640, 480),)))
-    shipped_t = LandmarkDetector.from_pretrained(threads=threads)
-    shipped_o = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads)
+    shipped_t = LandmarkDetector.from_pretrained(threads=threads, refine=False)
+    shipped_o = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads, refine=False)
     rows = {f"shipped ({shipped_t.name})": _model_row(shipped_t, shipped_o, frames, truths,
                                                        frame, True, n_time)}
+    refined_t = LandmarkDetector.from_pretrained(threads=threads)
+    if refined_t.refiner is not None:
+        refined_o = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads)
+        row = _model_row(refined_t, refined_o, frames, truths, frame, True, n_time)
+        # the timing frame must reach the second stage, or its cost is not measured
+        row["timing_frame_refined"] = bool(
+            float(decode_landmarks(refined_o.raw(refined_o.preprocess(frame)[None]))[1][0])
+            >= refined_o.proposal_threshold)
+        row["proposal_threshold"] = refined_t.proposal_threshold
+        row["refiner_threshold"] = refined_t.refiner_threshold
+        row["refiner_passes"] = refined_t.refiner_passes
+        rows[f"shipped ({shipped_t.name}) + refiner"] = row
     paper, trained, info = _paper_model(paper_checkpoint)
     paper_o = LandmarkDetector(copy.deepcopy(paper), runtime="onnx", threads=threads)
     paper_t = LandmarkDetector(paper, threads=threads)
@@ -172,6 +195,13 @@ def table(result: dict[str, Any]) -> str:
     lines.append(f"\n{result['cpu_count']} CPUs, {result['threads']} threads, load average "
                  f"{result['load_average_1min']:.1f} at the end (other jobs slow the timings).")
     for name, r in result["models"].items():
+        if r.get("refiner"):
+            lines.append(f"\n{name}: proposals from network score >= "
+                         f"{r['proposal_threshold']:.2f}, refiner probability >= "
+                         f"{r['refiner_threshold']:.2f}, {r['refiner_passes']} refiner "
+                         "pass(es); the timing frame "
+                         f"{'reaches' if r['timing_frame_refined'] else 'does NOT reach'} the "
+                         "refiner.")
         if not r.get("trained"):
             lines.append(f"\n{name}: not trained; size and speed only (random weights).")
     return "\n".join(lines)

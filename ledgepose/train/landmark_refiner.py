@@ -1,0 +1,473 @@
+"""Training of the second-stage landmark refiner (``ledgepose train landmark-refiner``).
+
+Data: a folder written by ``ledgepose synth landmarks`` (``truth.jsonl`` with ``file``,
+``kind``, ``label``, ``box`` frame pixels xyxy; fakes carry their board's box too). Each scene
+is read once and cut into ``input_px`` crops with :func:`ledgepose.models.landmark_refiner.
+crop_square`, held in memory as uint8:
+
+* landmark scenes: ``jitters`` crops around the true box moved the way the shipped detector
+  errs (centre shift uniform in +-``shift_frac`` of the box size per axis, size scaled by a
+  log-uniform factor in ``[scale_min, scale_max]``). Measured on ``lm_val`` (1000 scenes), the
+  detector's centre error is 5 % of the size at the median, 19 % at the 95th percentile, and
+  its size ratio 0.78-1.76 (5th-95th percentile, median 1.16); the defaults (0.35, 0.6-1.9)
+  cover that with a margin;
+* the same jitter around the fake's board, labelled ``reject``;
+* random boxes (15 px up to half the frame) on empty scenes, and one box beside the board of
+  every landmark scene, labelled ``reject``;
+* optionally (``--proposals``) one crop around the shipped detector's own box on every scene;
+* a crop that holds less than half of its board, or not the board's centre, is ``reject``.
+
+Augmentation per batch: flips and transposition carrying the boxes (every design is
+mirror-symmetric, the fake stays asymmetric under any flip, so it stays a fake), the paper's
+exposure / saturation / hue jitter, blur and noise, all from :mod:`ledgepose.train.landmarks`.
+
+Validation: the shipped detector runs on the validation scenes; its box (when its score is
+above ``proposal_threshold``) is cropped and refined, exactly as
+:class:`ledgepose.LandmarkDetector` does. Accuracy = class right and IoU >= 0.5 of the
+refined box (IoU is the same in crop fractions and in frame pixels: the crop mapping is a
+uniform scale plus a shift); fakes count right when rejected.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+
+from ledgepose.models.landmark_refiner import (
+    REJECT,
+    LandmarkRefiner,
+    RefinerConfig,
+    crop_square,
+    decode_refiner,
+    frame_to_crop_boxes,
+    giou,
+    refiner_loss,
+)
+from ledgepose.train.landmarks import _colour_jitter, _Ema, _flip_turn, _lr_factor
+
+__all__ = ["RefinerTrainConfig", "read_truth", "make_crops", "crop_label", "jitter_box",
+           "augment_crops", "evaluate", "train", "ship_refiner", "cli"]
+
+
+@dataclass(frozen=True)
+class RefinerTrainConfig:
+    """Training recipe (see the module docstring for the crop sampling).
+
+    Args:
+        epochs, batch_size, lr, weight_decay, warmup_steps, ema_decay, max_minutes: as in
+            :class:`ledgepose.train.landmarks.TrainConfig` (AdamW, warm-up + cosine, EMA).
+        exposure, saturation, hue: the paper's (darknet's) colour jitter.
+        jitters: crops per landmark / fake scene; shift_frac, scale_min, scale_max: jitter.
+        proposal_threshold: detector score above which a validation frame is refined.
+        score_threshold: refined class probability below it counts as "no landmark".
+        seed: torch / numpy seed; bf16: bfloat16 autocast of the forward pass with
+            channels-last tensors (one training step of 128 crops on one thread: 0.62 s
+            float32, 0.22 s bf16 + channels-last on this CPU).
+    """
+
+    epochs: int = 200
+    batch_size: int = 128
+    lr: float = 3e-3
+    weight_decay: float = 5e-4
+    warmup_steps: int = 300
+    ema_decay: float = 0.998
+    max_minutes: float | None = None
+    exposure: float = 1.5
+    saturation: float = 1.5
+    hue: float = 0.1
+    jitters: int = 6
+    shift_frac: float = 0.35
+    scale_min: float = 0.6
+    scale_max: float = 1.9
+    proposal_threshold: float = 0.05
+    score_threshold: float = 0.5
+    seed: int = 0
+    bf16: bool = True
+
+
+# ----------------------------------------------------------------------------- crops
+def read_truth(folder: str | Path, limit: int | None = None) -> list[dict[str, Any]]:
+    """Rows of ``folder/truth.jsonl`` (``ValueError`` naming the file when missing)."""
+    path = Path(folder) / "truth.jsonl"
+    if not path.is_file():
+        raise ValueError(f"{path} not found: not a folder written by 'ledgepose synth landmarks'")
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return rows[:limit]
+
+
+def jitter_box(box: np.ndarray, rng: np.random.Generator, cfg: RefinerTrainConfig
+               ) -> np.ndarray:
+    """A box like the detector's around the true ``box`` (xyxy px): centre shifted, size
+    scaled (aspect kept)."""
+    w, h = box[2] - box[0], box[3] - box[1]
+    size = max(w, h)
+    c = (box[:2] + box[2:]) / 2 + rng.uniform(-cfg.shift_frac, cfg.shift_frac, 2) * size
+    s = math.exp(rng.uniform(math.log(cfg.scale_min), math.log(cfg.scale_max)))
+    half = np.array([w, h]) * s / 2
+    return np.concatenate([c - half, c + half])
+
+
+def crop_label(label: int, box_frac: np.ndarray) -> int:
+    """``label`` if the crop holds at least half of its board and the board's centre, else
+    :data:`REJECT`."""
+    if label < 0:
+        return REJECT
+    b = np.asarray(box_frac)
+    area = (b[2] - b[0]) * (b[3] - b[1])
+    inside = max(0, min(b[2], 1) - max(b[0], 0)) * max(0, min(b[3], 1) - max(b[1], 0))
+    centre = (b[:2] + b[2:]) / 2
+    ok = area > 0 and inside >= 0.5 * area and bool(((centre > 0) & (centre < 1)).all())
+    return int(label) if ok else REJECT
+
+
+def _random_box(w: int, h: int, rng: np.random.Generator, avoid: np.ndarray | None
+                ) -> np.ndarray:
+    for _ in range(20):
+        s = rng.uniform(15, max(16, min(w, h) / 2))
+        x, y = rng.uniform(0, w - s), rng.uniform(0, h - s)
+        b = np.array([x, y, x + s, y + s])
+        if avoid is None or b[2] < avoid[0] or b[0] > avoid[2] or b[3] < avoid[1] \
+                or b[1] > avoid[3]:
+            return b
+    return b
+
+
+def _scene_boxes(row: dict, w: int, h: int, rng: np.random.Generator, cfg: RefinerTrainConfig,
+                 proposal: np.ndarray | None) -> list[np.ndarray]:
+    truth = np.asarray(row["box"], np.float64) if row.get("box") else None
+    boxes = [] if proposal is None else [proposal]
+    if truth is None:
+        boxes += [_random_box(w, h, rng, None) for _ in range(cfg.jitters)]
+    else:
+        boxes += [jitter_box(truth, rng, cfg) for _ in range(cfg.jitters)]
+        if row["label"] >= 0:
+            boxes.append(_random_box(w, h, rng, truth))
+    return boxes
+
+
+def make_crops(folder: str | Path, rcfg: RefinerConfig, cfg: RefinerTrainConfig,
+               proposals: dict[str, np.ndarray] | None = None, limit: int | None = None,
+               jitter: bool = True, log=print) -> dict[str, torch.Tensor]:
+    """Read every scene once and cut its crops.
+
+    Args:
+        folder: a ``ledgepose synth landmarks`` folder.
+        proposals: ``file -> detector box`` (frame px): one crop around each (validation uses
+            these alone, ``jitter=False``).
+        jitter: add the jittered and random crops.
+
+    Returns:
+        ``crops (N, 3, S, S)`` uint8, ``classes (N,)`` int64 (5: reject), ``boxes (N, 4)``
+        float32 true crop fractions (zeros where there is no board), ``scene (N,)`` int64
+        row index, ``kind (N,)`` int64 (truth label, -1 none, -2 fake).
+    """
+    rows = read_truth(folder, limit)
+    rng = np.random.default_rng(cfg.seed)
+    crops, classes, boxes, scene, kind = [], [], [], [], []
+    t0 = time.time()
+    for i, row in enumerate(rows):
+        bgr = cv2.imread(str(Path(folder) / row["file"]), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ValueError(f"could not read image {Path(folder) / row['file']}")
+        rgb = np.ascontiguousarray(bgr[..., ::-1])
+        h, w = rgb.shape[:2]
+        prop = None if proposals is None else proposals.get(row["file"])
+        cands = _scene_boxes(row, w, h, rng, cfg, prop) if jitter else \
+            ([] if prop is None else [prop])
+        truth = np.asarray(row["box"], np.float64) if row.get("box") else None
+        for cand in cands:
+            crop, affine = crop_square(rgb, cand, rcfg)
+            frac = frame_to_crop_boxes(truth, affine, rcfg.input_px) if truth is not None \
+                else np.zeros(4)
+            crops.append(crop)
+            classes.append(crop_label(row["label"], frac))
+            boxes.append(frac if classes[-1] != REJECT else np.zeros(4))
+            scene.append(i)
+            kind.append(-2 if row["kind"] == "fake" else row["label"])
+        if (i + 1) % 1000 == 0:
+            log(f"  {i + 1}/{len(rows)} scenes, {len(crops)} crops, {time.time() - t0:.0f} s")
+    s = rcfg.input_px
+    arr = np.stack(crops) if crops else np.zeros((0, s, s, 3), np.uint8)
+    return {"crops": torch.from_numpy(arr).permute(0, 3, 1, 2).contiguous(),
+            "classes": torch.tensor(classes, dtype=torch.int64),
+            "boxes": torch.tensor(np.array(boxes).reshape(-1, 4), dtype=torch.float32),
+            "scene": torch.tensor(scene, dtype=torch.int64),
+            "kind": torch.tensor(kind, dtype=torch.int64)}
+
+
+def detector_proposals(folder: str | Path, threshold: float, limit: int | None = None,
+                       threads: int = 1) -> dict[str, np.ndarray]:
+    """The shipped detector's box on every scene whose score is above ``threshold``."""
+    from ledgepose.landmarks import LandmarkDetector
+
+    det = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads, score_threshold=0.0,
+                                           refine=False)
+    out = {}
+    for row in read_truth(folder, limit):
+        bgr = cv2.imread(str(Path(folder) / row["file"]), cv2.IMREAD_COLOR)
+        m = det(np.ascontiguousarray(bgr[..., ::-1]))
+        if m is not None and m.score >= threshold and m.box[2] > m.box[0] \
+                and m.box[3] > m.box[1]:
+            out[row["file"]] = np.array(m.box, np.float64)
+    return out
+
+
+# ----------------------------------------------------------------------------- augmentation
+def _blur_noise(x: torch.Tensor, gen: torch.Generator, p: float = 0.25) -> torch.Tensor:
+    """Separable Gaussian blur (sigma in [0.3, 1.2] px, one per batch) on a random quarter of
+    the crops and Gaussian noise (sigma up to 0.03) on another, in place. A depthwise
+    ``conv2d`` pair: ~10x faster than ``kornia.filters.gaussian_blur2d`` on 64 px crops here."""
+    pick = (torch.rand(x.shape[0], generator=gen) < p).nonzero().flatten()
+    if len(pick):
+        sigma = 0.3 + 0.9 * float(torch.rand(1, generator=gen))
+        k = torch.exp(-torch.arange(-2.0, 3.0) ** 2 / (2 * sigma ** 2))
+        k = (k / k.sum()).to(x.dtype)
+        y = torch.nn.functional.pad(x[pick], (2, 2, 2, 2), mode="replicate")
+        y = torch.nn.functional.conv2d(y, k.view(1, 1, 1, 5).expand(3, 1, 1, 5), groups=3)
+        x[pick] = torch.nn.functional.conv2d(y, k.view(1, 1, 5, 1).expand(3, 1, 5, 1), groups=3)
+    pick = (torch.rand(x.shape[0], generator=gen) < p).nonzero().flatten()
+    if len(pick):
+        std = 0.03 * torch.rand(len(pick), 1, 1, 1, generator=gen)
+        x[pick] += std * torch.randn(x[pick].shape, generator=gen)
+    return x.clamp_(0, 1)
+
+
+def augment_crops(crops_u8: torch.Tensor, boxes: torch.Tensor, cfg: RefinerTrainConfig,
+                  gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """uint8 ``(B, 3, S, S)`` + crop-fraction boxes ``(B, 4)`` -> float ``(B, 3, S, S)`` in
+    [0, 1] and the moved boxes (flips / transposition, colour jitter, blur, noise)."""
+    x, b = _flip_turn(crops_u8, boxes, gen)
+    x = _colour_jitter(x.float().div_(255), cfg, gen)  # duck-typed: exposure/saturation/hue
+    return _blur_noise(x, gen).contiguous(), b
+
+
+# ----------------------------------------------------------------------------- evaluation
+@torch.inference_mode()
+def evaluate(model: torch.nn.Module, val: dict[str, torch.Tensor], n_scenes: dict[str, int],
+             score_threshold: float = 0.5, batch_size: int = 512) -> dict[str, float]:
+    """Two-stage metrics on proposal crops (one per scene with a proposal).
+
+    Args:
+        val: :func:`make_crops` output with ``jitter=False`` (detector proposals).
+        n_scenes: ``{"landmark": n, "fake": n, "none": n}`` scenes in the validation folder
+            (a scene without a proposal counts as rejected).
+
+    Returns:
+        ``accuracy`` (landmark scenes: class right, IoU >= 0.5, probability >= threshold),
+        ``mean_iou``, ``fake_rejected``, ``fake_as_circles``, ``none_rejected``.
+    """
+    model.eval()
+    outs = [model(val["crops"][i:i + batch_size].float() / 255).float()
+            for i in range(0, len(val["crops"]), batch_size)]
+    probs, boxes = decode_refiner(torch.cat(outs)) if outs else (torch.zeros(0, 6),
+                                                                 torch.zeros(0, 4))
+    p, c = probs.max(-1)
+    accepted = (c != REJECT) & (p >= score_threshold)
+    kind = val["kind"]
+    lm = kind >= 0
+    iou = giou(boxes, val["boxes"])[0] * accepted
+    ok = lm & accepted & (c == kind) & (iou >= 0.5)
+    fake, none = kind == -2, kind == -1
+    nl, nf, nn_ = (max(1, n_scenes[k]) for k in ("landmark", "fake", "none"))
+    return {"accuracy": float(ok.sum()) / nl, "mean_iou": float(iou[lm].sum()) / nl,
+            "fake_rejected": 1 - float((fake & accepted).sum()) / nf,
+            "fake_as_circles": float((fake & accepted & (c == 3)).sum()) / nf,
+            "none_rejected": 1 - float((none & accepted).sum()) / nn_}
+
+
+# ----------------------------------------------------------------------------- training
+def _save(path: Path, model: torch.nn.Module, rcfg: RefinerConfig, epoch: int, metrics: dict,
+          recipe: dict) -> None:
+    state = {"model": {k: v.contiguous() for k, v in model.state_dict().items()},
+             "config": asdict(rcfg), "epoch": epoch, "metrics": metrics, "recipe": recipe}
+    tmp = path.with_suffix(".tmp")
+    torch.save(state, tmp)
+    tmp.replace(path)
+
+
+def _step(model, opt, x, cls, b, cfg: RefinerTrainConfig) -> dict[str, torch.Tensor]:
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+        out = model(x.contiguous(memory_format=torch.channels_last))
+    parts = refiner_loss(out.float(), cls, b)
+    opt.zero_grad(set_to_none=True)
+    parts["loss"].backward()
+    opt.step()
+    return parts
+
+
+def train(data: dict[str, torch.Tensor], val: dict[str, torch.Tensor] | None,
+          n_scenes: dict[str, int], rcfg: RefinerConfig, cfg: RefinerTrainConfig,
+          out_dir: str | Path, log=print) -> tuple[LandmarkRefiner, dict]:
+    """Train; returns the EMA model and its best validation metrics.
+
+    Writes ``last.pt`` each epoch and ``best.pt`` on the best validation accuracy (ties: fake
+    rejection, then mean IoU) to ``out_dir``: ``{"model", "config", "epoch", "metrics", "recipe"}``.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    model = LandmarkRefiner(rcfg).to(memory_format=torch.channels_last)
+    ema = _Ema(model, cfg.ema_decay)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    n = len(data["crops"])
+    steps_per_epoch = max(1, n // cfg.batch_size)
+    total = steps_per_epoch * cfg.epochs
+    budget_s = cfg.max_minutes * 60 if cfg.max_minutes else float("inf")
+    t0, step, best, best_key, progress = time.time(), 0, {}, (-1.0, -1.0, -1.0), 0.0
+    for epoch in range(cfg.epochs):
+        model.train()
+        perm = torch.randperm(n, generator=gen)
+        for i in range(steps_per_epoch):
+            idx = perm[i * cfg.batch_size:(i + 1) * cfg.batch_size]
+            x, b = augment_crops(data["crops"][idx], data["boxes"][idx], cfg, gen)
+            progress = max(step / total, (time.time() - t0) / budget_s)
+            for g in opt.param_groups:
+                g["lr"] = cfg.lr * _lr_factor(progress, step, cfg.warmup_steps)
+            parts = _step(model, opt, x, data["classes"][idx], b, cfg)
+            ema.update(model)
+            step += 1
+            if step % 100 == 0:
+                el = time.time() - t0
+                log(f"epoch {epoch} step {step}/{total} loss {parts['loss'].item():.4f} "
+                    + " ".join(f"{k} {v.item():.3f}" for k, v in parts.items() if k != "loss")
+                    + f" lr {opt.param_groups[0]['lr']:.2e} {step * cfg.batch_size / el:.0f} "
+                    f"img/s elapsed {el / 60:.1f} min")
+            if progress >= 1.0:
+                break
+        metrics = evaluate(ema.module, val, n_scenes, cfg.score_threshold) if val else {}
+        metrics.update(epoch=epoch, step=step, minutes=(time.time() - t0) / 60,
+                       train_loss=float(parts["loss"].detach()))
+        log("val " + json.dumps(metrics))
+        _save(out / "last.pt", ema.module, rcfg, epoch, metrics, asdict(cfg))
+        key = (metrics.get("accuracy", 0.0), metrics.get("fake_rejected", 0.0),
+               metrics.get("mean_iou", 0.0))
+        if key > best_key:
+            best_key, best = key, metrics
+            _save(out / "best.pt", ema.module, rcfg, epoch, metrics, asdict(cfg))
+        if progress >= 1.0:
+            break
+    return ema.module, best
+
+
+def ship_refiner(checkpoint: str | Path, out_path: str | Path, manifest: str | Path | None = None,
+                 model_name: str | None = None, score_threshold: float = 0.5,
+                 proposal_threshold: float = 0.05, passes: int = 2, recipe: dict | None = None,
+                 metrics: dict | None = None) -> Path:
+    """Write a shipped refiner file (``{"model", "config"}``, float32) and record it as the
+    ``"refiner"`` sub-entry of a landmark manifest entry (default: the manifest's default),
+    with the thresholds and passes :class:`ledgepose.LandmarkDetector` uses (choose them on
+    validation scenes, never on the benchmark's).
+
+    Returns:
+        ``out_path``.
+    """
+    from ledgepose.landmarks import MANIFEST
+    from ledgepose.weights import sha256_file
+
+    ck = torch.load(checkpoint, map_location="cpu", weights_only=True)
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: v.float() if v.is_floating_point() else v for k, v in ck["model"].items()
+             if k != "n_averaged"}
+    torch.save({"model": state, "config": ck["config"]}, out)
+    man_path = Path(manifest) if manifest else out.parent / MANIFEST
+    data = json.loads(man_path.read_text())
+    key = model_name or data["default"]
+    data["models"][key]["refiner"] = {
+        "file": out.name, "sha256": sha256_file(out), "bytes": out.stat().st_size,
+        "config": ck["config"], "score_threshold": score_threshold,
+        "proposal_threshold": proposal_threshold, "passes": int(passes),
+        "parameters": int(sum(v.numel() for k, v in state.items() if "running" not in k
+                              and "num_batches" not in k)),
+        "recipe": recipe if recipe is not None else ck.get("recipe", {}),
+        "metrics": metrics if metrics is not None else ck.get("metrics"), "epoch": ck.get("epoch"),
+    }
+    man_path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    return out
+
+
+# ----------------------------------------------------------------------------- command line
+def _counts(folder: str | Path, limit: int | None) -> dict[str, int]:
+    rows = read_truth(folder, limit)
+    return {"landmark": sum(r["label"] >= 0 for r in rows),
+            "fake": sum(r["kind"] == "fake" for r in rows),
+            "none": sum(r["kind"] == "none" for r in rows)}
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ledgepose train landmark-refiner",
+                                description="Train the second-stage landmark refiner.")
+    p.add_argument("--data", required=True, help="a 'ledgepose synth landmarks' folder")
+    p.add_argument("--val", default=None, help="validation folder (detector proposals)")
+    p.add_argument("--out", default="runs/landmark_refiner", help="checkpoint folder")
+    p.add_argument("--epochs", type=int, default=200)
+    p.add_argument("--batch-size", type=int, default=128)
+    p.add_argument("--lr", type=float, default=3e-3)
+    p.add_argument("--jitters", type=int, default=6, help="crops per landmark / fake scene")
+    p.add_argument("--proposals", action="store_true",
+                   help="add a crop around the shipped detector's box on every training scene")
+    p.add_argument("--max-minutes", type=float, default=None)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--limit", type=int, default=None, help="use the first N scenes of each folder")
+    p.add_argument("--input-px", type=int, default=64)
+    p.add_argument("--context", type=float, default=1.6)
+    p.add_argument("--conv-stride", type=int, default=1, choices=(1, 2),
+                   help="2: stride-2 convolutions instead of conv + max-pool (4x cheaper)")
+    p.add_argument("--no-bf16", dest="bf16", action="store_false",
+                   help="float32 forward pass (bf16 autocast is the default: 2.8x faster here)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--weights-out", default=None,
+                   help="also write the best checkpoint as shipped weights and a manifest entry")
+    return p
+
+
+def cli(argv: list[str]) -> int:
+    """``ledgepose train landmark-refiner --data DIR [--val DIR] [--max-minutes M] ...``."""
+    args = _parser().parse_args(argv)
+    log = functools.partial(print, flush=True)  # progress reaches a redirected log at once
+    torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)
+    rcfg = RefinerConfig(input_px=args.input_px, context=args.context,
+                         conv_stride=args.conv_stride)
+    cfg = RefinerTrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
+                             jitters=args.jitters, max_minutes=args.max_minutes,
+                             seed=args.seed, bf16=args.bf16)
+    try:
+        t0 = time.time()
+        props = detector_proposals(args.data, cfg.proposal_threshold, args.limit,
+                                   args.threads) if args.proposals else None
+        data = make_crops(args.data, rcfg, cfg, props, args.limit, log=log)
+        val, counts = None, {}
+        if args.val:
+            vprops = detector_proposals(args.val, cfg.proposal_threshold, args.limit,
+                                        args.threads)
+            val = make_crops(args.val, rcfg, cfg, vprops, args.limit, jitter=False, log=log)
+            counts = _counts(args.val, args.limit)
+    except ValueError as exc:
+        print(f"ledgepose train landmark-refiner: {exc}")
+        return 1
+    hist = torch.bincount(data["classes"], minlength=6).tolist()
+    log(f"{len(data['crops'])} training crops (per class {hist}), "
+          f"{0 if val is None else len(val['crops'])} validation proposals, "
+          f"{time.time() - t0:.0f} s")
+    _, best = train(data, val, counts, rcfg, cfg, args.out, log=log)
+    print("best " + json.dumps(best))
+    if args.weights_out:
+        recipe = {**asdict(cfg), "command": "ledgepose train landmark-refiner " + " ".join(argv),
+                  "train_crops": len(data["crops"])}
+        ship_refiner(Path(args.out) / "best.pt", args.weights_out, score_threshold=
+                     cfg.score_threshold, proposal_threshold=cfg.proposal_threshold,
+                     recipe=recipe)
+        print(f"wrote {args.weights_out}")
+    return 0

@@ -1,0 +1,362 @@
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+from ledgepose.models.landmark_net import box_iou, fuse_bn
+from ledgepose.models.landmark_refiner import (
+    REFINER_CLASSES,
+    REJECT,
+    LandmarkRefiner,
+    RefinerConfig,
+    crop_square,
+    crop_to_frame_boxes,
+    decode_refiner,
+    frame_to_crop_boxes,
+    giou,
+    refiner_loss,
+)
+
+from ledgepose.cli import main
+from ledgepose.landmarks import LandmarkDetector, load_weights, read_manifest, weights_dir
+from ledgepose.synth.landmarks import LandmarkSceneConfig, render_scene, write_dataset
+from ledgepose.train.landmark_refiner import (
+    RefinerTrainConfig,
+    augment_crops,
+    crop_label,
+    jitter_box,
+    make_crops,
+    ship_refiner,
+)
+
+
+def _shipped_sub():
+    data = read_manifest()
+    return data["models"][data["default"]].get("refiner")
+
+
+needs_refiner = pytest.mark.skipif(_shipped_sub() is None,
+                                   reason="the manifest ships no refiner yet")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """Tiny networks: two threads on a loaded 2-core machine are ~20x slower than one."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+@pytest.fixture(scope="module")
+def det():
+    return LandmarkDetector.from_pretrained()
+
+
+# ----------------------------------------------------------------------------- network
+@pytest.mark.parametrize("batch, px, stride", [(1, 64, 1), (3, 64, 1), (2, 48, 1), (2, 64, 2)])
+def test_shapes(batch, px, stride):
+    net = LandmarkRefiner(RefinerConfig(input_px=px, conv_stride=stride)).eval()
+    out = net(torch.rand(batch, 3, px, px))
+    assert out.shape == (batch, len(REFINER_CLASSES) + 4) == (batch, 10)
+    probs, boxes = decode_refiner(out)
+    assert probs.shape == (batch, 6) and boxes.shape == (batch, 4)
+    assert torch.allclose(probs.sum(-1), torch.ones(batch))
+    # an untrained refiner starts with the box at the crop's centre, 1 / context wide
+    half = 0.5 / net.config.context
+    assert torch.allclose(boxes.mean(0), torch.tensor([0.5 - half, 0.5 - half, 0.5 + half,
+                                                       0.5 + half]), atol=0.1)
+    assert REFINER_CLASSES[REJECT] == "reject" and len(REFINER_CLASSES) == 6
+
+
+def test_config_errors_and_json_round_trip():
+    with pytest.raises(ValueError, match="input_px"):
+        RefinerConfig(input_px=50)
+    with pytest.raises(ValueError, match="channels"):
+        RefinerConfig(channels=(8, 16))
+    with pytest.raises(ValueError, match="conv_stride"):
+        RefinerConfig(conv_stride=3)
+    with pytest.raises(ValueError, match="context"):
+        RefinerConfig(context=0.0)
+    cfg = RefinerConfig(channels=[8, 16, 32, 64])  # as read back from JSON
+    assert cfg.channels == (8, 16, 32, 64) and hash(cfg)
+
+
+def test_giou_known_values():
+    a = torch.tensor([[0.0, 0, 2, 2], [0, 0, 1, 1]])
+    b = torch.tensor([[1.0, 1, 3, 3], [2, 0, 3, 1]])
+    iou, g = giou(a, b)
+    assert iou[0] == pytest.approx(1 / 7) and iou[1] == 0
+    assert g[0] == pytest.approx(1 / 7 - 2 / 9) and g[1] == pytest.approx(-1 / 3)
+
+
+def test_loss_falls_on_a_tiny_overfit_batch():
+    torch.manual_seed(0)
+    net = LandmarkRefiner(RefinerConfig(channels=(8, 16, 16, 32), fc_features=32, dropout=0.0))
+    x = torch.rand(12, 3, 64, 64)
+    cls = torch.tensor([0, 1, 2, 3, 4, 5] * 2)
+    boxes = torch.rand(12, 2) * 0.3
+    boxes = torch.cat([boxes, boxes + 0.5], -1)
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    first = None
+    for _ in range(80):
+        parts = refiner_loss(net(x), cls, boxes)
+        first = first if first is not None else float(parts["loss"].detach())
+        opt.zero_grad()
+        parts["loss"].backward()
+        opt.step()
+    assert set(parts) == {"loss", "cls", "l1", "giou"}
+    assert float(parts["loss"].detach()) < 0.2 * first
+    net.eval()
+    assert (net(x)[:, :6].argmax(-1) == cls).all()
+
+
+def test_loss_ignores_boxes_of_reject_crops():
+    out = torch.randn(4, 10)
+    cls = torch.full((4,), REJECT)
+    a = refiner_loss(out, cls, torch.zeros(4, 4))
+    b = refiner_loss(out, cls, torch.rand(4, 4))
+    assert float(a["loss"]) == float(b["loss"]) and float(a["l1"]) == 0
+
+
+# ----------------------------------------------------------------------------- crops
+@pytest.mark.parametrize("box", [(100.0, 60.0, 140.0, 100.0), (0.0, 0.0, 300.0, 200.0),
+                                 (280.5, 190.25, 330.0, 230.0), (10.2, 50.7, 14.9, 60.1)])
+def test_box_round_trip_through_the_crop(box):
+    frame = np.zeros((200, 300, 3), np.uint8)
+    cfg = RefinerConfig()
+    _, affine = crop_square(frame, box, cfg)
+    rng = np.random.default_rng(0)
+    boxes = rng.uniform(-50, 350, (20, 4))
+    back = crop_to_frame_boxes(frame_to_crop_boxes(boxes, affine, 64), affine, 64)
+    np.testing.assert_allclose(back, boxes, rtol=0, atol=1e-9)
+    # the box the crop is centred on sits at the centre, 1 / context of the side wide (long side)
+    frac = frame_to_crop_boxes(np.array(box), affine, 64)
+    w, h = box[2] - box[0], box[3] - box[1]
+    assert (frac[:2] + frac[2:]) / 2 == pytest.approx([0.5, 0.5])
+    assert max(frac[2] - frac[0], frac[3] - frac[1]) == pytest.approx(1 / cfg.context)
+    assert (frac[2] - frac[0]) / (frac[3] - frac[1]) == pytest.approx(w / h)
+
+
+@pytest.mark.parametrize("scale", [0.85, 1.0, 3.0])  # up-, same-, down-sampled crops
+def test_known_board_lands_where_expected(scale):
+    """A white square drawn on pixels 120..159 x 80..119 (continuous box 119.5..159.5 x
+    79.5..119.5) is found in the crop where frame_to_crop_boxes puts it."""
+    frame = np.zeros((300, 400, 3), np.uint8)
+    frame[80:120, 120:160] = 255
+    board = np.array([119.5, 79.5, 159.5, 119.5])
+    c = (board[:2] + board[2:]) / 2 + (5, -3)
+    half = 20 * scale
+    crop, affine = crop_square(frame, np.r_[c - half, c + half], RefinerConfig())
+    assert crop.shape == (64, 64, 3) and crop.dtype == np.uint8
+    expect = frame_to_crop_boxes(board, affine, 64) * 64  # crop pixel edges
+    white = crop[..., 0] > 127
+    cols, rows = np.nonzero(white.any(0))[0], np.nonzero(white.any(1))[0]
+    tol = 1.0
+    assert cols[0] == pytest.approx(expect[0], abs=tol)
+    assert cols[-1] + 1 == pytest.approx(expect[2], abs=tol)
+    assert rows[0] == pytest.approx(expect[1], abs=tol)
+    assert rows[-1] + 1 == pytest.approx(expect[3], abs=tol)
+
+
+def test_crop_replicates_the_border():
+    frame = np.zeros((100, 100, 3), np.uint8)
+    frame[:, -1] = (10, 200, 30)  # the last column
+    crop, affine = crop_square(frame, (90, 40, 99, 60), RefinerConfig(context=3.0))
+    outside = crop_to_frame_boxes(np.array([0.9, 0.5, 1.0, 0.6]), affine, 64)[0] > 99.5
+    assert outside
+    np.testing.assert_array_equal(crop[32, -1], (10, 200, 30))
+
+
+@pytest.mark.parametrize("frame, box, match", [
+    (np.zeros((10, 10), np.uint8), (1, 1, 5, 5), r"\(H, W, 3\)"),
+    (np.zeros((10, 10, 3), np.float32), (1, 1, 5, 5), "float32"),
+    ("img.png", (1, 1, 5, 5), "str"),
+    (np.zeros((10, 10, 3), np.uint8), (5, 1, 5, 5), "x2 > x1"),
+    (np.zeros((10, 10, 3), np.uint8), (1, 1, np.nan, 5), "finite"),
+    (np.zeros((10, 10, 3), np.uint8), (1, 2, 3), "x1, y1, x2, y2"),
+])
+def test_crop_bad_inputs(frame, box, match):
+    with pytest.raises(ValueError, match=match):
+        crop_square(frame, box)
+
+
+# ----------------------------------------------------------------------------- training parts
+def test_crop_label_and_jitter():
+    assert crop_label(2, np.array([0.2, 0.2, 0.8, 0.8])) == 2
+    assert crop_label(2, np.array([0.7, 0.2, 1.5, 0.8])) == REJECT  # centre outside
+    assert crop_label(2, np.array([-0.5, -0.5, 0.6, 0.6])) == REJECT  # < half inside
+    assert crop_label(-1, np.array([0.2, 0.2, 0.8, 0.8])) == REJECT  # the fake
+    cfg = RefinerTrainConfig()
+    rng = np.random.default_rng(1)
+    truth = np.array([100.0, 100.0, 140.0, 120.0])
+    j = np.stack([jitter_box(truth, rng, cfg) for _ in range(500)])
+    size = (j[:, 2] - j[:, 0]) / 40
+    shift = ((j[:, :2] + j[:, 2:]) / 2 - (120, 110)) / 40
+    assert cfg.scale_min - 1e-9 <= size.min() and size.max() <= cfg.scale_max + 1e-9
+    assert np.abs(shift).max() <= cfg.shift_frac + 1e-9 and np.abs(shift).max() > 0.3
+    assert np.allclose((j[:, 2] - j[:, 0]) / (j[:, 3] - j[:, 1]), 2.0)
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    return write_dataset(tmp_path_factory.mktemp("lmr") / "data", 10, seed=3)
+
+
+def test_make_crops_and_augment(folder):
+    rcfg, cfg = RefinerConfig(), RefinerTrainConfig(jitters=2)
+    d = make_crops(folder, rcfg, cfg, log=lambda *a: None)
+    n = len(d["crops"])
+    assert d["crops"].shape == (n, 3, 64, 64) and d["crops"].dtype == torch.uint8
+    assert d["classes"].shape == d["scene"].shape == (n,) and d["boxes"].shape == (n, 4)
+    rows = [json.loads(x) for x in (folder / "truth.jsonl").read_text().splitlines()]
+    for i, row in enumerate(rows):  # fakes and empty scenes only give reject crops
+        if row["label"] < 0:
+            assert (d["classes"][d["scene"] == i] == REJECT).all()
+        else:
+            assert (d["classes"][d["scene"] == i] == row["label"]).any()
+    pos = d["classes"] < REJECT
+    assert ((d["boxes"][pos, 2:] - d["boxes"][pos, :2]) > 0).all()
+    x, b = augment_crops(d["crops"][:8], d["boxes"][:8], cfg, torch.Generator().manual_seed(0))
+    assert x.shape == (8, 3, 64, 64) and x.dtype == torch.float32
+    assert 0 <= float(x.min()) and float(x.max()) <= 1
+    # flips / turns keep every box's size (the pair of side lengths, possibly swapped)
+    sides = lambda t: torch.sort(torch.stack([t[:, 2] - t[:, 0], t[:, 3] - t[:, 1]], -1))[0]  # noqa: E731
+    assert torch.allclose(sides(b), sides(d["boxes"][:8]), atol=1e-6)
+
+
+def test_train_cli_and_ship(folder, tmp_path):
+    out = tmp_path / "run"
+    rc = main(["train", "landmark-refiner", "--data", str(folder), "--val", str(folder),
+               "--out", str(out), "--epochs", "1", "--batch-size", "8", "--jitters", "1"])
+    assert rc == 0
+    ck = torch.load(out / "best.pt", weights_only=True)
+    assert {"accuracy", "mean_iou", "fake_rejected", "fake_as_circles"} <= set(ck["metrics"])
+    man = tmp_path / "landmarks_manifest.json"
+    data = read_manifest()
+    entry = data["models"][data["default"]]
+    shutil.copy(weights_dir() / entry["file"], tmp_path / entry["file"])
+    man.write_text(json.dumps(data))
+    ship_refiner(out / "best.pt", tmp_path / "ref.pt", manifest=man, score_threshold=0.3)
+    sub = read_manifest(man)["models"][data["default"]]["refiner"]
+    assert sub["file"] == "ref.pt" and sub["score_threshold"] == 0.3
+    det = LandmarkDetector.from_pretrained(manifest=man)
+    assert det.refiner is not None and det.refiner_threshold == 0.3
+    assert det.refiner_sha256 == sub["sha256"]
+    assert main(["train", "landmark-refiner", "--data", str(tmp_path / "nope")]) == 1
+
+
+# ----------------------------------------------------------------------------- detector
+def _plain_detector(**kw):
+    data = read_manifest()
+    entry = data["models"][data["default"]]
+    from ledgepose.models.landmark_net import LandmarkNet
+
+    state, config = load_weights(weights_dir() / entry["file"], entry["sha256"])
+    net = LandmarkNet(config)
+    net.load_state_dict(state)
+    return LandmarkDetector(net, score_threshold=entry["score_threshold"], **kw)
+
+
+def test_refine_false_is_the_single_stage_detector():
+    frames = [render_scene(s)[0] for s in range(40, 46)]
+    frames.append(render_scene(46, kind="fake")[0])
+    plain = _plain_detector().batch(frames)
+    off = LandmarkDetector.from_pretrained(refine=False)
+    assert off.refiner is None
+    for a, b in zip(plain, off.batch(frames), strict=True):
+        assert a == b  # dataclass equality: label, box, score, class_scores, centre
+
+
+def test_refiner_onnx_parity():
+    sub = _shipped_sub()
+    if sub is not None:
+        from ledgepose.landmarks import load_refiner
+
+        net = load_refiner(weights_dir() / sub["file"], sub["sha256"])
+    else:
+        torch.manual_seed(0)
+        net = LandmarkRefiner().eval()
+    det_t = _plain_detector(refiner=net)
+    det_o = LandmarkDetector(det_t.model, runtime="onnx", refiner=net)
+    assert det_o._refiner_runner is not None
+    rng = np.random.default_rng(0)
+    for b in (1, 4):
+        x = rng.uniform(0, 1, (b, 3, 64, 64)).astype(np.float32)
+        np.testing.assert_allclose(det_o.refiner_raw(x).numpy(), det_t.refiner_raw(x).numpy(),
+                                   rtol=1e-3, atol=1e-5)
+    # folded BN keeps the unfused network's output
+    fresh = LandmarkRefiner().eval()
+    x = torch.rand(2, 3, 64, 64)
+    ref = fresh(x)
+    np.testing.assert_allclose(fuse_bn(fresh)(x).detach(), ref.detach(), rtol=1e-4, atol=1e-5)
+
+
+def test_refiner_detector_bad_arguments():
+    with pytest.raises(TypeError, match="refiner"):
+        _plain_detector(refiner="weights.pt")
+    with pytest.raises(ValueError, match="proposal_threshold"):
+        _plain_detector(proposal_threshold=1.5)
+    with pytest.raises(ValueError, match="refiner_threshold"):
+        _plain_detector(refiner=LandmarkRefiner(), refiner_threshold=-0.1)
+    with pytest.raises(ValueError, match="refiner_passes"):
+        _plain_detector(refiner=LandmarkRefiner(), refiner_passes=0)
+    with pytest.raises(ValueError, match="no refiner"):
+        _plain_detector().refiner_raw(np.zeros((1, 3, 64, 64), np.float32))
+    det = _plain_detector(refiner=LandmarkRefiner())
+    with pytest.raises(TypeError, match="uint8"):
+        det(np.zeros((10, 10, 3), np.float32))
+    with pytest.raises(ValueError, match=r"\(H, W, 3\)"):
+        det(np.zeros((10, 10), np.uint8))
+
+
+@needs_refiner
+def test_tampered_or_missing_refiner_is_named(tmp_path):
+    data = read_manifest()
+    entry = data["models"][data["default"]]
+    for f in (entry["file"], entry["refiner"]["file"]):
+        shutil.copy(weights_dir() / f, tmp_path / f)
+    man = tmp_path / "landmarks_manifest.json"
+    man.write_text(json.dumps(data))
+    assert LandmarkDetector.from_pretrained(manifest=man).refiner is not None
+    ref = tmp_path / entry["refiner"]["file"]
+    blob = bytearray(ref.read_bytes())
+    blob[len(blob) // 2] ^= 0xFF
+    ref.write_bytes(bytes(blob))
+    with pytest.raises(ValueError, match="refiner weights .* are corrupt: sha256"):
+        LandmarkDetector.from_pretrained(manifest=man)
+    assert LandmarkDetector.from_pretrained(manifest=man, refine=False).refiner is None
+    data["models"][data["default"]]["refiner"]["file"] = "gone.pt"
+    man.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="gone.pt"):
+        LandmarkDetector.from_pretrained(manifest=man)
+
+
+@needs_refiner
+def test_shipped_refiner_is_small_and_loaded(det):
+    sub = _shipped_sub()
+    assert (weights_dir() / sub["file"]).stat().st_size < 2_000_000
+    assert det.refiner is not None and det.refiner_sha256 == sub["sha256"]
+    assert 0 < det.proposal_threshold < det.refiner_threshold < 1
+
+
+@needs_refiner
+def test_refined_detector_finds_designs_and_rejects_the_fake(det):
+    cfg = LandmarkSceneConfig(brightness=50.0, distance_range_m=(2.0, 5.0))
+    frames, truths = zip(*[render_scene(700 + i, cfg, kind=k) for i, k in enumerate(
+        ["t_shape", "h_shape", "eight_squares", "concentric_circles", "h_in_circles"] * 2)],
+        strict=True)
+    fakes = [render_scene(800 + i, cfg, kind="fake")[0] for i in range(8)]
+    good = 0
+    for lm, t in zip(det.batch(list(frames)), truths, strict=True):
+        if lm is not None:
+            iou = float(box_iou(torch.tensor(lm.box), torch.tensor(t.box)))
+            good += lm.label == t.kind and iou >= 0.5
+            assert lm.score == pytest.approx(max(lm.class_scores.values()))
+            assert lm.score >= det.refiner_threshold
+    assert good >= 9
+    assert sum(lm is None for lm in det.batch(fakes)) >= 7
+    assert det(np.zeros((240, 320, 3), np.uint8)) is None
