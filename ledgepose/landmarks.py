@@ -82,19 +82,26 @@ def load_weights(path: str | Path, sha256: str | None = None
     Raises:
         ValueError: missing file, sha256 mismatch, or a file that is not a weights file.
     """
+    blob = _read_blob(path, sha256, "landmark weights")
+    return blob["model"], LandmarkNetConfig(**blob["config"])
+
+
+def _read_blob(path: str | Path, sha256: str | None, what: str) -> dict[str, Any]:
+    """A ``{"model", "config"}`` file loaded with ``weights_only=True`` after its sha256 check
+    (``ValueError`` naming ``what`` and the path on a missing, corrupt or foreign file)."""
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"landmark weights not found: {path}")
+        raise ValueError(f"{what} not found: {path}")
     if sha256 is not None and sha256_file(path) != sha256:
-        raise ValueError(f"landmark weights {path} are corrupt: sha256 {sha256_file(path)} does "
+        raise ValueError(f"{what} {path} are corrupt: sha256 {sha256_file(path)} does "
                          f"not match the manifest's {sha256}")
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for a bad file
-        raise ValueError(f"could not read landmark weights {path}: {exc}") from None
+        raise ValueError(f"could not read {what} {path}: {exc}") from None
     if not isinstance(blob, dict) or "model" not in blob or "config" not in blob:
-        raise ValueError(f"{path} is not a landmark weights file (needs 'model' and 'config')")
-    return blob["model"], LandmarkNetConfig(**blob["config"])
+        raise ValueError(f"{path} is not a {what} file (needs 'model' and 'config')")
+    return blob
 
 
 def load_refiner(path: str | Path, sha256: str | None = None) -> LandmarkRefiner:
@@ -103,17 +110,11 @@ def load_refiner(path: str | Path, sha256: str | None = None) -> LandmarkRefiner
     Raises:
         ValueError: missing file, sha256 mismatch, or a file that is not a refiner file.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"landmark refiner weights not found: {path}")
-    if sha256 is not None and sha256_file(path) != sha256:
-        raise ValueError(f"landmark refiner weights {path} are corrupt: sha256 "
-                         f"{sha256_file(path)} does not match the manifest's {sha256}")
+    blob = _read_blob(path, sha256, "landmark refiner weights")
     try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
         model = LandmarkRefiner(RefinerConfig(**blob["config"]))
         model.load_state_dict(blob["model"])
-    except Exception as exc:  # torch raises several types for a bad file
+    except (TypeError, ValueError, RuntimeError) as exc:  # config or state of another model
         raise ValueError(f"could not read landmark refiner weights {path}: {exc}") from None
     return model.eval()
 
