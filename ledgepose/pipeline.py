@@ -65,10 +65,11 @@ class PipelineConfig:
             with a confident top box one geometry pass is all it costs.
         min_detection_score: detections below this score are not searched.
         min_score: poses whose combined score (detector x geometry) is below this are
-            dropped (``None`` is returned instead). 0.02: on 130 rendered tuning frames
-            (seeds 800000-800129, 50 negatives; not the bench's) with the 13:00 checkpoint it
-            cut false poses on negatives from 46 % to 16 % and lost no correct pose; re-tune
-            with the shipped weights (``ledgepose bench pipeline`` writes every score).
+            dropped (``None`` is returned instead). 0.05: on 200 rendered tuning frames
+            (``ledgepose bench pipeline --n 150 --negatives 50 --seed 800000``, not the
+            bench's seeds) with the shipped weights it cut false poses on negatives from 36 %
+            (at 0.02) to 22 % and lost one correct pose of 150; 0.1 gives 10 % for 6 points
+            of success (``ledgepose bench pipeline`` writes every score, to re-tune).
         use_angle_prior: pass the detector's axis angle to the pair search as ``prior_deg``.
         dedup_angle_deg, dedup_offset_frac: with ``all=True``, two poses closer than this in
             angle and whose centre lines are closer than ``dedup_offset_frac`` x width are
@@ -77,7 +78,7 @@ class PipelineConfig:
 
     max_candidates: int = 3
     min_detection_score: float = 0.0
-    min_score: float = 0.02
+    min_score: float = 0.05
     use_angle_prior: bool = True
     dedup_angle_deg: float = 8.0
     dedup_offset_frac: float = 1.0
@@ -116,15 +117,19 @@ class PipelineDebug:
 
 
 def default_geometry_config(margin_frac: float = 0.2, margin_px: float = 10.0,
-                            fit_sigma_px: float = 8.0, fit_sigma_frac: float = 0.04) -> Any:
+                            fit_sigma_px: float = 20.0, fit_sigma_frac: float = 0.1) -> Any:
     """Geometry settings for *detector* boxes: geometry's defaults, tuned for tight (true)
     boxes, with a wider crop margin, a looser tight-box factor and no box-guided edge move.
 
-    Measured with the detector of 13:00 on 80 rendered frames (seeds 800000-800079, not the
-    bench's): its boxes miss the true box by 10 px per side (median, p75 29 px), so a
-    tight-box sigma of 1 px + 0.5 % of the diagonal scores almost every right pair near 0
-    and ranks on noise; 8 px + 4 % keeps the box term informative, and moving an edge to fit
-    a loose box (``box_guided``) hurts more than it helps.
+    A detector's boxes miss the true box by about 10 px per side (median; p75 29 px with an
+    earlier detector), so a tight-box sigma of 1 px + 0.5 % of the diagonal scores almost
+    every right pair near 0 and ranks on noise, and moving an edge to fit a loose box
+    (``box_guided``) hurts more than it helps. The sigma was chosen with the shipped weights
+    on 200 rendered tuning frames (``ledgepose bench pipeline --n 150 --negatives 50 --seed
+    800000``, not the bench's seeds), comparing success at the same false-pose rate (choosing
+    ``min_score`` for each): at <= 10 % false poses, 4 px + 2 % gave 25 % success, 8 px + 4 %
+    33 %, 12 px + 6 % 41 %, 20 px + 10 % 46 %, no box factor at all 44 %; at <= 20 %, 27, 40,
+    43, 49 and 49 %.
     """
     from ledgepose.geometry import GeometryConfig
 
