@@ -60,7 +60,7 @@ from ledgepose.weights import read_manifest as _read_manifest
 
 __all__ = [
     "LandmarkDetector", "MANIFEST", "weights_dir", "sha256_file", "load_weights",
-    "export_weights", "read_manifest", "cli_export", "load_refiner",
+    "export_weights", "write_shipped", "read_manifest", "cli_export", "load_refiner",
 ]
 
 MANIFEST = "landmarks_manifest.json"  # in ledgepose.models' weights/ folder
@@ -130,6 +130,27 @@ def _refiner_path(base: Path, file: str) -> Path:
     return path if path.is_file() or not (weights_dir() / file).is_file() else weights_dir() / file
 
 
+def write_shipped(checkpoint: str | Path, out_path: str | Path
+                  ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Write a training checkpoint's weights as a shipped file (``{"model", "config"}``,
+    float32, EMA bookkeeping dropped), for the network and the refiner alike.
+
+    Returns:
+        ``(checkpoint, entry)``: the loaded checkpoint and the manifest fields that describe
+        the written file (``file``, ``sha256``, ``bytes``, ``config``, ``parameters``).
+    """
+    ck = torch.load(checkpoint, map_location="cpu", weights_only=True)
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: v.float() if v.is_floating_point() else v for k, v in ck["model"].items()
+             if k != "n_averaged"}
+    torch.save({"model": state, "config": ck["config"]}, out)
+    return ck, {"file": out.name, "sha256": sha256_file(out), "bytes": out.stat().st_size,
+                "config": ck["config"],
+                "parameters": int(sum(v.numel() for k, v in state.items()
+                                      if "running" not in k and "num_batches" not in k))}
+
+
 def export_weights(checkpoint: str | Path, out_path: str | Path, name: str | None = None,
                    recipe: dict[str, Any] | None = None, metrics: dict[str, Any] | None = None,
                    manifest: str | Path | None = None, make_default: bool = True) -> Path:
@@ -146,21 +167,14 @@ def export_weights(checkpoint: str | Path, out_path: str | Path, name: str | Non
     Returns:
         ``out_path``.
     """
-    ck = torch.load(checkpoint, map_location="cpu", weights_only=True)
+    ck, entry = write_shipped(checkpoint, out_path)
     out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: v.float() if v.is_floating_point() else v for k, v in ck["model"].items()
-             if k != "n_averaged"}
-    torch.save({"model": state, "config": ck["config"]}, out)
     man_path = Path(manifest) if manifest else out.parent / MANIFEST
     data = json.loads(man_path.read_text()) if man_path.is_file() else {"models": {}}
     key = name or out.stem
     data["models"][key] = {
-        "file": out.name, "sha256": sha256_file(out), "bytes": out.stat().st_size,
-        "config": ck["config"], "input_px": ck["config"]["input_px"],
+        **entry, "input_px": ck["config"]["input_px"],
         "classes": list(LANDMARK_CLASSES), "score_threshold": DEFAULT_SCORE_THRESHOLD,
-        "parameters": int(sum(v.numel() for k, v in state.items() if "running" not in k
-                              and "num_batches" not in k)),
         "recipe": recipe or {}, "metrics": metrics if metrics is not None else ck.get("metrics"),
         "epoch": ck.get("epoch"),
     }
@@ -372,12 +386,7 @@ class LandmarkDetector:
             cls = int(p.argmax())
             if cls == REJECT or float(p[cls]) < self.refiner_threshold:
                 continue
-            x1, y1, x2, y2 = (float(v) for v in refined[j])
-            out[i] = Landmark(label=LANDMARK_CLASSES[cls], box=(x1, y1, x2, y2),
-                              score=float(p[cls]),
-                              class_scores={c: float(s) for c, s in zip(
-                                  LANDMARK_CLASSES, p[:REJECT].tolist(), strict=True)},
-                              center_px=((x1 + x2) / 2, (y1 + y2) / 2))
+            out[i] = _make_landmark(cls, refined[j], float(p[cls]), p[:REJECT])
         return out
 
     def _refine_once(self, images: list[np.ndarray], boxes_px: list[np.ndarray]
@@ -409,13 +418,18 @@ class LandmarkDetector:
                   w: int, h: int) -> Landmark | None:
         if score < self.score_threshold:
             return None
-        x1, y1, x2, y2 = (float(v) for v in box * torch.tensor([w, h, w, h]))
-        cls = int(class_scores.argmax())
-        return Landmark(label=LANDMARK_CLASSES[cls], box=(x1, y1, x2, y2), score=score,
-                        class_scores={c: float(s) for c, s in zip(LANDMARK_CLASSES,
-                                                                  class_scores.tolist(),
-                                                                  strict=True)},
-                        center_px=((x1 + x2) / 2, (y1 + y2) / 2))
+        return _make_landmark(int(class_scores.argmax()), box * torch.tensor([w, h, w, h]),
+                              score, class_scores)
+
+
+def _make_landmark(cls: int, box_px: Any, score: float, class_scores: Any) -> Landmark:
+    """A :class:`Landmark` of class index ``cls`` with its ``(4,)`` box in frame pixels and
+    the five per-class scores (tensor or array)."""
+    x1, y1, x2, y2 = (float(v) for v in box_px)
+    return Landmark(label=LANDMARK_CLASSES[cls], box=(x1, y1, x2, y2), score=score,
+                    class_scores={c: float(v) for c, v in zip(
+                        LANDMARK_CLASSES, class_scores.tolist(), strict=True)},
+                    center_px=((x1 + x2) / 2, (y1 + y2) / 2))
 
 
 def cli_export(argv: list[str]) -> int:

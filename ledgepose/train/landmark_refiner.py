@@ -372,24 +372,16 @@ def ship_refiner(checkpoint: str | Path, out_path: str | Path, manifest: str | P
     Returns:
         ``out_path``.
     """
-    from ledgepose.landmarks import MANIFEST
-    from ledgepose.weights import sha256_file
+    from ledgepose.landmarks import MANIFEST, write_shipped
 
-    ck = torch.load(checkpoint, map_location="cpu", weights_only=True)
+    ck, entry = write_shipped(checkpoint, out_path)
     out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: v.float() if v.is_floating_point() else v for k, v in ck["model"].items()
-             if k != "n_averaged"}
-    torch.save({"model": state, "config": ck["config"]}, out)
     man_path = Path(manifest) if manifest else out.parent / MANIFEST
     data = json.loads(man_path.read_text())
     key = model_name or data["default"]
     data["models"][key]["refiner"] = {
-        "file": out.name, "sha256": sha256_file(out), "bytes": out.stat().st_size,
-        "config": ck["config"], "score_threshold": score_threshold,
+        **entry, "score_threshold": score_threshold,
         "proposal_threshold": proposal_threshold, "passes": int(passes),
-        "parameters": int(sum(v.numel() for k, v in state.items() if "running" not in k
-                              and "num_batches" not in k)),
         "recipe": recipe if recipe is not None else ck.get("recipe", {}),
         "metrics": metrics if metrics is not None else ck.get("metrics"), "epoch": ck.get("epoch"),
     }
