@@ -117,23 +117,22 @@ def box_fit_deviation(bf: BoxFrame, t: np.ndarray, rho_a: np.ndarray, slope_a: n
     fa = q_r - (rho_a[:, None] + slope_a[:, None] * (s_r - s_mid[:, None]))
     fb = q_r - (rho_b[:, None] + slope_b[:, None] * (s_r - s_mid[:, None]))
     inside = (fa * fb) <= 0                                            # between the lines
-    xs, ys, hit = [np.where(inside, rb[None, :, 0], np.nan)], \
-        [np.where(inside, rb[None, :, 1], np.nan)], [inside]
     nxt = np.roll(np.arange(len(rb)), -1)
+    xs, ys = [np.broadcast_to(rb[:, 0], inside.shape)], [np.broadcast_to(rb[:, 1], inside.shape)]
+    hit = [inside]
     for f in (fa, fb):
         f1 = f[:, nxt]
         cross = (f * f1) < 0
         lam = np.where(cross, f / np.where(cross, f - f1, 1.0), 0.0)
-        xs.append(np.where(cross, rb[None, :, 0] + lam * (rb[nxt, 0] - rb[:, 0])[None], np.nan))
-        ys.append(np.where(cross, rb[None, :, 1] + lam * (rb[nxt, 1] - rb[:, 1])[None], np.nan))
+        xs.append(rb[None, :, 0] + lam * (rb[nxt, 0] - rb[:, 0])[None])
+        ys.append(rb[None, :, 1] + lam * (rb[nxt, 1] - rb[:, 1])[None])
         hit.append(cross)
-    x, y = np.concatenate(xs, 1), np.concatenate(ys, 1)
-    hits = np.concatenate(hit, 1)
+    x, y, hits = np.concatenate(xs, 1), np.concatenate(ys, 1), np.concatenate(hit, 1)
     side = np.tile(bf.ring_side, len(hit))
     any_pt = hits.any(1)
-    x, y = np.where(any_pt[:, None], x, 0.0), np.where(any_pt[:, None], y, 0.0)
-    bx1, bx2 = np.nanmin(x, 1), np.nanmax(x, 1)
-    by1, by2 = np.nanmin(y, 1), np.nanmax(y, 1)
+    # min / max over the points that exist (+-inf elsewhere; cheaper than nanmin)
+    bx1, bx2 = np.where(hits, x, np.inf).min(1), np.where(hits, x, -np.inf).max(1)
+    by1, by2 = np.where(hits, y, np.inf).min(1), np.where(hits, y, -np.inf).max(1)
     crossed = np.stack([(hits & (side[None] == k)).any(1) for k in range(4)], 1)
     x1, y1, x2, y2 = bf.box
     dev = np.stack([np.abs(bx1 - x1), np.abs(by1 - y1), np.abs(bx2 - x2), np.abs(by2 - y2)], 1)

@@ -94,5 +94,7 @@ def close_angle_pairs(ang: np.ndarray, tol_deg: float, strict: bool = False
     i, j = order[src], order[dst]
     i, j = np.minimum(i, j), np.maximum(i, j)
     keep = i != j
-    key = np.unique(i[keep] * n + j[keep])
-    return key // n, key % n
+    key = np.sort(i[keep] * n + j[keep])
+    if tol_deg >= 90.0:  # only a window of half the circle or more meets a pair twice
+        key = key[np.concatenate([[True], key[1:] != key[:-1]])]
+    return key // n, key % n  # (np.unique's hashing costs ~10x this sort)

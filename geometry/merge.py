@@ -25,6 +25,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from ledgepose.geometry.lines import (
     as_segments,
     canonicalize,
@@ -56,13 +58,11 @@ class MergeConfig:
     max_rounds: int = 8
 
 
-def _pair_relation(seg: np.ndarray, cfg: MergeConfig) -> np.ndarray:
-    """Boolean ``(N, N)``: pieces ``i`` and ``j`` belong to one line (symmetric, no diagonal)."""
-    n = len(seg)
+def _related_pairs(seg: np.ndarray, cfg: MergeConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs ``i < j`` of pieces that belong to one line."""
     i, j = close_angle_pairs(segment_angles_deg(seg), cfg.angle_tol_deg)
-    rel = np.zeros((n, n), bool)
     if len(i) == 0:
-        return rel
+        return i, j
     length = segment_lengths(seg)
     # measure from the longer piece ("a") to the shorter ("b")
     swap = length[j] > length[i]
@@ -82,27 +82,36 @@ def _pair_relation(seg: np.ndarray, cfg: MergeConfig) -> np.ndarray:
     gap = np.maximum(np.minimum(pb1, pb2) - np.maximum(pa1, pa2),
                      np.minimum(pa1, pa2) - np.maximum(pb1, pb2))
     ok = (lat <= cfg.offset_tol_px) & (gap < cfg.d_gap_px)
-    rel[i[ok], j[ok]] = True
-    rel[j[ok], i[ok]] = True
+    return i[ok], j[ok]
+
+
+def _pair_relation(seg: np.ndarray, cfg: MergeConfig) -> np.ndarray:
+    """Boolean ``(N, N)``: pieces ``i`` and ``j`` belong to one line (symmetric, no diagonal)."""
+    n = len(seg)
+    i, j = _related_pairs(seg, cfg)
+    rel = np.zeros((n, n), bool)
+    rel[i, j] = True
+    rel[j, i] = True
     return rel
 
 
-def _components(rel: np.ndarray) -> np.ndarray:
-    """Connected-component labels (smallest member index) by min-label propagation."""
-    n = rel.shape[0]
-    labels = np.arange(n)
-    adj = rel | np.eye(n, dtype=bool)
-    while True:
-        new = np.where(adj, labels[None, :], n).min(axis=1)
-        new = new[new]  # pointer jumping: converges in O(log diameter) rounds
-        if np.array_equal(new, labels):
-            return labels
-        labels = new
+def _components(n: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Connected-component labels of ``n`` nodes joined by edges ``(i, j)``; each label is
+    the smallest member index (scipy's sparse graph search, then the minimum per group)."""
+    graph = coo_matrix((np.ones(len(i), bool), (i, j)), shape=(n, n))
+    n_comp, comp = connected_components(graph, directed=False)
+    first = np.full(n_comp, n)
+    np.minimum.at(first, comp, np.arange(n))
+    return first[comp]
 
 
 def _fit_groups(seg: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """One segment per label: length-weighted (theta, rho) and the extreme projections."""
-    uniq, inv = np.unique(labels, return_inverse=True)
+    # labels are member indices in [0, N) (the smallest of each group): a bincount gives
+    # what np.unique would, for a fraction of its cost
+    present = np.bincount(labels, minlength=len(labels)) > 0
+    uniq = np.nonzero(present)[0]
+    inv = (np.cumsum(present) - 1)[labels]
     out = np.empty((len(uniq), 4))
     length = segment_lengths(seg)
     ang2 = np.radians(2.0 * segment_angles_deg(seg))
@@ -122,7 +131,7 @@ def _fit_groups(seg: np.ndarray, labels: np.ndarray) -> np.ndarray:
     out[:, :2] = lo[:, None] * t + rho[:, None] * nrm
     out[:, 2:] = hi[:, None] * t + rho[:, None] * nrm
     single = np.bincount(inv, minlength=len(uniq)) == 1
-    out[single] = seg[np.unique(labels, return_index=True)[1][single]]
+    out[single] = seg[uniq[single]]  # a group's label is its first member
     return out
 
 
@@ -153,12 +162,12 @@ def merge_segments(segments: Any, config: MergeConfig | None = None) -> np.ndarr
     for _ in range(cfg.max_rounds):
         if len(seg) < 2:
             break
-        rel = _pair_relation(seg, cfg)
-        if not rel.any():
+        i, j = _related_pairs(seg, cfg)
+        if len(i) == 0:
             break
         # float32-representable values throughout, so the final "no pair merges" check holds
         # exactly for the float32 output (idempotence)
-        seg = _sorted(_fit_groups(seg, _components(rel)).astype(np.float32).astype(np.float64))
+        seg = _sorted(_fit_groups(seg, _components(len(seg), i, j)).astype(np.float32).astype(np.float64))
     seg = seg[segment_lengths(seg) >= cfg.d_length_px]
     order = np.argsort(-segment_lengths(seg), kind="stable")
     return seg[order].astype(np.float32)
