@@ -25,8 +25,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from ledgepose.geometry.lines import (
     as_segments,
     canonicalize,
@@ -34,6 +32,8 @@ from ledgepose.geometry.lines import (
     segment_angles_deg,
     segment_lengths,
 )
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 __all__ = ["MergeConfig", "merge_segments", "merge_segments_greedy"]
 
@@ -167,7 +167,8 @@ def merge_segments(segments: Any, config: MergeConfig | None = None) -> np.ndarr
             break
         # float32-representable values throughout, so the final "no pair merges" check holds
         # exactly for the float32 output (idempotence)
-        seg = _sorted(_fit_groups(seg, _components(len(seg), i, j)).astype(np.float32).astype(np.float64))
+        merged = _fit_groups(seg, _components(len(seg), i, j))
+        seg = _sorted(merged.astype(np.float32).astype(np.float64))
     seg = seg[segment_lengths(seg) >= cfg.d_length_px]
     order = np.argsort(-segment_lengths(seg), kind="stable")
     return seg[order].astype(np.float32)
