@@ -106,6 +106,7 @@ from ledgepose.geometry.lines import (
     close_angle_pairs,
     segment_angles_deg,
 )
+from ledgepose.geometry.ranker import default_ranker, pair_features
 
 from ledgepose.checks import as_numpy_frame, describe
 
@@ -156,6 +157,9 @@ class SearchConfig:
         box_guided: when the chosen pair still explains the tight box poorly, move one of
             its edges to the weak profile edge (either side, whole width range) that
             explains it best (see the module doc).
+        use_ranker: rank the image-scored candidates with the shipped learned ranker
+            (:mod:`ledgepose.geometry.ranker`) when it is shipped: the most probable pair
+            wins and its probability is the score. Off: the product of the factors.
     """
 
     delta_max_deg: float = 4.0
@@ -190,6 +194,7 @@ class SearchConfig:
     wall_weak_snr: float = 4.0
     wall_fit_gain: float = 2.0
     box_guided: bool = True
+    use_ranker: bool = True
 
 
 @dataclass(frozen=True)
@@ -206,6 +211,10 @@ class LedgePair:
         polarity: +1 strip brighter than both sides, -1 darker, 0 not measured.
         terms: the score factors of the chosen pair.
         n_candidates: pairs that passed Algorithm 1.
+        candidates: the image-scored candidates (empty without an image): ``features``
+            ``(C, F)`` (:func:`ledgepose.geometry.ranker.pair_features`), ``orientation_deg``,
+            ``width_px``, ``score`` (``(C,)`` each), ``chosen`` (index of the pair before a
+            wall split or edge move).
     """
 
     edges: np.ndarray
@@ -216,6 +225,7 @@ class LedgePair:
     polarity: int = 0
     terms: dict[str, float] = field(default_factory=dict)
     n_candidates: int = 0
+    candidates: dict[str, Any] = field(default_factory=dict)
 
 
 def pixel_width_range(camera: Any, altitude_m: float,
@@ -435,7 +445,7 @@ def _wall_split(lines: np.ndarray, p: _Pairs, k: int, nadir: np.ndarray, cfg: Se
 def find_ledge(lines: Any, config: SearchConfig | None = None,
                width_range_px: tuple[float, float] | None = None, prior_deg: float | None = None,
                *, image: Any = None, box: Any = None, nadir_px: Any = None,
-               box_frame: BoxFrame | None = None) -> LedgePair | None:
+               box_frame: BoxFrame | None = None, ranker: Any = None) -> LedgePair | None:
     """Find the ledge as the best-scoring pair of near-parallel lines.
 
     Args:
@@ -453,6 +463,8 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
         box_frame: optional :class:`ledgepose.geometry.boxfit.BoxFrame`, the box as tight
             around the ledge top (raw frame) with the maps from this frame; enables the
             ``fit`` factor.
+        ranker: a :class:`ledgepose.geometry.ranker.PairRanker` to rank the image-scored
+            candidates with (default: the shipped one when ``config.use_ranker``).
 
     Returns:
         :class:`LedgePair`, or ``None`` when no pair passes Algorithm 1 or every candidate
@@ -468,6 +480,7 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
         return None
     n_cand = len(p.i)
     score = np.ones(n_cand)
+    cands: dict[str, Any] = {}
     terms: dict[str, np.ndarray] = {}
     if box is not None:
         from ledgepose.geometry.segments import normalize_roi
@@ -506,11 +519,21 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
         it = _image_terms(img, p, cfg)
         score = score * it["contrast"] * it["homogeneity"] * it["sides"]
         terms.update(it)
+        feats = pair_features(lines, p.i, p.j, p.width, p.overlap, terms, rng,
+                              None if box is None else tuple(box))
+        rk = ranker if ranker is not None else (default_ranker() if cfg.use_ranker else None)
+        if rk is not None:
+            score = rk(feats)
+            terms["ranker"] = score
+        cands = {"features": feats, "width_px": p.width.copy(), "score": score.copy(),
+                 "orientation_deg": np.degrees(np.arctan2(p.t[:, 1], p.t[:, 0])) % 180.0}
     elif box is None:  # nothing but geometry: the literal "longest pair" (times the prior)
         score = 2.0 * p.overlap * terms.get("prior", 1.0)
     best = int(np.argmax(score))
     if not score[best] > 0:
         return None
+    if cands:
+        cands["chosen"] = best
     if nadir_px is not None and cfg.wall_split:
         img_u = img if image is not None and cfg.use_image else None
         split = _split_wall(lines, p, best, np.asarray(nadir_px, np.float64), cfg, rng, img_u,
@@ -521,15 +544,15 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
             t1["wall_split"] = np.array([kind])
             if box_frame is not None:
                 t1["fit"] = _fit_term(box_frame, p1, cfg)
-            return _result(lines, p1, 0, float(score[best]), t1, n_cand)
+            return _result(lines, p1, 0, float(score[best]), t1, n_cand, cands)
     if box_frame is not None and image is not None and cfg.use_image and cfg.box_guided:
         moved = _box_guided(img, p, best, cfg, rng, box_frame, float(terms["fit"][best]))
         if moved is not None:
             t1 = {n: v[best:best + 1] for n, v in terms.items()}
             t1["fit"] = _fit_term(box_frame, moved, cfg)
             t1["box_guided"] = np.array([1.0])
-            return _result(lines, moved, 0, float(score[best]), t1, n_cand)
-    return _result(lines, p, best, float(score[best]), terms, n_cand)
+            return _result(lines, moved, 0, float(score[best]), t1, n_cand, cands)
+    return _result(lines, p, best, float(score[best]), terms, n_cand, cands)
 
 
 def _split_wall(lines: np.ndarray, p: _Pairs, best: int, nadir: np.ndarray, cfg: SearchConfig,
@@ -732,14 +755,16 @@ def _as_unit_image(image: Any) -> np.ndarray:
 
 
 def _result(lines: np.ndarray, p: _Pairs, k: int, score: float,
-            terms: dict[str, np.ndarray], n_cand: int) -> LedgePair:
+            terms: dict[str, np.ndarray], n_cand: int,
+            candidates: dict[str, Any] | None = None) -> LedgePair:
     edges = _clip_edges(lines, p, k)
     pol = int(terms["polarity"][k]) if "polarity" in terms else 0
     return LedgePair(
         edges=edges, index=(int(p.i[k]), int(p.j[k])), score=score,
         width_px=float(p.width[k]),
         orientation_deg=float(np.degrees(np.arctan2(p.t[k, 1], p.t[k, 0])) % 180.0),
-        polarity=pol, terms={n: float(v[k]) for n, v in terms.items()}, n_candidates=n_cand)
+        polarity=pol, terms={n: float(v[k]) for n, v in terms.items()}, n_candidates=n_cand,
+        candidates=candidates or {})
 
 
 def find_ledge_longest(lines: Any, width_range_px: tuple[float, float],

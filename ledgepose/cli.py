@@ -19,6 +19,8 @@ COMMANDS: dict[tuple[str, str | None], str] = {
     ("train", "ledge"): "ledgepose.train.ledge:cli",
     ("train", "landmarks"): "ledgepose.train.landmarks:cli",
     ("train", "landmark-refiner"): "ledgepose.train.landmark_refiner:cli",
+    ("train", "ledge-refiner"): "ledgepose.train.ledge_refiner:cli",
+    ("train", "pair-ranker"): "ledgepose.train.pair_ranker:cli",
     ("export", "ledge"): "ledgepose.detector:cli_export",
     ("export", "landmarks"): "ledgepose.landmarks:cli_export",
     ("bench", "geometry"): "ledgepose.bench.geometry:cli",

@@ -304,6 +304,7 @@ def write_shipped_weights(weights: str | Path, name: str, recipe: dict[str, Any]
         shutil.copyfile(weights, dst)
     man_path = out_dir / MANIFEST
     man = read_manifest(man_path) if man_path.is_file() else {"default": name, "models": {}}
+    keep = {k: v for k, v in man["models"].get(name, {}).items() if k == "box_refiner"}
     man["models"][name] = {
         "file": dst.name, "sha256": sha256_file(dst), "bytes": dst.stat().st_size,
         "architecture": "YOLOv2 (DarkNet-19, passthrough with darknet reorg) + ledge-axis head",
@@ -311,7 +312,7 @@ def write_shipped_weights(weights: str | Path, name: str, recipe: dict[str, Any]
         "anchors": payload["model"]["anchors"], "anchors_unit": "grid cells (stride 32)",
         "input_hw": list(payload.get("input_hw", (288, 384))), "classes": payload["model"][
             "classes"], "score_threshold": score_threshold, "training": recipe,
-        "metrics": metrics,
+        "metrics": metrics, **keep,  # a shipped box refiner stays listed
     }
     if make_default:
         man["default"] = name
@@ -319,6 +320,23 @@ def write_shipped_weights(weights: str | Path, name: str, recipe: dict[str, Any]
     tmp.write_text(json.dumps(man, indent=2) + "\n")
     os.replace(tmp, man_path)
     return dst
+
+
+def load_box_refiner(name: str | None = None, manifest: str | Path | None = None) -> Any:
+    """The shipped box refiner of detector ``name`` (manifest sub-entry ``box_refiner``),
+    checked against its sha256, in eval mode; ``None`` when the entry lists none."""
+    from ledgepose.models.ledge_refiner import LedgeRefiner, LedgeRefinerConfig
+
+    man = read_manifest(manifest)
+    base = Path(manifest).parent if manifest else weights_dir()
+    _, entry, _ = manifest_entry(man, name, base, "ledge detector")
+    sub = entry.get("box_refiner")
+    if not sub:
+        return None
+    payload = load_weights(base / sub["file"], sub["sha256"])
+    model = LedgeRefiner(LedgeRefinerConfig(**payload["model"]))
+    model.load_state_dict(payload["state_dict"])
+    return model.eval()
 
 
 def cli_export(argv: list[str]) -> int:

@@ -152,6 +152,28 @@ def to_scalar(frame: Any, name: str = "frame") -> np.ndarray:
     return invert_palette(frame)[0]
 
 
+def percentiles(values: np.ndarray, pcts: tuple[float, ...]) -> np.ndarray:
+    """``np.percentile(values, pcts)`` (method "linear"), the same numbers, by one sort.
+
+    NumPy 2.x answers a percentile with a selection that takes several times longer than
+    sorting these arrays (measured: 2.0 ms vs 0.2 ms for 27k float32 values), so this sorts
+    once and interpolates exactly as NumPy does (its ``_lerp``, which takes the upper
+    neighbour for fractions >= 0.5). ``values`` is flattened; it must not be empty.
+    """
+    a = np.asarray(values).ravel()
+    a = np.sort(a if a.dtype.kind == "f" else a.astype(np.float64))
+    if a.size == 0:
+        raise ValueError("percentiles of an empty array")
+    q = np.asarray(pcts, np.float64) / 100.0
+    idx = q * (a.size - 1)
+    lo = np.floor(idx).astype(np.intp)
+    hi = np.minimum(lo + 1, a.size - 1)
+    t = idx - lo
+    va, vb = a[lo], a[hi]
+    diff = vb - va  # in the input's precision, as NumPy's _lerp
+    return np.where(t >= 0.5, vb - diff * (1 - t), va + diff * t)
+
+
 def robust_normalize(frame: np.ndarray, lo_pct: float = 1.0, hi_pct: float = 99.0,
                      mask: np.ndarray | None = None) -> np.ndarray:
     """Scalar frame -> float32 in [0, 1] by the ``lo_pct``/``hi_pct`` percentiles.
@@ -165,7 +187,7 @@ def robust_normalize(frame: np.ndarray, lo_pct: float = 1.0, hi_pct: float = 99.
     vals = x[sel] if sel.any() else x[finite]
     if vals.size == 0:
         raise ValueError(f"frame has no finite values, shape {x.shape}")
-    lo, hi = np.percentile(vals, [lo_pct, hi_pct])
+    lo, hi = percentiles(vals, (lo_pct, hi_pct))
     if hi - lo < 1e-6:
         lo, hi = float(vals.min()), float(vals.max())
     if hi - lo < 1e-6:

@@ -4,6 +4,8 @@ Per frame::
 
     frame -> one scalar channel (uint16 counts | uint8 | float degC | palette RGB; numpy or
              torch) -> detector (boxes + axis-angle prior, best first)
+          -> box refiner (:mod:`ledgepose.models.ledge_refiner`, when shipped): each of the
+             best few boxes re-measured on a full-resolution crop, so that it is tight
           -> for the best few boxes: ledgepose.geometry.estimate(frame, box, camera,
              altitude_m, attitude_deg, prior_deg=detection.angle_deg), which searches the
              box grown by a margin (GeometryConfig.crop_margin_*)
@@ -18,7 +20,7 @@ The detector box itself (not the grown crop) goes to the pair search, which scor
 a pair explains the box.
 
 Timing: every call fills :attr:`LedgePoseEstimator.last_timings`, milliseconds per stage
-(``preprocess``, ``detector``, ``segments``, ``merge``, ``search``, ``refine``,
+(``preprocess``, ``detector``, ``box_refiner``, ``segments``, ``merge``, ``search``, ``refine``,
 ``projection``, ``geometry`` (all geometry stages), ``total``). For :meth:`batch` the values
 are per frame (means over the frames of the call).
 """
@@ -45,9 +47,10 @@ __all__ = [
 
 # Stage names of ``last_timings`` (ms), in pipeline order.
 STAGES: tuple[str, ...] = (
-    "preprocess", "detector", "segments", "merge", "search", "refine", "projection",
+    "preprocess", "detector", "box_refiner", "segments", "merge", "search", "refine",
+    "projection",
 )
-_GEOMETRY_STAGES = STAGES[2:]
+_GEOMETRY_STAGES = STAGES[3:]
 
 
 class _Detector(Protocol):
@@ -105,10 +108,16 @@ class PipelineDebug:
         poses: the pose per candidate (``None`` where geometry found nothing), combined score.
         chosen: index into the candidates of the returned pose, or ``None``.
         timings_ms: milliseconds per stage for this frame.
+        refined: the candidates as the geometry stage saw them (boxes refined by the box
+            refiner when there is one, else the detections themselves).
+        box_probability: the box refiner's probability that each candidate holds a ledge.
     """
 
     frame: np.ndarray
     detections: list[Detection]
+    refined: list[Detection] = field(default_factory=list)
+    box_probability: list[float] = field(default_factory=list)
+    box_refiner_ms: float = 0.0
     crops: list[tuple[float, float, float, float]] = field(default_factory=list)
     geometry: list[Any] = field(default_factory=list)
     poses: list[LedgePose | None] = field(default_factory=list)
@@ -184,6 +193,9 @@ class LedgePoseEstimator:
         geometry_config: passed to :func:`ledgepose.geometry.estimate` as ``config``;
             default :func:`default_geometry_config` (a wider crop margin).
         config: pipeline settings (:class:`PipelineConfig`).
+        box_refiner: optional :class:`ledgepose.models.ledge_refiner.LedgeRefiner`; each
+            candidate box is refined with it before the geometry stage (``from_pretrained``
+            loads the shipped one).
 
     Example:
         >>> est = LedgePoseEstimator.from_pretrained()            # doctest: +SKIP
@@ -192,7 +204,8 @@ class LedgePoseEstimator:
     """
 
     def __init__(self, detector: _Detector | Callable[[np.ndarray], list[Detection]],
-                 geometry_config: Any = None, config: PipelineConfig | None = None) -> None:
+                 geometry_config: Any = None, config: PipelineConfig | None = None,
+                 box_refiner: Any = None) -> None:
         if not callable(detector):
             raise TypeError(f"detector must be callable frame -> list[Detection], "
                             f"got {describe(detector)}")
@@ -200,21 +213,27 @@ class LedgePoseEstimator:
         self.geometry_config = geometry_config if geometry_config is not None \
             else default_geometry_config()
         self.config = config or PipelineConfig()
+        if box_refiner is not None and not callable(getattr(box_refiner, "refine", None)):
+            raise TypeError(f"box_refiner must have refine(frame, boxes), got "
+                            f"{describe(box_refiner)}")
+        self.box_refiner = box_refiner
         self.last_timings: dict[str, float] = {}
 
     @classmethod
     def from_pretrained(cls, runtime: str = "onnx", geometry_config: Any = None,
-                        config: PipelineConfig | None = None,
+                        config: PipelineConfig | None = None, refine_boxes: bool = True,
                         **detector_kwargs: Any) -> LedgePoseEstimator:
         """The shipped detector (``runtime="onnx"`` onnxruntime or ``"torch"`` eager, CPU, no
-        network) composed with the geometry stage. ``detector_kwargs`` go to
+        network) composed with the geometry stage, with the shipped box refiner between
+        them when the manifest lists one and ``refine_boxes``. ``detector_kwargs`` go to
         :meth:`ledgepose.LedgeDetector.from_pretrained` (e.g. ``threads``)."""
         if runtime not in ("onnx", "torch"):
             raise ValueError(f"runtime must be 'onnx' or 'torch', got {runtime!r}")
-        from ledgepose.detector import LedgeDetector
+        from ledgepose.detector import LedgeDetector, load_box_refiner
 
         det = LedgeDetector.from_pretrained(runtime=runtime, **detector_kwargs)
-        return cls(det, geometry_config=geometry_config, config=config)
+        refiner = load_box_refiner(det.name) if refine_boxes else None
+        return cls(det, geometry_config=geometry_config, config=config, box_refiner=refiner)
 
     # ------------------------------------------------------------------ one frame
     def __call__(self, frame: Any, camera: Camera | None = None, altitude_m: float | None = None,
@@ -235,7 +254,8 @@ class LedgePoseEstimator:
         Returns:
             The best :class:`LedgePose`, or ``None`` when no ledge is seen (not an error);
             with ``all=True`` a list. ``(result, debug)`` with ``return_debug=True``.
-            ``pose.box`` is the detector's box, ``pose.score`` the detector score x the
+            ``pose.box`` is the box the geometry stage searched (the detector's, refined by
+            the box refiner when there is one), ``pose.score`` the detector score x the
             geometry score.
 
         Raises:
@@ -331,6 +351,14 @@ class LedgePoseEstimator:
         candidates = [d for d in detections if d.score >= cfg.min_detection_score]
         if not all:
             candidates = candidates[: cfg.max_candidates]
+        if self.box_refiner is not None and candidates:
+            t0 = time.perf_counter()
+            boxes, prob = self.box_refiner.refine(frame, np.array([d.box for d in candidates]))
+            candidates = [replace(d, box=tuple(float(v) for v in b))
+                          for d, b in zip(candidates, boxes, strict=True)]
+            debug.box_probability = [float(p) for p in prob]
+            debug.box_refiner_ms = 1e3 * (time.perf_counter() - t0)
+        debug.refined = list(candidates)
         best = -1.0
         for det in candidates:
             if not all and best >= float(det.score):
@@ -367,6 +395,7 @@ class LedgePoseEstimator:
                  total_s: float) -> dict[str, float]:
         t = dict.fromkeys(STAGES, 0.0)
         t["preprocess"], t["detector"] = 1e3 * pre_s, 1e3 * det_s
+        t["box_refiner"] = debug.box_refiner_ms
         for gdebug in debug.geometry:
             for key, ms in _geometry_timings(gdebug).items():
                 if key in _GEOMETRY_STAGES:

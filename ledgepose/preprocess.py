@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 
 from ledgepose.checks import describe
-from ledgepose.io import to_scalar
+from ledgepose.io import percentiles, to_scalar
 
 __all__ = [
     "PreprocessConfig", "normalize_batch", "letterbox", "letterbox_params", "boxes_to_network",
@@ -42,8 +42,9 @@ class PreprocessConfig:
 
 def _percentiles(img: np.ndarray, lo_pct: float, hi_pct: float) -> tuple[float, float]:
     """Percentiles of the finite pixels of one image, on a regular subsample of at most
-    ~65k pixels (np.percentile, linear); full-frame sorting (``torch.quantile``) measured
-    ~25x slower on this CPU and changes the values by well under one count."""
+    ~65k pixels (:func:`ledgepose.io.percentiles`, linear); full-frame sorting
+    (``torch.quantile``) measured ~25x slower on this CPU and changes the values by well
+    under one count."""
     step = max(1, int(np.ceil(np.sqrt(img.size / 65536.0))))
     sub = img[::step, ::step]
     vals = sub[np.isfinite(sub)]
@@ -51,7 +52,7 @@ def _percentiles(img: np.ndarray, lo_pct: float, hi_pct: float) -> tuple[float, 
         vals = img[np.isfinite(img)]
     if vals.size == 0:
         return 0.0, 0.0
-    lo, hi = np.percentile(vals, [lo_pct, hi_pct])
+    lo, hi = percentiles(vals, (lo_pct, hi_pct))
     if hi - lo < 1e-6:
         lo, hi = float(vals.min()), float(vals.max())
     return float(lo), float(hi)

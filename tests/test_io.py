@@ -146,3 +146,19 @@ def test_robust_normalize():
     y = x.copy()
     y[1, 1] = np.nan
     assert robust_normalize(y)[1, 1] == 0
+
+
+def test_percentiles_equal_numpy_exactly():
+    from ledgepose.io import percentiles
+
+    rng = np.random.default_rng(3)
+    for k in range(400):
+        n = int(rng.integers(1, 3000))
+        dt = (np.float32, np.float64, np.uint16, np.uint8)[k % 4]
+        x = (rng.normal(500, 100, n) if dt in (np.float32, np.float64)
+             else rng.integers(0, 250, n)).astype(dt)
+        q = (0.0, 1.0, float(rng.uniform(0, 100)), 99.0, 100.0)
+        want, got = np.percentile(x, q), percentiles(x, q)
+        assert got.dtype == want.dtype and np.array_equal(got, want), (dt, n)
+    with pytest.raises(ValueError, match="empty"):
+        percentiles(np.zeros(0), (1.0,))

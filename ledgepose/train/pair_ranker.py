@@ -1,0 +1,249 @@
+"""Training of the pair-search ranker (:mod:`ledgepose.geometry.ranker`).
+
+``ledgepose train pair-ranker --n N --seed S --val-n M --val-seed T --out F.json``:
+
+1. renders ``N`` scenes (:func:`ledgepose.synth.thermal.render_scene` with seeds ``S, S+1,
+   ...``, every camera preset in turn, a ledge in each);
+2. runs the geometry stage on each, once with the true box (geometry's default config, as
+   ``ledgepose bench geometry``), once with a loose box around it (10-60 % larger per side;
+   the pipeline's config) and once per detector box of the shipped detector (the pipeline's
+   config and the detector's angle prior, as :class:`LedgePoseEstimator`), with
+   the hand-made ranking, and keeps every image-scored candidate pair with its features
+   (:func:`ledgepose.geometry.ranker.pair_features`) and whether it is the ledge
+   (orientation within 2 deg and width within 10 % of the truth);
+3. fits a two-layer perceptron, listwise (the candidates of a crop compete in a softmax;
+   AdamW, fixed seed), calibrates its output into a probability, and reports, on the ``M``
+   validation scenes, how often the top candidate is the ledge with the hand-made score and
+   with the ranker.
+
+Use seeds that no benchmark uses (the benchmarks: geometry ``scene_seed(0, i)``, pipeline
+900000+, tuning 800000+).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+__all__ = ["collect", "fit_ranker", "top1", "cli"]
+
+_ORIENT_TOL_DEG = 2.0
+_WIDTH_TOL = 0.10
+_PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80", "flir-lepton-3.5",
+            "flir-boson-640")
+
+
+def _labels(cands: dict[str, Any], orientation_deg: float, width_px: float) -> np.ndarray:
+    d = np.abs((cands["orientation_deg"] - orientation_deg + 90.0) % 180.0 - 90.0)
+    return (d < _ORIENT_TOL_DEG) & (np.abs(cands["width_px"] - width_px)
+                                    < _WIDTH_TOL * width_px)
+
+
+def _loose(box: tuple[float, ...], shape: tuple[int, ...], rng: np.random.Generator
+           ) -> tuple[float, ...]:
+    """The true box grown by 10-60 % of its size on each side, on its own (clipped to the
+    frame): a box that is not tight, so that the ranker learns to do without the box fit."""
+    w, h = box[2] - box[0], box[3] - box[1]
+    g = rng.uniform(0.1, 0.6, 4) * np.array([w, h, w, h])
+    out = np.array(box) + g * np.array([-1, -1, 1, 1])
+    return (max(out[0], -0.5), max(out[1], -0.5), min(out[2], shape[1] - 0.5),
+            min(out[3], shape[0] - 0.5))
+
+
+def collect(n: int, seed: int, detector: Any = None, progress: bool = True
+            ) -> dict[str, np.ndarray]:
+    """Candidates of ``n`` rendered scenes: ``features (R, F)``, ``label (R,)``, ``group (R,)``
+    (one group per searched crop), ``hand (R,)`` (the hand-made score), ``kind (R,)``
+    (0 true box, 1 detector box, 2 a loose box around the truth)."""
+    from ledgepose.geometry import GeometryConfig, estimate
+    from ledgepose.pipeline import default_geometry_config
+    from ledgepose.synth.thermal import render_scene
+
+    g_true = GeometryConfig()
+    g_true = replace(g_true, search=replace(g_true.search, use_ranker=False))
+    g_det = default_geometry_config()
+    g_det = replace(g_det, search=replace(g_det.search, use_ranker=False))
+    rng = np.random.default_rng(seed)
+    feats, labels, groups, hand, kinds = [], [], [], [], []
+    group, t0 = 0, time.time()
+    for k in range(n):
+        sc = render_scene(seed + k, preset=_PRESETS[k % len(_PRESETS)], negative=False)
+        led = sc.ledge
+        jobs = [(led.box, g_true, None, 0), (_loose(led.box, sc.frame.shape, rng), g_det,
+                                             None, 2)]
+        if detector is not None:
+            jobs += [(d.box, g_det, d.angle_deg, 1) for d in detector(sc.frame)[:3]]
+        for box, cfg, prior, kind in jobs:
+            _, dbg = estimate(sc.frame, box, camera=sc.camera, altitude_m=sc.altitude_m,
+                              config=cfg, prior_deg=prior, return_debug=True)
+            pair = dbg["pair"]
+            if pair is None or not pair.candidates:
+                continue
+            c = pair.candidates
+            feats.append(c["features"])
+            labels.append(_labels(c, led.orientation_deg, led.width_px))
+            hand.append(c["score"])
+            groups.append(np.full(len(c["score"]), group))
+            kinds.append(np.full(len(c["score"]), kind))
+            group += 1
+        if progress and (k + 1) % 250 == 0:
+            print(f"  {k + 1}/{n} scenes, {group} crops, {time.time() - t0:.0f} s", flush=True)
+    if not feats:
+        raise ValueError("no candidates were collected")
+    return {"features": np.concatenate(feats), "label": np.concatenate(labels),
+            "group": np.concatenate(groups), "hand": np.concatenate(hand),
+            "kind": np.concatenate(kinds)}
+
+
+def top1(score: np.ndarray, data: dict[str, np.ndarray], kind: int | None = None) -> float:
+    """Fraction of crops whose top-scoring candidate is the ledge (crops of ``kind`` only)."""
+    sel = np.ones(len(score), bool) if kind is None else data["kind"] == kind
+    g, s, y = data["group"][sel], score[sel], data["label"][sel]
+    if len(g) == 0:
+        return float("nan")
+    order = np.lexsort((-s, g))
+    first = np.concatenate([[True], g[order][1:] != g[order][:-1]])
+    return float(y[order][first].mean())
+
+
+def _listwise_loss(s: torch.Tensor, g: torch.Tensor, y: torch.Tensor, n: int) -> torch.Tensor:
+    """Mean over crops with a right candidate of ``-log sum_right softmax(s)`` (the crop's
+    candidates compete; duplicates of the right pair all count as right)."""
+    m = torch.full((n,), -1e9, dtype=s.dtype).scatter_reduce(0, g, s, "amax")
+    e = torch.exp(s - m[g])
+    den = torch.zeros(n, dtype=s.dtype).index_add_(0, g, e)
+    num = torch.zeros(n, dtype=s.dtype).index_add_(0, g, e * y)
+    ok = num > 0
+    return -(torch.log(num[ok] + 1e-30) - torch.log(den[ok])).mean()
+
+
+def fit_ranker(data: dict[str, np.ndarray], hidden: int = 64, epochs: int = 1000,
+               lr: float = 3e-3, weight_decay: float = 1e-3, seed: int = 0,
+               meta: dict[str, Any] | None = None) -> Any:
+    """A :class:`ledgepose.geometry.ranker.PairRanker` fitted to collected candidates.
+
+    The network is trained *listwise* (full-batch AdamW on :func:`_listwise_loss`): what
+    matters is which candidate of a crop wins, and a per-candidate loss (tried first) did
+    not beat the hand-made score (validation top-1 73.6 vs 77.8 % on true boxes, 44.0 vs
+    44.0 % on detector boxes), while this one did (82.4 / 57.7 % after 1000 epochs, 80.8 /
+    56.5 % after 1500). Its logit is then calibrated into a probability that the candidate
+    is the ledge by a one-dimensional logistic fit over all candidates."""
+    from ledgepose.geometry.ranker import PairRanker
+
+    x = data["features"].astype(np.float64)
+    mean, std = x.mean(0), x.std(0) + 1e-6
+    xt = torch.tensor((x - mean) / std, dtype=torch.float32)
+    yt = torch.tensor(data["label"].astype(np.float32))
+    gt = torch.tensor(data["group"].astype(np.int64))
+    n_groups = int(gt.max()) + 1
+    torch.manual_seed(seed)
+    net = torch.nn.Sequential(torch.nn.Linear(x.shape[1], hidden), torch.nn.ReLU(),
+                              torch.nn.Linear(hidden, 1))
+    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=weight_decay)
+    for _ in range(epochs):
+        opt.zero_grad()
+        loss = _listwise_loss(net(xt)[:, 0], gt, yt, n_groups)
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        logit = net(xt)[:, 0].double()
+    ab = torch.zeros(2, dtype=torch.float64, requires_grad=True)
+    cal = torch.optim.LBFGS([ab], max_iter=200, line_search_fn="strong_wolfe")
+
+    def closure() -> torch.Tensor:
+        cal.zero_grad()
+        out = torch.nn.functional.binary_cross_entropy_with_logits(
+            ab[0] * logit + ab[1], yt.double())
+        out.backward()
+        return out
+
+    cal.step(closure)
+    a, b = (float(v) for v in ab.detach())
+    w1 = net[0].weight.detach().double().numpy().T
+    b1 = net[0].bias.detach().double().numpy()
+    w2 = net[2].weight.detach().double().numpy()[0]
+    b2 = float(net[2].bias.detach()[0])
+    return PairRanker(mean, std, w1, b1, w2, b2, calibration=(a, b), meta=meta)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ledgepose train pair-ranker",
+                                description="Fit the learned ranking of the pair search's "
+                                            "candidates on rendered scenes.")
+    p.add_argument("--n", type=int, default=3000, help="training scenes")
+    p.add_argument("--seed", type=int, default=500_000, help="first training render seed")
+    p.add_argument("--val-n", type=int, default=600, help="validation scenes")
+    p.add_argument("--val-seed", type=int, default=600_000, help="first validation seed")
+    p.add_argument("--hidden", type=int, default=64)
+    p.add_argument("--epochs", type=int, default=1000)
+    p.add_argument("--no-detector", action="store_true",
+                   help="true boxes only (no detector boxes)")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--cache", default=None, metavar="F.npz",
+                   help="keep the collected candidates here (reused when present)")
+    p.add_argument("--out", default=None, help="ranker JSON to write (default: the shipped "
+                                               "models/weights/pair_ranker.json)")
+    return p
+
+
+def cli(argv: list[str]) -> int:
+    """``ledgepose train pair-ranker [--n N] [--seed S] [--out F.json]``."""
+    args = _parser().parse_args(argv)
+    torch.set_num_threads(args.threads)
+    import cv2
+
+    cv2.setNumThreads(args.threads)
+    if args.n < 10 or args.val_n < 10:
+        print("ledgepose train pair-ranker: --n and --val-n must be at least 10")
+        return 2
+    det = None
+    if not args.no_detector:
+        from ledgepose.detector import LedgeDetector
+
+        det = LedgeDetector.from_pretrained(runtime="onnx", threads=args.threads)
+    cache = Path(args.cache) if args.cache else None
+    key = f"{args.n}-{args.seed}-{args.val_n}-{args.val_seed}-{int(det is not None)}"
+    if cache is not None and cache.is_file() and str(np.load(cache)["key"]) == key:
+        z = np.load(cache)
+        tr = {k[3:]: z[k] for k in z.files if k.startswith("tr_")}
+        va = {k[3:]: z[k] for k in z.files if k.startswith("va_")}
+    else:
+        print(f"collecting candidates of {args.n} training scenes", flush=True)
+        tr = collect(args.n, args.seed, det)
+        print(f"collecting candidates of {args.val_n} validation scenes", flush=True)
+        va = collect(args.val_n, args.val_seed, det)
+        if cache is not None:
+            np.savez(cache, key=key, **{f"tr_{k}": v for k, v in tr.items()},
+                     **{f"va_{k}": v for k, v in va.items()})
+    meta = {"command": "ledgepose train pair-ranker " + " ".join(argv),
+            "train_crops": int(tr["group"].max() + 1), "train_candidates": len(tr["label"])}
+    ranker = fit_ranker(tr, hidden=args.hidden, epochs=args.epochs, meta=meta)
+    rows = {}
+    for name, kind in (("true boxes", 0), ("loose boxes", 2), ("detector boxes", 1),
+                       ("all", None)):
+        rows[name] = {"hand_top1": top1(va["hand"], va, kind),
+                      "ranker_top1": top1(ranker(va["features"]), va, kind),
+                      "oracle": top1(va["label"].astype(float), va, kind)}
+    ranker.meta["validation"] = rows
+    print("| crops (validation) | hand-made top-1 | ranker top-1 | right pair among them |")
+    print("|---|---|---|---|")
+    for name, r in rows.items():
+        print(f"| {name} | {100 * r['hand_top1']:.1f} % | {100 * r['ranker_top1']:.1f} % | "
+              f"{100 * r['oracle']:.1f} % |")
+    if args.out:
+        out = Path(args.out)
+    else:
+        from ledgepose.weights import weights_dir
+
+        out = weights_dir() / "pair_ranker.json"
+    ranker.save(out)
+    print(f"wrote {out}")
+    print(json.dumps(rows))
+    return 0
