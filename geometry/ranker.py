@@ -8,12 +8,21 @@ small network that reads the same evidence -- every factor, plus where each cand
 among the others of its crop (its rank, its score and contrast relative to the best, whether
 it is the widest) -- gives each candidate the probability that it is the ledge. The search
 then takes the candidate with the highest ranking logit (trained listwise: the candidates of
-a crop compete in a softmax), and the logit, calibrated into the probability that the
-candidate is the ledge, is the pair's score (which the pipeline thresholds to drop false
-poses).
+a crop compete in a softmax). The chosen pair keeps its hand-made score as its score: as a
+threshold against false poses it worked better than the ranker's own calibrated confidence
+(:meth:`PairRanker.confidence`, kept in the pair's terms as ``ranker_confidence``). Measured
+with ``ledgepose bench pipeline --n 150 --negatives 50 --seed 800000`` (tuning seeds), success
+at <= 5 % false poses: 40.7 % with the hand-made score of the ranker's pick, 18.0 % with the
+confidence, 26.7 % without the ranker; at <= 20 %: 49.3, 42.0 and 49.3 %.
+
+Known weakness: it learned the renderer's scenes. On the drawn test frame of
+``tests/test_geometry_estimate.py`` (a 14 px ledge beside a parallel 12 px pipe that is
+brighter than the ledge, in a box that is not tight) it takes the pipe at every angle, where
+the hand-made score takes the ledge; ``SearchConfig(use_ranker=False)`` restores the
+hand-made ranking for scenes unlike the renderer's.
 
 Trained by ``ledgepose train pair-ranker`` on rendered frames the detector never saw, with
-both true and detector boxes; shipped as ``models/weights/pair_ranker.json`` (plain JSON: the
+true, loose and detector boxes; shipped as ``models/weights/pair_ranker.json`` (plain JSON: the
 feature names, their normalisation and the weights). :data:`FEATURES` documents each input.
 """
 
@@ -107,7 +116,8 @@ class PairRanker:
         mean, std: ``(F,)`` feature normalisation.
         w1 ``(F, H)``, b1 ``(H,)``, w2 ``(H,)``, b2 scalar: the weights (ReLU hidden layer);
             their output is a ranking logit.
-        calibration: ``(a, b)``: the probability is ``sigmoid(a * logit + b)``.
+        calibration: ``(a, b, c)``: the probability that a crop's top candidate is the
+            ledge is ``sigmoid(a * top + b * (top - second) + c)`` of its two best logits.
         features: the feature names the weights were trained with (must equal
             :data:`FEATURES`).
         meta: the training recipe and measured numbers (kept in the JSON).
@@ -115,7 +125,7 @@ class PairRanker:
 
     def __init__(self, mean: Any, std: Any, w1: Any, b1: Any, w2: Any, b2: float,
                  features: tuple[str, ...] = FEATURES, meta: dict[str, Any] | None = None,
-                 calibration: tuple[float, float] = (1.0, 0.0)):
+                 calibration: tuple[float, float, float] = (1.0, 0.0, 0.0)):
         if tuple(features) != FEATURES:
             raise ValueError(f"pair ranker was trained on features {list(features)}, this "
                              f"version computes {list(FEATURES)}")
@@ -125,18 +135,25 @@ class PairRanker:
         if self.w1.shape != (len(FEATURES), len(self.b1)) or self.w2.shape != self.b1.shape:
             raise ValueError(f"pair ranker weights have inconsistent shapes: w1 "
                              f"{self.w1.shape}, b1 {self.b1.shape}, w2 {self.w2.shape}")
-        self.calibration = (float(calibration[0]), float(calibration[1]))
+        if len(calibration) != 3:
+            raise ValueError(f"pair ranker calibration must be (a, b, c), got {calibration}")
+        self.calibration = tuple(float(v) for v in calibration)
         self.meta = meta or {}
 
     def logits(self, x: np.ndarray) -> np.ndarray:
         z = (np.asarray(x, np.float64) - self.mean) / self.std
         return np.maximum(z @ self.w1 + self.b1, 0.0) @ self.w2 + self.b2
 
+    def confidence(self, logits: np.ndarray) -> float:
+        """Probability that the crop's top candidate (of these ``(C,)`` logits) is the ledge."""
+        lg = np.sort(np.asarray(logits, np.float64))[::-1]
+        top, margin = lg[0], (lg[0] - lg[1]) if len(lg) > 1 else 10.0
+        a, b, c = self.calibration
+        return float(1.0 / (1.0 + np.exp(-np.clip(a * top + b * margin + c, -50, 50))))
+
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        """``(C, F)`` features -> ``(C,)`` probabilities (calibrated; same order as the
-        logits)."""
-        a, b = self.calibration
-        return 1.0 / (1.0 + np.exp(-np.clip(a * self.logits(x) + b, -50, 50)))
+        """``(C, F)`` features -> ``(C,)`` ranking logits (higher: more likely the ledge)."""
+        return self.logits(x)
 
     def to_dict(self) -> dict[str, Any]:
         return {"features": list(FEATURES), "mean": self.mean.tolist(),
@@ -155,10 +172,12 @@ class PairRanker:
             d = json.loads(path.read_text())
             return cls(d["mean"], d["std"], d["w1"], d["b1"], d["w2"], d["b2"],
                        tuple(d["features"]), d.get("meta"),
-                       tuple(d.get("calibration", (1.0, 0.0))))
+                       tuple(d.get("calibration", (1.0, 0.0, 0.0))))
         except FileNotFoundError:
             raise ValueError(f"pair ranker file not found: {path}") from None
-        except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, ValueError) and "trained on features" in str(exc):
+                raise
             raise ValueError(f"pair ranker file {path} is not a ranker JSON: {exc}") from None
 
 

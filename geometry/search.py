@@ -158,8 +158,9 @@ class SearchConfig:
             its edges to the weak profile edge (either side, whole width range) that
             explains it best (see the module doc).
         use_ranker: rank the image-scored candidates with the shipped learned ranker
-            (:mod:`ledgepose.geometry.ranker`) when it is shipped: the most probable pair
-            wins and its probability is the score. Off: the product of the factors.
+            (:mod:`ledgepose.geometry.ranker`) when it is shipped: the pair with the highest
+            ranking logit wins (it keeps its hand-made score; the ranker's confidence is
+            in its terms). Off: the product of the factors ranks.
     """
 
     delta_max_deg: float = 4.0
@@ -213,8 +214,9 @@ class LedgePair:
         n_candidates: pairs that passed Algorithm 1.
         candidates: the image-scored candidates (empty without an image): ``features``
             ``(C, F)`` (:func:`ledgepose.geometry.ranker.pair_features`), ``orientation_deg``,
-            ``width_px``, ``score`` (``(C,)`` each), ``chosen`` (index of the pair before a
-            wall split or edge move).
+            ``width_px``, ``score`` (``(C,)`` each: the ranker's logits, ``-inf`` where
+            the hand-made score is 0, or the hand-made scores without a ranker), ``chosen``
+            (index of the pair before a wall split or edge move).
     """
 
     edges: np.ndarray
@@ -481,6 +483,7 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
     n_cand = len(p.i)
     score = np.ones(n_cand)
     cands: dict[str, Any] = {}
+    hand: np.ndarray | None = None
     terms: dict[str, np.ndarray] = {}
     if box is not None:
         from ledgepose.geometry.segments import normalize_roi
@@ -523,14 +526,20 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
                               None if box is None else tuple(box))
         rk = ranker if ranker is not None else (default_ranker() if cfg.use_ranker else None)
         if rk is not None:
-            score = rk(feats)
-            terms["ranker"] = score
+            hand = score
+            logit = rk.logits(feats)
+            terms["ranker_logit"] = logit
+            terms["ranker_confidence"] = np.full(len(logit), rk.confidence(logit))
+            # ranks the candidates the hand-made score does not rule out (no contrast at
+            # all scores 0); the chosen pair keeps its hand-made score
+            score = np.where(hand > 0, logit, -np.inf)
         cands = {"features": feats, "width_px": p.width.copy(), "score": score.copy(),
                  "orientation_deg": np.degrees(np.arctan2(p.t[:, 1], p.t[:, 0])) % 180.0}
     elif box is None:  # nothing but geometry: the literal "longest pair" (times the prior)
         score = 2.0 * p.overlap * terms.get("prior", 1.0)
     best = int(np.argmax(score))
-    if not score[best] > 0:
+    best_score = float(score[best] if hand is None else hand[best])
+    if not best_score > 0:
         return None
     if cands:
         cands["chosen"] = best
@@ -544,15 +553,15 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
             t1["wall_split"] = np.array([kind])
             if box_frame is not None:
                 t1["fit"] = _fit_term(box_frame, p1, cfg)
-            return _result(lines, p1, 0, float(score[best]), t1, n_cand, cands)
+            return _result(lines, p1, 0, best_score, t1, n_cand, cands)
     if box_frame is not None and image is not None and cfg.use_image and cfg.box_guided:
         moved = _box_guided(img, p, best, cfg, rng, box_frame, float(terms["fit"][best]))
         if moved is not None:
             t1 = {n: v[best:best + 1] for n, v in terms.items()}
             t1["fit"] = _fit_term(box_frame, moved, cfg)
             t1["box_guided"] = np.array([1.0])
-            return _result(lines, moved, 0, float(score[best]), t1, n_cand, cands)
-    return _result(lines, p, best, float(score[best]), terms, n_cand, cands)
+            return _result(lines, moved, 0, best_score, t1, n_cand, cands)
+    return _result(lines, p, best, best_score, terms, n_cand, cands)
 
 
 def _split_wall(lines: np.ndarray, p: _Pairs, best: int, nadir: np.ndarray, cfg: SearchConfig,

@@ -9,6 +9,15 @@ only to ~10 px. This stage crops the box, grown by ``context`` on every side, fr
 *original* frame, resizes it to ``input_hw`` (each axis on its own: a 380 x 20 box stays
 readable across the ledge) and predicts the tight box and whether a ledge is there at all.
 
+**Status: experimental, not shipped.** Trained on boxes jittered around the truth (80 k
+samples from 9,000 rendered frames, 5 epochs), it tightened jittered validation boxes (mean
+IoU 0.595 -> 0.711) but not the detector's own (0.701 -> 0.708 on 150 rendered frames,
+seeds 800000..800149), and the geometry stage found the right pair less often in its boxes
+(50.0 -> 47.3 %). The detector errs differently from the jitter; ``ledgepose train
+ledge-refiner --extra-data DIR --detector-boxes`` learns from the detector's boxes on frames
+it never saw (not yet measured). :class:`ledgepose.LedgePoseEstimator` runs a refiner only
+when the manifest lists one (``box_refiner``), so none runs today.
+
 Layout (``input_hw = (64, 64)``, ``channels = (16, 32, 64, 128)``):
 
 ====== ============================================================ ============

@@ -23,7 +23,8 @@ def _ranker_on(feature: str, sign: float = 1.0) -> PairRanker:
     f = len(FEATURES)
     w1 = np.zeros((f, 1))
     w1[FEATURES.index(feature), 0] = sign
-    return PairRanker(np.zeros(f), np.ones(f), w1, np.array([5.0]), np.array([1.0]), -5.0)
+    return PairRanker(np.zeros(f), np.ones(f), w1, np.array([5.0]), np.array([1.0]), -5.0,
+                      calibration=(1.0, 0.5, 0.0))
 
 
 def test_features_describe_every_candidate():
@@ -47,7 +48,11 @@ def test_find_ledge_ranks_with_the_ranker():
     widths = wide.candidates["width_px"]
     assert wide.width_px == pytest.approx(widths.max())
     assert narrow.width_px == pytest.approx(widths.min())
-    assert 0.0 < wide.score < 1.0 and "ranker" in wide.terms  # a probability
+    assert 0.0 < wide.terms["ranker_confidence"] < 1.0 and "ranker_logit" in wide.terms
+    k = int(np.argmax(wide.candidates["width_px"]))  # the pick keeps its hand-made score
+    hand = find_ledge(lines, SearchConfig(box_guided=False, use_ranker=False), (6.0, 40.0),
+                      image=img, box=box).candidates["score"]
+    assert wide.score == pytest.approx(hand[k])
 
 
 def test_ranker_json_round_trip_and_errors(tmp_path):
@@ -74,9 +79,13 @@ def test_shipped_ranker_loads():
     if r is None:
         pytest.skip("no ranker shipped")
     assert r.meta.get("validation"), "the shipped ranker records its measured numbers"
-    x = np.zeros((3, len(FEATURES)))
-    p = r(x)
-    assert p.shape == (3,) and ((p > 0) & (p < 1)).all()
+    img, lines, box = _scene()
+    pair = find_ledge(lines, SearchConfig(), (6.0, 40.0), image=img, box=box)
+    logits = r(pair.candidates["features"])
+    np.testing.assert_allclose(logits, pair.candidates["score"])  # what the search ranked by
+    assert pair.terms["ranker_confidence"] == pytest.approx(r.confidence(logits))
+    # more margin over the runner-up: more confidence
+    assert r.confidence(np.array([2.0, 1.9])) < r.confidence(np.array([2.0, -3.0]))
 
 
 def test_train_cli_fits_and_reports(tmp_path, capsys):

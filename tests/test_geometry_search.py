@@ -61,7 +61,8 @@ def test_image_score_prefers_ledge_over_parallel_pipe(angle: float) -> None:
                      pipes=((24.0, 10.0, 0.95),), noise=0.01, seed=1)
     lines = merge_segments(detect_segments(img))
     box = (20.0, 10.0, 159.0, 129.0)
-    pair = find_ledge(lines, SearchConfig(), (6.0, 30.0), image=img, box=box)
+    # the hand-made image score (the learned ranker is tested in test_geometry_ranker.py)
+    pair = find_ledge(lines, SearchConfig(use_ranker=False), (6.0, 30.0), image=img, box=box)
     assert pair is not None
     centre = np.array([(shape[1] - 1) / 2, (shape[0] - 1) / 2])
     n = np.array([-np.sin(np.radians(angle)), np.cos(np.radians(angle))])

@@ -133,8 +133,9 @@ def fit_ranker(data: dict[str, np.ndarray], hidden: int = 64, epochs: int = 1000
     matters is which candidate of a crop wins, and a per-candidate loss (tried first) did
     not beat the hand-made score (validation top-1 73.6 vs 77.8 % on true boxes, 44.0 vs
     44.0 % on detector boxes), while this one did (82.4 / 57.7 % after 1000 epochs, 80.8 /
-    56.5 % after 1500). Its logit is then calibrated into a probability that the candidate
-    is the ledge by a one-dimensional logistic fit over all candidates."""
+    56.5 % after 1500; measured without the loose-box crops and the last two features).
+    Then :func:`calibrate` turns a crop's top logit and its margin into the probability that
+    the top candidate is the ledge."""
     from ledgepose.geometry.ranker import PairRanker
 
     x = data["features"].astype(np.float64)
@@ -152,25 +153,46 @@ def fit_ranker(data: dict[str, np.ndarray], hidden: int = 64, epochs: int = 1000
         loss = _listwise_loss(net(xt)[:, 0], gt, yt, n_groups)
         loss.backward()
         opt.step()
-    with torch.no_grad():
-        logit = net(xt)[:, 0].double()
-    ab = torch.zeros(2, dtype=torch.float64, requires_grad=True)
-    cal = torch.optim.LBFGS([ab], max_iter=200, line_search_fn="strong_wolfe")
-
-    def closure() -> torch.Tensor:
-        cal.zero_grad()
-        out = torch.nn.functional.binary_cross_entropy_with_logits(
-            ab[0] * logit + ab[1], yt.double())
-        out.backward()
-        return out
-
-    cal.step(closure)
-    a, b = (float(v) for v in ab.detach())
     w1 = net[0].weight.detach().double().numpy().T
     b1 = net[0].bias.detach().double().numpy()
     w2 = net[2].weight.detach().double().numpy()[0]
     b2 = float(net[2].bias.detach()[0])
-    return PairRanker(mean, std, w1, b1, w2, b2, calibration=(a, b), meta=meta)
+    ranker = PairRanker(mean, std, w1, b1, w2, b2, meta=meta)
+    ranker.calibration = calibrate(ranker, data)
+    return ranker
+
+
+def _top_two(logit: np.ndarray, group: np.ndarray, label: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per crop: the top logit, its margin over the second, and whether the top is right."""
+    order = np.lexsort((-logit, group))
+    g, lg, y = group[order], logit[order], label[order]
+    first = np.nonzero(np.concatenate([[True], g[1:] != g[:-1]]))[0]
+    nxt = np.minimum(first + 1, len(g) - 1)
+    single = (nxt == first) | (g[nxt] != g[first])
+    margin = np.where(single, 10.0, lg[first] - lg[nxt])
+    return lg[first], margin, y[first].astype(np.float64)
+
+
+def calibrate(ranker: Any, data: dict[str, np.ndarray]) -> tuple[float, float, float]:
+    """``(a, b, c)`` of :meth:`PairRanker.confidence`: a logistic fit (LBFGS) of "the crop's
+    top candidate is the ledge" on its logit and its margin over the runner-up."""
+    top, margin, right = _top_two(ranker.logits(data["features"]), data["group"],
+                                  data["label"])
+    x = torch.tensor(np.stack([top, margin], 1))
+    y = torch.tensor(right)
+    w = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.LBFGS([w], max_iter=200, line_search_fn="strong_wolfe")
+
+    def closure() -> torch.Tensor:
+        opt.zero_grad()
+        out = torch.nn.functional.binary_cross_entropy_with_logits(x @ w[:2] + w[2], y)
+        out.backward()
+        return out
+
+    opt.step(closure)
+    a, b, c = (float(v) for v in w.detach())
+    return a, b, c
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -229,7 +251,7 @@ def cli(argv: list[str]) -> int:
     for name, kind in (("true boxes", 0), ("loose boxes", 2), ("detector boxes", 1),
                        ("all", None)):
         rows[name] = {"hand_top1": top1(va["hand"], va, kind),
-                      "ranker_top1": top1(ranker(va["features"]), va, kind),
+                      "ranker_top1": top1(ranker.logits(va["features"]), va, kind),
                       "oracle": top1(va["label"].astype(float), va, kind)}
     ranker.meta["validation"] = rows
     print("| crops (validation) | hand-made top-1 | ranker top-1 | right pair among them |")
