@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FEATURES", "pair_features", "PairRanker", "default_ranker"]
+__all__ = ["FEATURES", "pair_features", "PairRanker", "default_ranker", "ship_ranker"]
 
 _TERMS = ("centrality", "coverage", "prior", "width", "fit", "contrast", "homogeneity", "sides")
 
@@ -183,8 +183,46 @@ class PairRanker:
 
 @functools.lru_cache(maxsize=1)
 def default_ranker() -> PairRanker | None:
-    """The shipped ranker (``models/weights/pair_ranker.json``), or ``None`` if not shipped."""
-    from ledgepose.weights import weights_dir
+    """The shipped ranker (``models/weights/pair_ranker.json``, listed with its sha256 as
+    ``pair_ranker`` in ``manifest.json``), or ``None`` if not shipped.
+
+    Raises:
+        ValueError: the file fails the manifest's sha256 (corrupt or modified).
+    """
+    from ledgepose.weights import sha256_file, weights_dir
 
     path = weights_dir() / "pair_ranker.json"
-    return PairRanker.load(path) if path.is_file() else None
+    if not path.is_file():
+        return None
+    man_path = weights_dir() / "manifest.json"
+    entry = json.loads(man_path.read_text()).get("pair_ranker") if man_path.is_file() else None
+    if entry and entry.get("sha256") and sha256_file(path) != entry["sha256"]:
+        raise ValueError(f"pair ranker {path} failed the sha256 check of {man_path} "
+                         "(corrupt or modified file)")
+    return PairRanker.load(path)
+
+
+def ship_ranker(path: str | Path, out_dir: str | Path | None = None) -> Path:
+    """Copy a ranker JSON into the weights folder and list it (sha256, recipe, measured
+    numbers) as ``pair_ranker`` in ``manifest.json``."""
+    import os
+    import shutil
+
+    from ledgepose.weights import sha256_file, weights_dir
+
+    out_dir = Path(out_dir) if out_dir else weights_dir()
+    ranker = PairRanker.load(path)
+    dst = out_dir / "pair_ranker.json"
+    if Path(path).resolve() != dst.resolve():
+        shutil.copyfile(path, dst)
+    man_path = out_dir / "manifest.json"
+    man = json.loads(man_path.read_text())
+    man["pair_ranker"] = {"file": dst.name, "sha256": sha256_file(dst),
+                          "bytes": dst.stat().st_size, "hidden": int(len(ranker.b1)),
+                          "features": list(FEATURES), "training": ranker.meta.get("command"),
+                          "validation": ranker.meta.get("validation")}
+    tmp = man_path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(man, indent=2) + "\n")
+    os.replace(tmp, man_path)
+    default_ranker.cache_clear()
+    return dst

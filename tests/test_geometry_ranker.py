@@ -100,3 +100,31 @@ def test_train_cli_fits_and_reports(tmp_path, capsys):
     assert r.meta["validation"]["true boxes"]["oracle"] >= r.meta["validation"][
         "true boxes"]["hand_top1"]
     assert cli(["--n", "3"]) == 2
+
+
+def test_ship_lists_the_ranker_and_a_damaged_file_fails(tmp_path, monkeypatch):
+    import shutil
+
+    from ledgepose.geometry.ranker import ship_ranker
+
+    import ledgepose.weights
+
+    wdir = tmp_path / "w"
+    wdir.mkdir()
+    shutil.copyfile(ledgepose.weights.weights_dir() / "manifest.json", wdir / "manifest.json")
+    src = tmp_path / "r.json"
+    _ranker_on("log_contrast").save(src)
+    dst = ship_ranker(src, wdir)
+    man = json.loads((wdir / "manifest.json").read_text())
+    assert man["pair_ranker"]["file"] == dst.name and len(man["pair_ranker"]["sha256"]) == 64
+    monkeypatch.setattr(ledgepose.weights, "weights_dir", lambda: wdir)
+    default_ranker.cache_clear()
+    try:
+        assert isinstance(default_ranker(), PairRanker)
+        dst.write_text(dst.read_text().replace("0.0", "0.5", 1))
+        default_ranker.cache_clear()
+        with pytest.raises(ValueError, match="sha256"):
+            default_ranker()
+    finally:
+        monkeypatch.undo()
+        default_ranker.cache_clear()

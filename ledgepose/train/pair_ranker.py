@@ -261,11 +261,15 @@ def cli(argv: list[str]) -> int:
               f"{100 * r['oracle']:.1f} % |")
     if args.out:
         out = Path(args.out)
-    else:
-        from ledgepose.weights import weights_dir
+        ranker.save(out)
+    else:  # the shipped file, listed in the manifest
+        import tempfile
 
-        out = weights_dir() / "pair_ranker.json"
-    ranker.save(out)
+        from ledgepose.geometry.ranker import ship_ranker
+
+        with tempfile.TemporaryDirectory() as tmp:
+            ranker.save(Path(tmp) / "pair_ranker.json")
+            out = ship_ranker(Path(tmp) / "pair_ranker.json")
     print(f"wrote {out}")
     print(json.dumps(rows))
     return 0
