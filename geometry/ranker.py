@@ -13,7 +13,9 @@ threshold against false poses it worked better than the ranker's own calibrated 
 (:meth:`PairRanker.confidence`, kept in the pair's terms as ``ranker_confidence``). Measured
 with ``ledgepose bench pipeline --n 150 --negatives 50 --seed 800000`` (tuning seeds), success
 at <= 5 % false poses: 40.7 % with the hand-made score of the ranker's pick, 18.0 % with the
-confidence, 26.7 % without the ranker; at <= 20 %: 49.3, 42.0 and 49.3 %.
+confidence, 26.7 % without the ranker; at <= 20 %: 49.3, 42.0 and 49.3 % (previous
+detector). With the shipped detector the bench's 300 + 100 frames give 50.0 % success and 13 %
+false poses, against 41.3 % and 20 % before the ranker and the detector's third stage.
 
 Known weakness: it learned the renderer's scenes. On the drawn test frame of
 ``tests/test_geometry_estimate.py`` (a 14 px ledge beside a parallel 12 px pipe that is

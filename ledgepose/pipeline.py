@@ -70,9 +70,9 @@ class PipelineConfig:
         min_score: poses whose combined score (detector x geometry) is below this are
             dropped (``None`` is returned instead). 0.05: on 200 rendered tuning frames
             (``ledgepose bench pipeline --n 150 --negatives 50 --seed 800000``, not the
-            bench's seeds) with the shipped weights it cut false poses on negatives from 36 %
-            (at 0.02) to 22 % and lost one correct pose of 150; 0.1 gives 10 % for 6 points
-            of success (``ledgepose bench pipeline`` writes every score, to re-tune).
+            bench's seeds) with the shipped detector and pair ranker, 0.02 / 0.05 / 0.1 /
+            0.2 give 49.3 / 45.3 / 38.0 / 19.3 % success and 12 / 6 / 2 / 0 % false poses on
+            the negatives (``ledgepose bench pipeline`` writes every score, to re-tune).
         use_angle_prior: pass the detector's axis angle to the pair search as ``prior_deg``.
         dedup_angle_deg, dedup_offset_frac: with ``all=True``, two poses closer than this in
             angle and whose centre lines are closer than ``dedup_offset_frac`` x width are

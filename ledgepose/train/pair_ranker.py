@@ -5,12 +5,14 @@
 1. renders ``N`` scenes (:func:`ledgepose.synth.thermal.render_scene` with seeds ``S, S+1,
    ...``, every camera preset in turn, a ledge in each);
 2. runs the geometry stage on each, once with the true box (geometry's default config, as
-   ``ledgepose bench geometry``), once with a loose box around it (10-60 % larger per side;
-   the pipeline's config) and once per detector box of the shipped detector (the pipeline's
-   config and the detector's angle prior, as :class:`LedgePoseEstimator`), with
-   the hand-made ranking, and keeps every image-scored candidate pair with its features
-   (:func:`ledgepose.geometry.ranker.pair_features`) and whether it is the ledge
-   (orientation within 2 deg and width within 10 % of the truth);
+   ``ledgepose bench geometry``; with ``--with-prior`` once more with the true angle +
+   N(0, 3 deg) as the angle prior, as its ``geometry_truthprior`` row), once with a loose
+   box around it (10-60 %
+   larger per side; the pipeline's config) and once per detector box of the shipped
+   detector (the pipeline's config and the detector's angle prior, as
+   :class:`LedgePoseEstimator`), with the hand-made ranking, and keeps every image-scored
+   candidate pair with its features (:func:`ledgepose.geometry.ranker.pair_features`) and
+   whether it is the ledge (orientation within 2 deg and width within 10 % of the truth);
 3. fits a two-layer perceptron, listwise (the candidates of a crop compete in a softmax;
    AdamW, fixed seed), calibrates its output into a probability, and reports, on the ``M``
    validation scenes, how often the top candidate is the ledge with the hand-made score and
@@ -57,11 +59,12 @@ def _loose(box: tuple[float, ...], shape: tuple[int, ...], rng: np.random.Genera
             min(out[3], shape[0] - 0.5))
 
 
-def collect(n: int, seed: int, detector: Any = None, progress: bool = True
-            ) -> dict[str, np.ndarray]:
+def collect(n: int, seed: int, detector: Any = None, progress: bool = True,
+            with_prior: bool = False) -> dict[str, np.ndarray]:
     """Candidates of ``n`` rendered scenes: ``features (R, F)``, ``label (R,)``, ``group (R,)``
     (one group per searched crop), ``hand (R,)`` (the hand-made score), ``kind (R,)``
-    (0 true box, 1 detector box, 2 a loose box around the truth)."""
+    (0 true box, 1 detector box, 2 a loose box around the truth, 3 the true box with the
+    true angle + N(0, 3 deg) as the prior)."""
     from ledgepose.geometry import GeometryConfig, estimate
     from ledgepose.pipeline import default_geometry_config
     from ledgepose.synth.thermal import render_scene
@@ -76,8 +79,11 @@ def collect(n: int, seed: int, detector: Any = None, progress: bool = True
     for k in range(n):
         sc = render_scene(seed + k, preset=_PRESETS[k % len(_PRESETS)], negative=False)
         led = sc.ledge
-        jobs = [(led.box, g_true, None, 0), (_loose(led.box, sc.frame.shape, rng), g_det,
-                                             None, 2)]
+        jobs = [(led.box, g_true, None, 0)]
+        if with_prior:
+            noisy = float(led.orientation_deg + rng.normal(0.0, 3.0)) % 180.0
+            jobs.append((led.box, g_true, noisy, 3))
+        jobs.append((_loose(led.box, sc.frame.shape, rng), g_det, None, 2))
         if detector is not None:
             jobs += [(d.box, g_det, d.angle_deg, 1) for d in detector(sc.frame)[:3]]
         for box, cfg, prior, kind in jobs:
@@ -207,6 +213,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, default=1000)
     p.add_argument("--no-detector", action="store_true",
                    help="true boxes only (no detector boxes)")
+    p.add_argument("--with-prior", action="store_true",
+                   help="also search each true box with the true angle + N(0, 3 deg) as prior "
+                        "(measured: truth-prior bench row 75.2 -> 78.0 %%, but on the bundled "
+                        "sample it picked weaker pairs; not the shipped recipe)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--cache", default=None, metavar="F.npz",
                    help="keep the collected candidates here (reused when present)")
@@ -231,16 +241,17 @@ def cli(argv: list[str]) -> int:
 
         det = LedgeDetector.from_pretrained(runtime="onnx", threads=args.threads)
     cache = Path(args.cache) if args.cache else None
-    key = f"{args.n}-{args.seed}-{args.val_n}-{args.val_seed}-{int(det is not None)}"
+    key = (f"{args.n}-{args.seed}-{args.val_n}-{args.val_seed}-{int(det is not None)}"
+           f"-{int(args.with_prior)}")
     if cache is not None and cache.is_file() and str(np.load(cache)["key"]) == key:
         z = np.load(cache)
         tr = {k[3:]: z[k] for k in z.files if k.startswith("tr_")}
         va = {k[3:]: z[k] for k in z.files if k.startswith("va_")}
     else:
         print(f"collecting candidates of {args.n} training scenes", flush=True)
-        tr = collect(args.n, args.seed, det)
+        tr = collect(args.n, args.seed, det, with_prior=args.with_prior)
         print(f"collecting candidates of {args.val_n} validation scenes", flush=True)
-        va = collect(args.val_n, args.val_seed, det)
+        va = collect(args.val_n, args.val_seed, det, with_prior=args.with_prior)
         if cache is not None:
             np.savez(cache, key=key, **{f"tr_{k}": v for k, v in tr.items()},
                      **{f"va_{k}": v for k, v in va.items()})
@@ -248,8 +259,8 @@ def cli(argv: list[str]) -> int:
             "train_crops": int(tr["group"].max() + 1), "train_candidates": len(tr["label"])}
     ranker = fit_ranker(tr, hidden=args.hidden, epochs=args.epochs, meta=meta)
     rows = {}
-    for name, kind in (("true boxes", 0), ("loose boxes", 2), ("detector boxes", 1),
-                       ("all", None)):
+    for name, kind in (("true boxes", 0), ("true boxes + angle prior", 3), ("loose boxes", 2),
+                       ("detector boxes", 1), ("all", None)):
         rows[name] = {"hand_top1": top1(va["hand"], va, kind),
                       "ranker_top1": top1(ranker.logits(va["features"]), va, kind),
                       "oracle": top1(va["label"].astype(float), va, kind)}
