@@ -138,3 +138,26 @@ def test_training_tightens_boxes_and_ships(tmp_path):
 def test_cli_reports_a_missing_folder(tmp_path, capsys):
     assert cli(["--data", str(tmp_path / "nope"), "--val-data", str(tmp_path / "nope")]) == 1
     assert "not found" in capsys.readouterr().out
+
+
+def test_pipeline_runs_the_refiner_between_detector_and_geometry():
+    from ledgepose.pipeline import LedgePoseEstimator
+    from ledgepose.synth.thermal import render_scene
+    from ledgepose.types import Detection
+
+    s = render_scene(7000, preset="optris-pi450-o53")
+    box = tuple(float(v) for v in s.ledge.box)
+
+    def det(frame):
+        return [Detection(box, 0.9, "ledge", float(s.ledge.orientation_deg))]
+
+    est = LedgePoseEstimator(det, box_refiner=LedgeRefiner())  # untrained: keeps the box
+    pose, dbg = est(s.frame, camera=s.camera, altitude_m=s.altitude_m, return_debug=True)
+    assert np.allclose(dbg.refined[0].box, box) and dbg.box_probability == [0.5]
+    assert est.last_timings["box_refiner"] > 0.0
+    plain = LedgePoseEstimator(det)(s.frame, camera=s.camera, altitude_m=s.altitude_m)
+    assert (pose is None) == (plain is None)
+    if pose is not None:
+        assert pose.width_m == pytest.approx(plain.width_m)
+    with pytest.raises(TypeError, match="box_refiner"):
+        LedgePoseEstimator(det, box_refiner=object())
