@@ -207,10 +207,9 @@ def default_ranker() -> PairRanker | None:
 def ship_ranker(path: str | Path, out_dir: str | Path | None = None) -> Path:
     """Copy a ranker JSON into the weights folder and list it (sha256, recipe, measured
     numbers) as ``pair_ranker`` in ``manifest.json``."""
-    import os
     import shutil
 
-    from ledgepose.weights import sha256_file, weights_dir
+    from ledgepose.weights import sha256_file, weights_dir, write_manifest
 
     out_dir = Path(out_dir) if out_dir else weights_dir()
     ranker = PairRanker.load(path)
@@ -223,8 +222,6 @@ def ship_ranker(path: str | Path, out_dir: str | Path | None = None) -> Path:
                           "bytes": dst.stat().st_size, "hidden": int(len(ranker.b1)),
                           "features": list(FEATURES), "training": ranker.meta.get("command"),
                           "validation": ranker.meta.get("validation")}
-    tmp = man_path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(man, indent=2) + "\n")
-    os.replace(tmp, man_path)
+    write_manifest(man_path, man)
     default_ranker.cache_clear()
     return dst

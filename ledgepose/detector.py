@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
 import os
 import shutil
 import tempfile
@@ -32,7 +31,7 @@ import torch
 from ledgepose.models.yolov2 import DecodedYOLOv2, YOLOv2, YOLOv2Config, postprocess
 from ledgepose.preprocess import PreprocessConfig, boxes_from_network, preprocess_frames
 from ledgepose.types import Detection
-from ledgepose.weights import manifest_entry, sha256_file, weights_dir
+from ledgepose.weights import manifest_entry, sha256_file, weights_dir, write_manifest
 from ledgepose.weights import read_manifest as _read_manifest
 
 __all__ = ["LedgeDetector", "DetectorConfig", "read_manifest", "sha256_file", "load_weights",
@@ -316,16 +315,14 @@ def write_shipped_weights(weights: str | Path, name: str, recipe: dict[str, Any]
     }
     if make_default:
         man["default"] = name
-    tmp = man_path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(man, indent=2) + "\n")
-    os.replace(tmp, man_path)
+    write_manifest(man_path, man)
     return dst
 
 
 def load_box_refiner(name: str | None = None, manifest: str | Path | None = None) -> Any:
     """The shipped box refiner of detector ``name`` (manifest sub-entry ``box_refiner``),
     checked against its sha256, in eval mode; ``None`` when the entry lists none."""
-    from ledgepose.models.ledge_refiner import LedgeRefiner, LedgeRefinerConfig
+    from ledgepose.models.ledge_refiner import LedgeRefiner
 
     man = read_manifest(manifest)
     base = Path(manifest).parent if manifest else weights_dir()
@@ -333,10 +330,7 @@ def load_box_refiner(name: str | None = None, manifest: str | Path | None = None
     sub = entry.get("box_refiner")
     if not sub:
         return None
-    payload = load_weights(base / sub["file"], sub["sha256"])
-    model = LedgeRefiner(LedgeRefinerConfig(**payload["model"]))
-    model.load_state_dict(payload["state_dict"])
-    return model.eval()
+    return LedgeRefiner.from_payload(load_weights(base / sub["file"], sub["sha256"]))
 
 
 def cli_export(argv: list[str]) -> int:

@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-__all__ = ["weights_dir", "sha256_file", "read_manifest", "manifest_entry"]
+__all__ = ["weights_dir", "sha256_file", "read_manifest", "write_manifest", "manifest_entry"]
 
 
 def weights_dir() -> Path:
@@ -44,6 +44,16 @@ def read_manifest(path: str | Path, what: str) -> dict[str, Any]:
     if not isinstance(data, dict) or "default" not in data or "models" not in data:
         raise ValueError(f"{what} manifest {path} lacks 'default' / 'models'")
     return data
+
+
+def write_manifest(path: str | Path, manifest: dict[str, Any]) -> None:
+    """Write a manifest atomically (a temporary file, then ``os.replace``), indented JSON."""
+    import os
+
+    path = Path(path)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(manifest, indent=2) + "\n")
+    os.replace(tmp, path)
 
 
 def manifest_entry(manifest: dict[str, Any], name: str | None, base: Path,

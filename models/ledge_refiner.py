@@ -114,6 +114,13 @@ class LedgeRefiner(nn.Module):
         nn.init.zeros_(self.fc2.weight)  # starts as "keep the box"
         nn.init.zeros_(self.fc2.bias)
 
+    @classmethod
+    def from_payload(cls, payload: dict) -> LedgeRefiner:
+        """A refiner (eval mode) from a saved ``{"model": config dict, "state_dict": ...}``."""
+        model = cls(LedgeRefinerConfig(**payload["model"]))
+        model.load_state_dict(payload["state_dict"])
+        return model.eval()
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         f = self.features(x).flatten(1)
         return self.fc2(self.drop(F.leaky_relu(self.fc1(f), 0.1)))

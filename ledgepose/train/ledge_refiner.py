@@ -286,10 +286,7 @@ def train_ledge_refiner(train: dict[str, np.ndarray], val: dict[str, np.ndarray]
 
 def load_refiner(path: str | Path) -> LedgeRefiner:
     """A refiner from a ``best.pt`` / ``last.pt`` / shipped file (eval mode)."""
-    payload = torch.load(path, map_location="cpu", weights_only=False)
-    model = LedgeRefiner(LedgeRefinerConfig(**payload["model"]))
-    model.load_state_dict(payload["state_dict"])
-    return model.eval()
+    return LedgeRefiner.from_payload(torch.load(path, map_location="cpu", weights_only=True))
 
 
 def ship_ledge_refiner(checkpoint: str | Path, metrics: dict[str, Any],
@@ -298,10 +295,9 @@ def ship_ledge_refiner(checkpoint: str | Path, metrics: dict[str, Any],
     """Copy a refiner checkpoint to the weights folder as ``ledge_refiner.pt`` and record it
     as the ``box_refiner`` sub-entry of the ledge detector's manifest entry (default entry
     unless ``name``)."""
-    import os
 
     from ledgepose.detector import MANIFEST
-    from ledgepose.weights import read_manifest, sha256_file, weights_dir
+    from ledgepose.weights import read_manifest, sha256_file, weights_dir, write_manifest
 
     out_dir = Path(out_dir) if out_dir else weights_dir()
     man_path = out_dir / MANIFEST
@@ -310,7 +306,7 @@ def ship_ledge_refiner(checkpoint: str | Path, metrics: dict[str, Any],
     if name not in man["models"]:
         raise ValueError(f"unknown ledge detector {name!r}; the manifest has "
                          f"{sorted(man['models'])}")
-    payload = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    payload = torch.load(checkpoint, map_location="cpu", weights_only=True)
     dst = out_dir / "ledge_refiner.pt"
     torch.save({"model": payload["model"], "state_dict": payload["state_dict"]}, dst)
     man["models"][name]["box_refiner"] = {
@@ -318,9 +314,7 @@ def ship_ledge_refiner(checkpoint: str | Path, metrics: dict[str, Any],
         "architecture": "LedgeRefiner: 4 stride-2 conv stages + FC (ledgepose.models."
                         "ledge_refiner)", "config": payload["model"], "metrics": metrics,
         "training": recipe}
-    tmp = man_path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(man, indent=2) + "\n")
-    os.replace(tmp, man_path)
+    write_manifest(man_path, man)
     return dst
 
 
