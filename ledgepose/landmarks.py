@@ -45,6 +45,7 @@ from ledgepose.models.landmark_net import (
     LandmarkNetConfig,
     decode_landmarks,
     fuse_bn,
+    landmark_candidates,
 )
 from ledgepose.models.landmark_refiner import (
     REJECT,
@@ -61,6 +62,7 @@ from ledgepose.weights import read_manifest as _read_manifest
 __all__ = [
     "LandmarkDetector", "MANIFEST", "weights_dir", "sha256_file", "load_weights",
     "export_weights", "write_shipped", "read_manifest", "cli_export", "load_refiner",
+    "resize_square",
 ]
 
 MANIFEST = "landmarks_manifest.json"  # in ledgepose.models' weights/ folder
@@ -68,6 +70,7 @@ DEFAULT_SCORE_THRESHOLD = 0.25
 DEFAULT_PROPOSAL_THRESHOLD = 0.05  # detector score above which the refiner looks again
 DEFAULT_REFINER_THRESHOLD = 0.5  # refiner class probability below it: no landmark
 DEFAULT_REFINER_PASSES = 2  # on lm_val the second pass gains 1.5 points of accuracy
+DEFAULT_FALLBACK_PROPOSALS = 1  # 1: no fallback; the manifest says what is shipped
 
 
 def read_manifest(path: str | Path | None = None) -> dict[str, Any]:
@@ -184,6 +187,26 @@ def export_weights(checkpoint: str | Path, out_path: str | Path, name: str | Non
     return out
 
 
+def resize_square(image: np.ndarray, size_px: int) -> np.ndarray:
+    """Resize an ``(H, W, 3)`` uint8 image to ``(size_px, size_px, 3)`` (aspect not kept).
+
+    Shrinking is done in two steps: first by the largest integer factor ``f`` that keeps
+    both sides at or above ``size_px`` (the mean of ``f x f`` blocks, OpenCV's fast
+    ``INTER_AREA`` path; a remainder of under ``f`` rows / columns at the bottom / right is
+    dropped), then bilinearly by the remaining factor, which is below 2. OpenCV's
+    ``INTER_AREA`` at a non-integer factor gives nearly the same picture (mean absolute
+    difference ~1.4 of 255 on 640 x 480 frames) but took 2.5 ms against 0.4 ms here; the
+    training loader and the detector both use this function, so the network sees one
+    resampling. Enlarging is bilinear.
+    """
+    h, w = image.shape[:2]
+    f = min(w // size_px, h // size_px)
+    if f >= 2:
+        hh, ww = (h // f) * f, (w // f) * f
+        image = cv2.resize(image[:hh, :ww], (ww // f, hh // f), interpolation=cv2.INTER_AREA)
+    return cv2.resize(image, (size_px, size_px), interpolation=cv2.INTER_LINEAR)
+
+
 class LandmarkDetector:
     """One landing landmark per RGB frame.
 
@@ -204,6 +227,13 @@ class LandmarkDetector:
         refiner_threshold: refiner class probability below which a frame gives ``None``.
         refiner_passes: refiner passes; each pass after the first crops around the previous
             pass's box (a well-centred, well-scaled crop), and the last pass decides.
+        fallback_proposals: when the refiner rejects a frame's best box, its next
+            ``fallback_proposals - 1`` distinct network boxes (greedy NMS at IoU 0.3) are
+            refined in one batch and the most probable non-reject one gets the remaining
+            passes; 1: no fallback. It costs time only on frames the refiner rejects.
+        fallback_threshold: refiner class probability a fallback box needs in every pass
+            (default ``refiner_threshold``; higher keeps the extra chances from turning
+            fakes into landmarks).
     """
 
     def __init__(self, model: LandmarkNet, runtime: str = "torch",
@@ -211,17 +241,25 @@ class LandmarkDetector:
                  onnx_path: str | Path | None = None, refiner: LandmarkRefiner | None = None,
                  proposal_threshold: float = DEFAULT_PROPOSAL_THRESHOLD,
                  refiner_threshold: float = DEFAULT_REFINER_THRESHOLD,
-                 refiner_passes: int = DEFAULT_REFINER_PASSES) -> None:
+                 refiner_passes: int = DEFAULT_REFINER_PASSES,
+                 fallback_proposals: int = DEFAULT_FALLBACK_PROPOSALS,
+                 fallback_threshold: float | None = None) -> None:
         if runtime not in ("torch", "onnx"):
             raise ValueError(f"runtime must be 'torch' or 'onnx', got {runtime!r}")
         for arg, val in (("score_threshold", score_threshold),
                          ("proposal_threshold", proposal_threshold),
-                         ("refiner_threshold", refiner_threshold)):
+                         ("refiner_threshold", refiner_threshold),
+                         ("fallback_threshold", 0 if fallback_threshold is None
+                          else fallback_threshold)):
             if not 0 <= float(val) <= 1:
                 raise ValueError(f"{arg} must be in [0, 1], got {val}")
         if isinstance(refiner_passes, bool) or not isinstance(refiner_passes, int) \
                 or refiner_passes < 1:
             raise ValueError(f"refiner_passes must be an int >= 1, got {refiner_passes!r}")
+        if isinstance(fallback_proposals, bool) or not isinstance(fallback_proposals, int) \
+                or fallback_proposals < 1:
+            raise ValueError(f"fallback_proposals must be an int >= 1, got "
+                             f"{fallback_proposals!r}")
         if refiner is not None and not isinstance(refiner, LandmarkRefiner):
             raise TypeError(f"refiner must be a LandmarkRefiner or None, got "
                             f"{type(refiner).__name__}")
@@ -243,6 +281,9 @@ class LandmarkDetector:
         self.proposal_threshold = float(proposal_threshold)
         self.refiner_threshold = float(refiner_threshold)
         self.refiner_passes = int(refiner_passes)
+        self.fallback_proposals = int(fallback_proposals)
+        self.fallback_threshold = float(refiner_threshold if fallback_threshold is None
+                                        else fallback_threshold)
         self.refiner: LandmarkRefiner | None = None
         self.refiner_sha256: str | None = None
         self._refiner_runner = None
@@ -272,8 +313,9 @@ class LandmarkDetector:
             manifest: another manifest file (its weights are looked up beside it).
             refine: load the entry's ``"refiner"`` sub-entry when it has one (its file is
                 looked up beside the manifest, then among the shipped weights; the sha256 is
-                checked like the network's; its ``proposal_threshold``, ``score_threshold``
-                and ``passes``); ``False``: the single-stage detector.
+                checked like the network's; its ``proposal_threshold``, ``score_threshold``,
+                ``passes``, ``fallback_proposals`` and ``fallback_score_threshold``);
+                ``False``: the single-stage detector.
 
         Raises:
             ValueError: unknown name, missing or corrupt weights (the path is named).
@@ -290,7 +332,10 @@ class LandmarkDetector:
         extra = {} if not sub else {
             "proposal_threshold": sub.get("proposal_threshold", DEFAULT_PROPOSAL_THRESHOLD),
             "refiner_threshold": sub.get("score_threshold", DEFAULT_REFINER_THRESHOLD),
-            "refiner_passes": int(sub.get("passes", DEFAULT_REFINER_PASSES))}
+            "refiner_passes": int(sub.get("passes", DEFAULT_REFINER_PASSES)),
+            "fallback_proposals": int(sub.get("fallback_proposals",
+                                              DEFAULT_FALLBACK_PROPOSALS)),
+            "fallback_threshold": sub.get("fallback_score_threshold")}
         det = cls(model, runtime=runtime, threads=threads, refiner=refiner,
                   score_threshold=thr if score_threshold is None else score_threshold, **extra)
         det.name, det.sha256 = name, entry["sha256"]
@@ -318,7 +363,7 @@ class LandmarkDetector:
 
     # ---------------------------------------------------------------- inference
     def preprocess(self, rgb: Any, name: str = "rgb") -> np.ndarray:
-        """HxWx3 uint8 RGB -> ``(3, S, S)`` float32 in [0, 1] (resized, aspect not kept)."""
+        """HxWx3 uint8 RGB -> ``(3, S, S)`` float32 in [0, 1] (:func:`resize_square`)."""
         return self._prep(rgb, name)[0]
 
     def _prep(self, rgb: Any, name: str) -> tuple[np.ndarray, int, int]:
@@ -329,9 +374,7 @@ class LandmarkDetector:
         if frame.dtype != np.uint8:
             raise TypeError(f"{name} must be uint8 RGB, got {describe(frame)}")
         h, w = frame.shape[:2]
-        s = self.input_px
-        interp = cv2.INTER_AREA if (w > s or h > s) else cv2.INTER_LINEAR
-        small = cv2.resize(np.ascontiguousarray(frame), (s, s), interpolation=interp)
+        small = resize_square(np.ascontiguousarray(frame), self.input_px)
         return np.ascontiguousarray(small.transpose(2, 0, 1), np.float32) * (1.0 / 255), w, h
 
     def raw(self, batch: np.ndarray) -> torch.Tensor:
@@ -348,9 +391,10 @@ class LandmarkDetector:
             return []
         prepped = [self._prep(f, f"frames[{i}]") for i, f in enumerate(frames)]
         x = np.stack([p[0] for p in prepped])
-        boxes, scores, class_scores = decode_landmarks(self.raw(x))
+        raw = self.raw(x)
+        boxes, scores, class_scores = decode_landmarks(raw)
         if self.refiner is not None:
-            return self._refine(frames, boxes, scores, [p[1:] for p in prepped])
+            return self._refine(frames, raw, boxes, scores, [p[1:] for p in prepped])
         return [self._landmark(boxes[i], float(scores[i]), class_scores[i], w, h)
                 for i, (_, w, h) in enumerate(prepped)]
 
@@ -364,10 +408,12 @@ class LandmarkDetector:
             x = torch.from_numpy(crops).contiguous(memory_format=torch.channels_last)
             return self.refiner(x).contiguous()
 
-    def _refine(self, frames: Sequence[Any], boxes: torch.Tensor, scores: torch.Tensor,
-                sizes: list[tuple[int, int]]) -> list[Landmark | None]:
+    def _refine(self, frames: Sequence[Any], raw: torch.Tensor, boxes: torch.Tensor,
+                scores: torch.Tensor, sizes: list[tuple[int, int]]) -> list[Landmark | None]:
         """Second stage: crop the original frames around the network's boxes and refine
-        (``refiner_passes`` times, each pass cropping around the previous pass's box)."""
+        (``refiner_passes`` times, each pass cropping around the previous pass's box); frames
+        the refiner rejects try the network's next-best distinct boxes
+        (``fallback_proposals``)."""
         picks, props = [], []
         for i, ((w, h), box) in enumerate(zip(sizes, boxes.tolist(), strict=True)):
             px = np.array(box) * (w, h, w, h)
@@ -377,17 +423,65 @@ class LandmarkDetector:
         out: list[Landmark | None] = [None] * len(frames)
         if not picks:
             return out
-        images = [np.ascontiguousarray(as_numpy_frame(frames[i])) for i in picks]
-        for _ in range(self.refiner_passes):
+        images = {i: np.ascontiguousarray(as_numpy_frame(frames[i])) for i in picks}
+        self._cascade(out, picks, [images[i] for i in picks], props, self.refiner_passes,
+                      self.refiner_threshold)
+        missed = [i for i in picks if out[i] is None]
+        if self.fallback_proposals > 1 and missed:
+            self._fallback(out, missed, images, raw, sizes)
+        return out
+
+    def _cascade(self, out: list[Landmark | None], picks: list[int], images: list[np.ndarray],
+                 props: list[np.ndarray], passes: int, threshold: float) -> None:
+        """Refine ``props`` (frame px, one per frame ``picks[j]``) ``passes`` times and write
+        the landmarks whose last-pass class probability reaches ``threshold`` into ``out``."""
+        for _ in range(passes):
             probs, refined = self._refine_once(images, props)
             props = [r if _valid_box(r) else p for r, p in zip(refined, props, strict=True)]
         for j, i in enumerate(picks):
             p = probs[j]
             cls = int(p.argmax())
-            if cls == REJECT or float(p[cls]) < self.refiner_threshold:
+            if cls == REJECT or float(p[cls]) < threshold:
                 continue
             out[i] = _make_landmark(cls, refined[j], float(p[cls]), p[:REJECT])
-        return out
+
+    def _fallback(self, out: list[Landmark | None], missed: list[int],
+                  images: dict[int, np.ndarray], raw: torch.Tensor,
+                  sizes: list[tuple[int, int]]) -> None:
+        """Frames whose best box the refiner rejected: one refiner pass over the network's
+        next ``fallback_proposals - 1`` distinct boxes of each (one batch); the most probable
+        non-reject crop of a frame then gets the remaining passes."""
+        cand, _, _ = landmark_candidates(raw[missed], self.fallback_proposals)
+        owners, crops_img, props = [], [], []
+        for j, i in enumerate(missed):
+            w, h = sizes[i]
+            for box in cand[j, 1:].tolist():
+                px = np.array(box) * (w, h, w, h)
+                if _valid_box(px):
+                    owners.append(i)
+                    crops_img.append(images[i])
+                    props.append(px)
+        if not props:
+            return
+        probs, refined = self._refine_once(crops_img, props)
+        best: dict[int, tuple[float, np.ndarray]] = {}
+        for k, i in enumerate(owners):
+            p = probs[k]
+            cls = int(p.argmax())
+            conf = float(p[cls])
+            if cls != REJECT and conf >= self.fallback_threshold and conf > best.get(i, (0,))[0]:
+                best[i] = (conf, k)
+        picks = sorted(best)
+        if self.refiner_passes == 1:
+            for i in picks:
+                k = best[i][1]
+                cls = int(probs[k].argmax())
+                out[i] = _make_landmark(cls, refined[k], best[i][0], probs[k][:REJECT])
+        elif picks:
+            boxes = [refined[k] if _valid_box(refined[k]) else props[k]
+                     for k in (best[i][1] for i in picks)]
+            self._cascade(out, picks, [images[i] for i in picks], boxes, self.refiner_passes - 1,
+                          self.fallback_threshold)
 
     def _refine_once(self, images: list[np.ndarray], boxes_px: list[np.ndarray]
                      ) -> tuple[torch.Tensor, list[np.ndarray]]:

@@ -56,6 +56,7 @@ from torch import nn
 __all__ = [
     "LandmarkNetConfig", "DEFAULT_CONFIG", "PAPER_CONFIG", "LandmarkNet", "decode_landmarks",
     "landmark_loss", "LossWeights", "build_targets", "box_iou", "count_parameters", "fuse_bn",
+    "landmark_candidates",
 ]
 
 GRID = 7
@@ -217,6 +218,37 @@ def decode_landmarks(raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, tor
     class_scores = flat[ar, best]
     boxes = xyxy.reshape(bsz, -1, 4)[ar, best].clamp(0, 1)
     return boxes, class_scores.amax(-1), class_scores
+
+
+def landmark_candidates(raw: torch.Tensor, k: int, iou_threshold: float = 0.3
+                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The ``k`` best distinct predictions per image (greedy NMS over the 98 boxes).
+
+    Args:
+        raw: network output ``(B, 7, 7, 15)``.
+        k: candidates per image.
+        iou_threshold: a box overlapping a better one by more than this is dropped.
+
+    Returns:
+        ``boxes (B, k, 4)`` xyxy in [0, 1], ``scores (B, k)``, ``class_scores (B, k, C)``,
+        best first; images with fewer distinct boxes are padded with score ``-1``.
+        Candidate 0 is :func:`decode_landmarks`' prediction.
+    """
+    from ledgepose.models.yolov2 import nms
+
+    box, conf, probs = _split(raw)
+    bsz = raw.shape[0]
+    xyxy = _to_xyxy(box).reshape(bsz, -1, 4).clamp(0, 1)
+    flat = (conf.unsqueeze(-1) * probs.unsqueeze(-2)).reshape(bsz, xyxy.shape[1], -1)
+    best = flat.amax(-1)
+    out_b = torch.zeros(bsz, k, 4, dtype=xyxy.dtype)
+    out_s = torch.full((bsz, k), -1.0, dtype=xyxy.dtype)
+    out_c = torch.zeros(bsz, k, flat.shape[-1], dtype=xyxy.dtype)
+    for i in range(bsz):
+        keep = nms(xyxy[i], best[i], iou_threshold)[:k]
+        n = keep.numel()
+        out_b[i, :n], out_s[i, :n], out_c[i, :n] = xyxy[i, keep], best[i, keep], flat[i, keep]
+    return out_b, out_s, out_c
 
 
 def build_targets(boxes: torch.Tensor, classes: torch.Tensor, grid: int = GRID

@@ -120,3 +120,30 @@ def _fit_tiny_batch():
         loss.backward()
         opt.step()
     assert loss.item() < 0.25 * first
+
+
+def test_candidates_are_distinct_and_start_with_the_best():
+    from ledgepose.models.landmark_net import landmark_candidates
+
+    torch.manual_seed(0)
+    raw = torch.randn(3, 7, 7, 15) * 2
+    boxes, scores, cls = landmark_candidates(raw, 5)
+    b0, s0, c0 = decode_landmarks(raw)
+    assert boxes.shape == (3, 5, 4) and scores.shape == (3, 5) and cls.shape == (3, 5, 5)
+    assert torch.allclose(boxes[:, 0], b0) and torch.allclose(scores[:, 0], s0)
+    assert torch.allclose(cls[:, 0], c0)
+    assert (scores[:, :-1] >= scores[:, 1:]).all()  # best first
+    for i in range(3):
+        for a in range(5):
+            for b in range(a + 1, 5):
+                assert float(box_iou(boxes[i, a], boxes[i, b])) <= 0.3
+    # one confident box in an otherwise empty output comes first; asking for more boxes
+    # than the 98 the grid holds pads with score -1
+    one = torch.full((1, 7, 7, 15), -12.0)
+    one[0, 3, 4, :4] = 0.0
+    one[0, 3, 4, 4] = 12.0
+    one[0, 3, 4, 10] = 12.0
+    b, s, _ = landmark_candidates(one, 100, iou_threshold=1.0)
+    assert s[0, 0] > 0.99 and (s[0, 1:98] < 1e-4).all() and (s[0, 98:] == -1).all()
+    assert torch.allclose(b[0, 0], torch.tensor([4.5 / 7 - 0.125, 3.5 / 7 - 0.125,
+                                                 4.5 / 7 + 0.125, 3.5 / 7 + 0.125]))

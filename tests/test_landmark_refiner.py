@@ -360,3 +360,57 @@ def test_refined_detector_finds_designs_and_rejects_the_fake(det):
     assert good >= 9
     assert sum(lm is None for lm in det.batch(fakes)) >= 7
     assert det(np.zeros((240, 320, 3), np.uint8)) is None
+
+
+def _logits(cls: int, prob: float) -> list[float]:
+    """Refiner output row: class ``cls`` at softmax probability ``prob``, box (0.2..0.8)."""
+    row = [0.0] * 6
+    row[cls] = float(np.log(5 * prob / (1 - prob)))
+    return row + [0.2, 0.2, 0.8, 0.8]
+
+
+def test_fallback_proposals_try_the_next_boxes_when_the_refiner_rejects():
+    rgb = render_scene(40)[0]
+
+    def scripted(script):
+        calls = []
+
+        def refiner_raw(crops):
+            calls.append(len(crops))
+            rows = script[len(calls) - 1]
+            assert len(rows) == len(crops)
+            return torch.tensor(rows)
+        return calls, refiner_raw
+
+    reject = [_logits(REJECT, 0.99)]
+    fallback = [_logits(1, 0.8), _logits(2, 0.99), _logits(3, 0.95)]
+    for fb, last, expect in ((4, 0.97, "eight_squares"), (4, 0.85, None), (1, None, None)):
+        det = _plain_detector(refiner=LandmarkRefiner(), proposal_threshold=0.0,
+                              fallback_proposals=fb, fallback_threshold=0.9)
+        script = [reject, reject, fallback, [_logits(2, 0.97 if last is None else last)]]
+        calls, det.refiner_raw = scripted(script)
+        lm = det(rgb)
+        # two passes on the best box; then (fallback) the 3 next boxes in one batch, and the
+        # most probable non-reject one above the threshold (class 2, not class 1 at 0.8)
+        # gets the remaining pass, whose probability must reach the fallback threshold too
+        assert calls == ([1, 1, 3, 1] if fb > 1 else [1, 1])
+        assert (lm.label if lm else None) == expect
+        if lm:
+            assert lm.score == pytest.approx(0.97, abs=1e-5)
+    # a best box the refiner accepts never pays for the fallback
+    det = _plain_detector(refiner=LandmarkRefiner(), proposal_threshold=0.0,
+                          fallback_proposals=4)
+    calls, det.refiner_raw = scripted([[_logits(0, 0.99)], [_logits(0, 0.99)]])
+    assert det(rgb).label == "t_shape" and calls == [1, 1]
+    with pytest.raises(ValueError, match="fallback_proposals"):
+        _plain_detector(refiner=LandmarkRefiner(), fallback_proposals=0)
+    with pytest.raises(ValueError, match="fallback_threshold"):
+        _plain_detector(refiner=LandmarkRefiner(), fallback_threshold=1.5)
+
+
+@needs_refiner
+def test_shipped_fallback_settings_are_loaded():
+    sub = _shipped_sub()
+    det = LandmarkDetector.from_pretrained()
+    assert det.fallback_proposals == sub.get("fallback_proposals", 1)
+    assert det.fallback_threshold == sub.get("fallback_score_threshold", sub["score_threshold"])

@@ -90,3 +90,21 @@ def test_train_cli_writes_checkpoints_and_weights(folder, tmp_path):
     assert data["default"] == "tiny" and data["models"]["tiny"]["config"]["fc_features"] == 16
     det = LandmarkDetector.from_pretrained(manifest=man)
     assert det.model.config.fc_features == 16
+
+
+def test_train_init_fine_tunes_given_weights(folder, tmp_path):
+    out = tmp_path / "run"
+    args = ["train", "landmarks", "--data", str(folder), "--val", str(folder), "--epochs", "1",
+            "--batch-size", "4", "--fc", "16", "--lr", "0"]
+    assert main([*args, "--out", str(out)]) == 0
+    # lr 0: a run that starts from these weights must keep them (EMA of equal weights)
+    assert main([*args, "--out", str(tmp_path / "ft"), "--init", str(out / "best.pt")]) == 0
+    a = torch.load(out / "best.pt", weights_only=True)["model"]
+    b = torch.load(tmp_path / "ft" / "best.pt", weights_only=True)["model"]
+    for k in a:
+        if a[k].is_floating_point() and "running" not in k:
+            torch.testing.assert_close(a[k], b[k], msg=k)
+    # another configuration, or a missing file: a clear error, exit status 2
+    assert main([*args[:-4], "--fc", "32", "--out", str(tmp_path / "x"), "--init",
+                 str(out / "best.pt")]) == 2
+    assert main([*args, "--out", str(tmp_path / "y"), "--init", str(tmp_path / "no.pt")]) == 2

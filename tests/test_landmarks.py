@@ -152,3 +152,25 @@ def test_corrupt_or_missing_weights_are_named(tmp_path):
         LandmarkDetector.from_pretrained("nope", manifest=man)
     with pytest.raises(ValueError, match="manifest not found"):
         LandmarkDetector.from_pretrained(manifest=tmp_path / "missing.json")
+
+
+@pytest.mark.parametrize("hw", [(480, 640), (416, 416), (720, 1280), (240, 320), (100, 150),
+                                (449, 673)])
+def test_resize_square_is_close_to_area_resampling(hw):
+    import cv2
+
+    from ledgepose.landmarks import resize_square
+
+    rgb = render_scene(5, LandmarkSceneConfig(image_sizes_px=((hw[1], hw[0]),)))[0]
+    out = resize_square(rgb, 224)
+    assert out.shape == (224, 224, 3) and out.dtype == np.uint8
+    interp = cv2.INTER_AREA if min(hw) > 224 else cv2.INTER_LINEAR
+    ref = cv2.resize(rgb, (224, 224), interpolation=interp)
+    diff = np.abs(out.astype(np.int16) - ref)
+    assert diff.mean() < 3.0  # the same picture; exact where no shrinking happens
+    if min(hw) <= 224:
+        assert diff.max() == 0
+    # an integer factor is exactly OpenCV's block mean
+    big = cv2.resize(rgb, (448, 448), interpolation=cv2.INTER_LINEAR)
+    np.testing.assert_array_equal(resize_square(big, 224),
+                                  cv2.resize(big, (224, 224), interpolation=cv2.INTER_AREA))

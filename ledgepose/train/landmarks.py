@@ -3,7 +3,8 @@
 Data: a labelImg folder (``images/`` with ``labels/*.txt`` YOLO or ``annotations/*.xml`` VOC
 beside it, as ``ledgepose synth landmarks`` writes); an image without a label (or an empty one)
 is a negative, e.g. the fake. Images are resized to the network input (the paper: "we first
-resize the input image into 224 x 224", aspect not kept) and held in memory as uint8.
+resize the input image into 224 x 224", aspect not kept) with the detector's own
+:func:`ledgepose.landmarks.resize_square`, and held in memory as uint8.
 
 Augmentation (kornia, per batch): the paper's "exposure, saturation and hue" jitter done as
 darknet does it (value and saturation scaled by a factor in ``[1/f, f]``, hue shifted; as one
@@ -35,6 +36,7 @@ import cv2
 import numpy as np
 import torch
 
+from ledgepose.landmarks import load_weights, resize_square
 from ledgepose.models.landmark_net import (
     DEFAULT_CONFIG,
     PAPER_CONFIG,
@@ -113,7 +115,7 @@ def load_folder(folder: str | Path, size_px: int = 224, limit: int | None = None
         if bgr is None:
             raise ValueError(f"could not read image {path}")
         h, w = bgr.shape[:2]
-        images[i] = cv2.resize(bgr, (size_px, size_px), interpolation=cv2.INTER_AREA)[..., ::-1]
+        images[i] = resize_square(bgr, size_px)[..., ::-1]
         b, c = read_labels(path, w, h, LANDMARK_CLASSES)
         if len(c):
             boxes[i] = np.clip(b[0] / np.array([w, h, w, h], np.float32), 0, 1)
@@ -264,18 +266,32 @@ def _save(path: Path, ema: torch.nn.Module, net_cfg: LandmarkNetConfig, epoch: i
 
 
 def train(train_data: tuple, val_data: tuple, net_cfg: LandmarkNetConfig, cfg: TrainConfig,
-          out_dir: str | Path, log=print) -> tuple[LandmarkNet, dict]:
+          out_dir: str | Path, log=print, init: str | Path | None = None
+          ) -> tuple[LandmarkNet, dict]:
     """Train; returns the EMA model and its best validation metrics.
 
     Writes ``last.pt`` each epoch and ``best.pt`` on the best validation accuracy (ties: IoU)
-    to ``out_dir``; each holds ``{"model", "config", "epoch", "metrics"}``.
+    to ``out_dir``; each holds ``{"model", "config", "epoch", "metrics"}``. ``init``: start
+    from these weights (a ``best.pt`` / ``last.pt`` or a shipped ``.pt``; its network
+    config must equal ``net_cfg``), e.g. to fine-tune.
+
+    Raises:
+        ValueError: ``init`` is missing, unreadable, or of another network configuration.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
     images, boxes, classes = train_data
-    model = LandmarkNet(net_cfg).to(memory_format=torch.channels_last)
+    model = LandmarkNet(net_cfg)
+    if init is not None:
+        state, init_cfg = load_weights(init)
+        if init_cfg != net_cfg:
+            raise ValueError(f"init weights {init} are a {init_cfg}, not the {net_cfg} "
+                             "being trained")
+        model.load_state_dict({k: v for k, v in state.items() if k != "n_averaged"})
+        log(f"initialised from {init}")
+    model = model.to(memory_format=torch.channels_last)
     ema = _Ema(model, cfg.ema_decay)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = len(images) // cfg.batch_size
@@ -428,6 +444,8 @@ def cli(argv: list[str]) -> int:
                    help="train only FC1 + D1 on the frozen conv layers of this checkpoint")
     p.add_argument("--weights-out", default=None,
                    help="also write the best model as shipped weights (.pt) + manifest entry")
+    p.add_argument("--init", default=None,
+                   help="start from these weights (best.pt / last.pt / models/weights/*.pt)")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     net_cfg = PAPER_CONFIG if args.paper else LandmarkNetConfig(fc_features=args.fc)
@@ -444,7 +462,12 @@ def cli(argv: list[str]) -> int:
         _, best = train_head(args.head_only_from, train_data, val_data, net_cfg, cfg, args.out,
                              log=log)
     else:
-        _, best = train(train_data, val_data, net_cfg, cfg, args.out, log=log)
+        try:
+            _, best = train(train_data, val_data, net_cfg, cfg, args.out, log=log,
+                            init=args.init)
+        except ValueError as exc:
+            print(f"ledgepose train landmarks: {exc}", flush=True)
+            return 2
     print("best " + json.dumps(best), flush=True)
     if args.weights_out:
         from ledgepose.landmarks import export_weights
