@@ -15,7 +15,9 @@ Second stage (beyond the paper): when the manifest entry has a ``"refiner"`` sub
 frame whose network score reaches its ``proposal_threshold`` is cropped around the network's
 box from the original frame and passed to :class:`ledgepose.models.landmark_refiner.
 LandmarkRefiner`, whose class, box and probability are returned (``None`` when it rejects:
-the fake, or nothing). ``from_pretrained(refine=False)`` is the paper's single stage.
+the fake, or nothing). When it rejects the best box, the network's next distinct boxes get
+the same look (``fallback_proposals``): the network's localisation, not the refiner, causes
+most remaining misses. ``from_pretrained(refine=False)`` is the paper's single stage.
 
 Example:
     >>> import numpy as np, ledgepose as lp
@@ -464,7 +466,7 @@ class LandmarkDetector:
         if not props:
             return
         probs, refined = self._refine_once(crops_img, props)
-        best: dict[int, tuple[float, np.ndarray]] = {}
+        best: dict[int, tuple[float, int]] = {}  # frame -> (probability, crop index)
         for k, i in enumerate(owners):
             p = probs[k]
             cls = int(p.argmax())

@@ -21,10 +21,11 @@ FC1    fully connected 2048 -> ``fc_features`` + leaky (+ dropout)    fc_feature
 FC2    fully connected -> 6 class logits + 4 box values               (B, 10)
 ====== ============================================================ ============
 
-0.36 M parameters (1.4 MB). With ``conv_stride=1`` (conv + pool per stage) 16 M
-multiply-adds, 0.44 ms per crop on onnxruntime with one thread; with ``conv_stride=2``
-(stride-2 convs, the shipped refiner) 4 M, 0.15 ms. On ``lm_val`` (two passes) the first
-reaches 98.2 % accuracy, the second 97.6 %; the second is shipped for speed.
+0.36 M parameters (1.4 MB). With ``conv_stride=1`` (conv + pool per stage, the shipped
+refiner) 16 M multiply-adds, 0.44 ms per crop on onnxruntime with one thread; with
+``conv_stride=2`` (stride-2 convs) 4 M, 0.15 ms. On ``lm_val`` (two passes) the first
+reaches 98.2 % accuracy, the second 97.6 % and it took the fake for the circles on the
+benchmark (1 %), so the first is shipped.
 
 Conventions: crops are ``(B, 3, S, S)`` RGB float in [0, 1]. Box values are
 ``(x1, y1, x2, y2)`` as fractions of the crop's extent (0: its left / top edge, 1: its right /

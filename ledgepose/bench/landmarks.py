@@ -6,7 +6,8 @@ the paper's FC-4096 size in the same run:
 accuracy (label right and IoU >= 0.5 with the true board box; a ``None`` counts as wrong),
 mean IoU over landmark frames (``None`` counts 0), accuracy at each brightness 10, 20 .. 90,
 how often the asymmetric fake is taken for the concentric circles, how often it is rejected,
-and milliseconds per frame (a 640 x 480 frame, resize included) for torch and onnxruntime.
+and milliseconds per frame (a 640 x 480 frame, resize included) for torch and onnxruntime;
+for the refined detector also on a fake frame, whose rejection runs the fallback proposals.
 
 The scenes come from seeds the training never used (``--seed``, default 7); every landmark
 kind appears equally often at every brightness level.
@@ -154,6 +155,12 @@ def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int =
         row["proposal_threshold"] = refined_t.proposal_threshold
         row["refiner_threshold"] = refined_t.refiner_threshold
         row["refiner_passes"] = refined_t.refiner_passes
+        row["fallback_proposals"] = refined_t.fallback_proposals
+        row["fallback_threshold"] = refined_t.fallback_threshold
+        # the slow path: a fake the refiner rejects, so its fallback boxes are refined too
+        fake, _ = render_scene(seed + 1, LandmarkSceneConfig(image_sizes_px=((640, 480),)),
+                               kind="fake")
+        row["onnxruntime_fake_frame"] = time_detector(refined_o, fake, n_time)
         rows[f"shipped ({shipped_t.name}) + refiner"] = row
     paper, trained, info = _paper_model(paper_checkpoint)
     paper_o = LandmarkDetector(copy.deepcopy(paper), runtime="onnx", threads=threads)
@@ -199,9 +206,11 @@ def table(result: dict[str, Any]) -> str:
             lines.append(f"\n{name}: proposals from network score >= "
                          f"{r['proposal_threshold']:.2f}, refiner probability >= "
                          f"{r['refiner_threshold']:.2f}, {r['refiner_passes']} refiner "
-                         "pass(es); the timing frame "
-                         f"{'reaches' if r['timing_frame_refined'] else 'does NOT reach'} the "
-                         "refiner.")
+                         f"pass(es), {r['fallback_proposals']} proposals when the best is "
+                         f"rejected (probability >= {r['fallback_threshold']:.2f}); the timing "
+                         f"frame {'reaches' if r['timing_frame_refined'] else 'does NOT reach'}"
+                         " the refiner; on a fake frame (rejected, so the fallback runs) "
+                         f"onnxruntime takes {r['onnxruntime_fake_frame']['ms_median']:.2f} ms.")
         if not r.get("trained"):
             lines.append(f"\n{name}: not trained; size and speed only (random weights).")
     return "\n".join(lines)

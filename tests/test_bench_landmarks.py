@@ -1,0 +1,39 @@
+from __future__ import annotations
+
+import json
+
+from ledgepose.bench.landmarks import LEVELS, make_scenes
+from ledgepose.cli import main
+
+
+def test_scenes_cover_every_level_and_kind():
+    frames, truths = make_scenes(5, 3, seed=7)
+    assert len(frames) == len(truths) == 5 * len(LEVELS) + 3
+    kinds = [t.kind for t in truths]
+    assert kinds[-3:] == ["fake"] * 3
+    for i, level in enumerate(LEVELS):
+        block = truths[5 * i:5 * i + 5]
+        assert {round(t.brightness) for t in block} == {level}
+        assert len({t.kind for t in block}) == 5
+
+
+def test_bench_landmarks_command(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    rc = main(["bench", "landmarks", "--n-per-level", "1", "--n-fake", "2", "--n-time", "3",
+               "--threads", "1", "--json", str(out)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    result = json.loads(out.read_text())
+    rows = result["models"]
+    assert len(rows) == 3 and "paper FC-4096" in rows
+    refined = next(r for r in rows.values() if r.get("refiner"))
+    for key in ("accuracy", "mean_iou", "worst_brightness_accuracy", "fake_as_circles_rate",
+                "fake_rejected_rate", "confusion"):
+        assert key in refined
+    assert refined["frames"] == len(LEVELS)
+    assert 0 <= refined["accuracy"] <= 1
+    assert sum(map(sum, refined["confusion"])) == len(LEVELS)
+    for t in (refined["torch"], refined["onnxruntime"], refined["onnxruntime_fake_frame"]):
+        assert t["ms_min"] <= t["ms_median"] <= t["ms_p99"] and t["fps"] > 0
+    assert not rows["paper FC-4096"]["trained"]  # no checkpoint given: size and speed only
+    assert "| model |" in text and "fallback" in text and "not trained" in text
