@@ -58,7 +58,7 @@ from ledgepose.models.landmark_refiner import (
     decode_refiner,
 )
 from ledgepose.types import LANDMARK_CLASSES, Landmark
-from ledgepose.weights import manifest_entry, sha256_file, weights_dir
+from ledgepose.weights import manifest_entry, sha256_file, weights_dir, write_manifest
 from ledgepose.weights import read_manifest as _read_manifest
 
 __all__ = [
@@ -169,6 +169,10 @@ def export_weights(checkpoint: str | Path, out_path: str | Path, name: str | Non
         manifest: manifest path (default: ``landmarks_manifest.json`` beside ``out_path``).
         make_default: make this entry the manifest's ``default``.
 
+    An entry of the same name is replaced, except its ``"refiner"`` sub-entry (the second
+    stage's file and thresholds), which is kept; re-check those thresholds on validation
+    scenes after re-shipping the network.
+
     Returns:
         ``out_path``.
     """
@@ -177,15 +181,18 @@ def export_weights(checkpoint: str | Path, out_path: str | Path, name: str | Non
     man_path = Path(manifest) if manifest else out.parent / MANIFEST
     data = json.loads(man_path.read_text()) if man_path.is_file() else {"models": {}}
     key = name or out.stem
+    old = data["models"].get(key, {})
     data["models"][key] = {
         **entry, "input_px": ck["config"]["input_px"],
         "classes": list(LANDMARK_CLASSES), "score_threshold": DEFAULT_SCORE_THRESHOLD,
         "recipe": recipe or {}, "metrics": metrics if metrics is not None else ck.get("metrics"),
         "epoch": ck.get("epoch"),
     }
+    if "refiner" in old:  # the second stage is its own file: re-shipping the network keeps it
+        data["models"][key]["refiner"] = old["refiner"]
     if make_default or "default" not in data:
         data["default"] = key
-    man_path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    write_manifest(man_path, data)
     return out
 
 

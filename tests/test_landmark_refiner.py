@@ -240,12 +240,25 @@ def test_train_cli_and_ship(folder, tmp_path):
     entry = data["models"][data["default"]]
     shutil.copy(weights_dir() / entry["file"], tmp_path / entry["file"])
     man.write_text(json.dumps(data))
-    ship_refiner(out / "best.pt", tmp_path / "ref.pt", manifest=man, score_threshold=0.3)
+    ship_refiner(out / "best.pt", tmp_path / "ref.pt", manifest=man, score_threshold=0.3,
+                 fallback_proposals=3, fallback_score_threshold=0.8)
     sub = read_manifest(man)["models"][data["default"]]["refiner"]
     assert sub["file"] == "ref.pt" and sub["score_threshold"] == 0.3
     det = LandmarkDetector.from_pretrained(manifest=man)
     assert det.refiner is not None and det.refiner_threshold == 0.3
     assert det.refiner_sha256 == sub["sha256"]
+    assert det.fallback_proposals == 3 and det.fallback_threshold == 0.8
+    # re-shipping the network under the same name keeps the refiner sub-entry
+    from ledgepose.landmarks import export_weights
+
+    net_run = tmp_path / "net"
+    assert main(["train", "landmarks", "--data", str(folder), "--val", str(folder), "--out",
+                 str(net_run), "--epochs", "1", "--batch-size", "4", "--fc", "16"]) == 0
+    export_weights(net_run / "best.pt", tmp_path / "net.pt", name=data["default"], manifest=man)
+    entry = read_manifest(man)["models"][data["default"]]
+    assert entry["file"] == "net.pt" and entry["refiner"] == sub
+    det = LandmarkDetector.from_pretrained(manifest=man)
+    assert det.model.config.fc_features == 16 and det.refiner_sha256 == sub["sha256"]
     assert main(["train", "landmark-refiner", "--data", str(tmp_path / "nope")]) == 1
 
 

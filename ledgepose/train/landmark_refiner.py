@@ -363,16 +363,18 @@ def train(data: dict[str, torch.Tensor], val: dict[str, torch.Tensor] | None,
 def ship_refiner(checkpoint: str | Path, out_path: str | Path, manifest: str | Path | None = None,
                  model_name: str | None = None, score_threshold: float = 0.5,
                  proposal_threshold: float = 0.05, passes: int = 2, recipe: dict | None = None,
-                 metrics: dict | None = None) -> Path:
+                 metrics: dict | None = None, fallback_proposals: int = 1,
+                 fallback_score_threshold: float | None = None) -> Path:
     """Write a shipped refiner file (``{"model", "config"}``, float32) and record it as the
     ``"refiner"`` sub-entry of a landmark manifest entry (default: the manifest's default),
-    with the thresholds and passes :class:`ledgepose.LandmarkDetector` uses (choose them on
-    validation scenes, never on the benchmark's).
+    with the thresholds, passes and fallback settings :class:`ledgepose.LandmarkDetector`
+    uses (choose them on validation scenes, never on the benchmark's).
 
     Returns:
         ``out_path``.
     """
     from ledgepose.landmarks import MANIFEST, write_shipped
+    from ledgepose.weights import write_manifest
 
     ck, entry = write_shipped(checkpoint, out_path)
     out = Path(out_path)
@@ -382,10 +384,13 @@ def ship_refiner(checkpoint: str | Path, out_path: str | Path, manifest: str | P
     data["models"][key]["refiner"] = {
         **entry, "score_threshold": score_threshold,
         "proposal_threshold": proposal_threshold, "passes": int(passes),
+        "fallback_proposals": int(fallback_proposals),
+        **({} if fallback_score_threshold is None
+           else {"fallback_score_threshold": float(fallback_score_threshold)}),
         "recipe": recipe if recipe is not None else ck.get("recipe", {}),
         "metrics": metrics if metrics is not None else ck.get("metrics"), "epoch": ck.get("epoch"),
     }
-    man_path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    write_manifest(man_path, data)
     return out
 
 
