@@ -224,6 +224,9 @@ def landmark_candidates(raw: torch.Tensor, k: int, iou_threshold: float = 0.3
                         ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The ``k`` best distinct predictions per image (greedy NMS over the 98 boxes).
 
+    Greedy NMS that stops once ``k`` boxes are kept (a full NMS over all 98 boxes cost
+    ~4 ms here; this visits only as many boxes as it needs).
+
     Args:
         raw: network output ``(B, 7, 7, 15)``.
         k: candidates per image.
@@ -234,8 +237,6 @@ def landmark_candidates(raw: torch.Tensor, k: int, iou_threshold: float = 0.3
         best first; images with fewer distinct boxes are padded with score ``-1``.
         Candidate 0 is :func:`decode_landmarks`' prediction.
     """
-    from ledgepose.models.yolov2 import nms
-
     box, conf, probs = _split(raw)
     bsz = raw.shape[0]
     xyxy = _to_xyxy(box).reshape(bsz, -1, 4).clamp(0, 1)
@@ -244,9 +245,18 @@ def landmark_candidates(raw: torch.Tensor, k: int, iou_threshold: float = 0.3
     out_b = torch.zeros(bsz, k, 4, dtype=xyxy.dtype)
     out_s = torch.full((bsz, k), -1.0, dtype=xyxy.dtype)
     out_c = torch.zeros(bsz, k, flat.shape[-1], dtype=xyxy.dtype)
+    from ledgepose.models.yolov2 import box_iou as pairwise_iou
+
     for i in range(bsz):
-        keep = nms(xyxy[i], best[i], iou_threshold)[:k]
-        n = keep.numel()
+        keep: list[int] = []
+        for j in torch.sort(best[i], descending=True, stable=True).indices.tolist():
+            if keep and bool((pairwise_iou(xyxy[i, keep], xyxy[i, j:j + 1])
+                              > iou_threshold).any()):
+                continue
+            keep.append(j)
+            if len(keep) == k:
+                break
+        n = len(keep)
         out_b[i, :n], out_s[i, :n], out_c[i, :n] = xyxy[i, keep], best[i, keep], flat[i, keep]
     return out_b, out_s, out_c
 

@@ -1,7 +1,7 @@
 """Second-stage landmark refiner: a small CNN that re-looks at the landmark at full resolution.
 
 **Beyond the paper.** The landmark paper (000_*) stops at its single-shot detector. Measured on
-our scenes, that detector (FC-128, ``landmark_net_fc128``) reaches only 74.8 % accuracy (label
+our scenes, that detector (FC-128, ``landmark_net_fc128``) reaches only 73-75 % accuracy (label
 right and IoU >= 0.5; target 99.5 %), mean IoU 0.61 (target 0.80) and takes the asymmetric
 fake for the concentric circles 88 % of the time (target 0 %). Labels are mostly right; the
 loss is localisation (median IoU of right labels 0.68) and the fake: frames are resized to

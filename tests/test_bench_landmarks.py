@@ -36,4 +36,4 @@ def test_bench_landmarks_command(tmp_path, capsys):
     for t in (refined["torch"], refined["onnxruntime"], refined["onnxruntime_fake_frame"]):
         assert t["ms_min"] <= t["ms_median"] <= t["ms_p99"] and t["fps"] > 0
     assert not rows["paper FC-4096"]["trained"]  # no checkpoint given: size and speed only
-    assert "| model |" in text and "fallback" in text and "not trained" in text
+    assert "| model |" in text and "fake frame" in text and "not trained" in text

@@ -7,7 +7,8 @@ accuracy (label right and IoU >= 0.5 with the true board box; a ``None`` counts 
 mean IoU over landmark frames (``None`` counts 0), accuracy at each brightness 10, 20 .. 90,
 how often the asymmetric fake is taken for the concentric circles, how often it is rejected,
 and milliseconds per frame (a 640 x 480 frame, resize included) for torch and onnxruntime;
-for the refined detector also on a fake frame, whose rejection runs the fallback proposals.
+for the refined detector also on a fake frame (the path of a rejection, with the fallback
+proposals when they are on).
 
 The scenes come from seeds the training never used (``--seed``, default 7); every landmark
 kind appears equally often at every brightness level.
@@ -203,13 +204,16 @@ def table(result: dict[str, Any]) -> str:
                  f"{result['load_average_1min']:.1f} at the end (other jobs slow the timings).")
     for name, r in result["models"].items():
         if r.get("refiner"):
+            fallback = (f"{r['fallback_proposals']} proposals when the best is rejected "
+                        f"(probability >= {r['fallback_threshold']:.2f})"
+                        if r["fallback_proposals"] > 1 else "no fallback proposals")
             lines.append(f"\n{name}: proposals from network score >= "
                          f"{r['proposal_threshold']:.2f}, refiner probability >= "
                          f"{r['refiner_threshold']:.2f}, {r['refiner_passes']} refiner "
-                         f"pass(es), {r['fallback_proposals']} proposals when the best is "
-                         f"rejected (probability >= {r['fallback_threshold']:.2f}); the timing "
-                         f"frame {'reaches' if r['timing_frame_refined'] else 'does NOT reach'}"
-                         " the refiner; on a fake frame (rejected, so the fallback runs) "
+                         f"pass(es), {fallback}; the timing frame "
+                         f"{'reaches' if r['timing_frame_refined'] else 'does NOT reach'}"
+                         " the refiner; on a fake frame (rejected"
+                         f"{', so the fallback runs' if r['fallback_proposals'] > 1 else ''}) "
                          f"onnxruntime takes {r['onnxruntime_fake_frame']['ms_median']:.2f} ms.")
         if not r.get("trained"):
             lines.append(f"\n{name}: not trained; size and speed only (random weights).")
