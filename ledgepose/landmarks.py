@@ -124,6 +124,13 @@ def load_refiner(path: str | Path, sha256: str | None = None) -> LandmarkRefiner
     return model.eval()
 
 
+def _accepted(probs: torch.Tensor, threshold: float) -> int | None:
+    """The class of one crop's refiner probabilities ``(6,)``, or ``None`` when it is the
+    reject class or its probability is below ``threshold``."""
+    cls = int(probs.argmax())
+    return None if cls == REJECT or float(probs[cls]) < threshold else cls
+
+
 def _valid_box(box: np.ndarray) -> bool:
     return bool(np.isfinite(box).all() and box[2] - box[0] >= 1 and box[3] - box[1] >= 1)
 
@@ -448,11 +455,9 @@ class LandmarkDetector:
             probs, refined = self._refine_once(images, props)
             props = [r if _valid_box(r) else p for r, p in zip(refined, props, strict=True)]
         for j, i in enumerate(picks):
-            p = probs[j]
-            cls = int(p.argmax())
-            if cls == REJECT or float(p[cls]) < threshold:
-                continue
-            out[i] = _make_landmark(cls, refined[j], float(p[cls]), p[:REJECT])
+            cls = _accepted(probs[j], threshold)
+            if cls is not None:
+                out[i] = _make_landmark(cls, refined[j], float(probs[j, cls]), probs[j, :REJECT])
 
     def _fallback(self, out: list[Landmark | None], missed: list[int],
                   images: dict[int, np.ndarray], raw: torch.Tensor,
@@ -475,17 +480,15 @@ class LandmarkDetector:
         probs, refined = self._refine_once(crops_img, props)
         best: dict[int, tuple[float, int]] = {}  # frame -> (probability, crop index)
         for k, i in enumerate(owners):
-            p = probs[k]
-            cls = int(p.argmax())
-            conf = float(p[cls])
-            if cls != REJECT and conf >= self.fallback_threshold and conf > best.get(i, (0,))[0]:
-                best[i] = (conf, k)
+            cls = _accepted(probs[k], self.fallback_threshold)
+            if cls is not None and float(probs[k, cls]) > best.get(i, (0,))[0]:
+                best[i] = (float(probs[k, cls]), k)
         picks = sorted(best)
         if self.refiner_passes == 1:
             for i in picks:
                 k = best[i][1]
                 cls = int(probs[k].argmax())
-                out[i] = _make_landmark(cls, refined[k], best[i][0], probs[k][:REJECT])
+                out[i] = _make_landmark(cls, refined[k], best[i][0], probs[k, :REJECT])
         elif picks:
             boxes = [refined[k] if _valid_box(refined[k]) else props[k]
                      for k in (best[i][1] for i in picks)]

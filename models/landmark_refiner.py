@@ -49,7 +49,7 @@ from ledgepose.types import LANDMARK_CLASSES
 __all__ = [
     "RefinerConfig", "DEFAULT_REFINER_CONFIG", "REFINER_CLASSES", "REJECT", "LandmarkRefiner",
     "crop_square", "crop_to_frame_boxes", "frame_to_crop_boxes", "decode_refiner",
-    "refiner_loss", "giou",
+    "refiner_loss", "giou", "box_l1_giou",
 ]
 
 REFINER_CLASSES: tuple[str, ...] = (*LANDMARK_CLASSES, "reject")
@@ -239,6 +239,19 @@ def giou(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return iou, iou - (hull - union) / hull
 
 
+def box_l1_giou(pred: torch.Tensor, target: torch.Tensor, pos: torch.Tensor,
+                out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The box terms of the refiner losses: the mean L1 (summed over x1, y1, x2, y2) and the
+    mean ``1 - GIoU`` of ``pred`` against ``target`` (both ``(B, 4)``) over the rows where
+    ``pos`` (``(B,)`` bool) holds; both are ``0 * out.sum()`` (zero, in ``out``'s graph)
+    when no row does."""
+    if not pos.any():
+        zero = out.sum() * 0
+        return zero, zero
+    l1 = (pred[pos] - target[pos]).abs().sum(-1).mean()
+    return l1, (1 - giou(pred[pos], target[pos])[1]).mean()
+
+
 def refiner_loss(out: torch.Tensor, classes: torch.Tensor, boxes: torch.Tensor,
                  box_l1: float = 5.0, box_giou: float = 2.0, label_smoothing: float = 0.02
                  ) -> dict[str, torch.Tensor]:
@@ -255,12 +268,7 @@ def refiner_loss(out: torch.Tensor, classes: torch.Tensor, boxes: torch.Tensor,
     """
     logits, pred = out[:, : len(REFINER_CLASSES)], out[:, len(REFINER_CLASSES):]
     cls = F.cross_entropy(logits, classes, label_smoothing=label_smoothing)
-    pos = classes < REJECT
-    if pos.any():
-        l1 = (pred[pos] - boxes[pos]).abs().sum(-1).mean()
-        g = (1 - giou(pred[pos], boxes[pos])[1]).mean()
-    else:
-        l1 = g = out.sum() * 0
+    l1, g = box_l1_giou(pred, boxes, classes < REJECT, out)
     parts = {"cls": cls, "l1": box_l1 * l1, "giou": box_giou * g}
     parts["loss"] = parts["cls"] + parts["l1"] + parts["giou"]
     return parts

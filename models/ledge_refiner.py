@@ -235,16 +235,11 @@ def ledge_refiner_loss(out: torch.Tensor, in_frac: torch.Tensor, true_frac: torc
         in_frac / true_frac: ``(B, 4)`` input and true boxes as crop fractions.
         is_ledge: ``(B,)`` float 1/0.
     """
-    from ledgepose.models.landmark_refiner import giou
+    from ledgepose.models.landmark_refiner import box_l1_giou
 
     pred = in_frac + out[:, :4]
     obj = F.binary_cross_entropy_with_logits(out[:, 4], is_ledge)
-    pos = is_ledge > 0.5
-    if pos.any():
-        l1 = (pred[pos] - true_frac[pos]).abs().sum(-1).mean()
-        g = (1 - giou(pred[pos], true_frac[pos])[1]).mean()
-    else:
-        l1 = g = out.sum() * 0
+    l1, g = box_l1_giou(pred, true_frac, is_ledge > 0.5, out)
     parts = {"obj": obj, "l1": box_l1 * l1, "giou": box_giou * g}
     parts["loss"] = parts["obj"] + parts["l1"] + parts["giou"]
     return parts
