@@ -35,7 +35,8 @@ from ledgepose.weights import manifest_entry, sha256_file, weights_dir, write_ma
 from ledgepose.weights import read_manifest as _read_manifest
 
 __all__ = ["LedgeDetector", "DetectorConfig", "read_manifest", "sha256_file", "load_weights",
-           "weights_dir", "write_shipped_weights", "cli_export", "MANIFEST", "OUTPUT_NAMES"]
+           "weights_dir", "write_shipped_weights", "cli_export", "MANIFEST", "OUTPUT_NAMES",
+           "RUNTIMES", "calibration_batches", "write_int8", "ship_int8"]
 
 MANIFEST = "manifest.json"
 OUTPUT_NAMES = ("boxes", "scores", "labels", "angles")
@@ -128,6 +129,9 @@ def _metadata(model: YOLOv2, input_hw: tuple[int, int]) -> dict[str, Any]:
             "preprocess": "percentile 1-99 normalise to [0,1], letterbox, pad 0.5"}
 
 
+RUNTIMES: tuple[str, ...] = ("torch", "onnx", "onnx-int8")
+
+
 class LedgeDetector:
     """Ledge boxes (with the axis angle) in thermal frames.
 
@@ -142,17 +146,24 @@ class LedgeDetector:
     Args:
         model: the YOLOv2 network (eval mode).
         input_hw: network input ``(h, w)``.
-        runtime: ``"torch"`` (eager) or ``"onnx"`` (onnxruntime, threads set).
+        runtime: ``"torch"`` (eager), ``"onnx"`` (onnxruntime, threads set) or
+            ``"onnx-int8"`` (onnxruntime on the static INT8 model, see
+            :func:`ledgepose.export.quantize_int8`; it needs ``onnx_path``, which
+            :meth:`from_pretrained` takes from the manifest).
         config: thresholds and threads.
-        onnx_path: the exported model for ``runtime="onnx"`` (exported on demand if None).
+        onnx_path: the exported model for ``runtime="onnx"`` (exported on demand if None) or
+            the INT8 model for ``"onnx-int8"``.
         name: the manifest entry name, for reports.
     """
 
     def __init__(self, model: YOLOv2, input_hw: tuple[int, int], runtime: str = "onnx",
                  config: DetectorConfig = DetectorConfig(), onnx_path: str | Path | None = None,
                  name: str | None = None, key: str | None = None) -> None:
-        if runtime not in ("torch", "onnx"):
-            raise ValueError(f"runtime must be 'torch' or 'onnx', got {runtime!r}")
+        if runtime not in RUNTIMES:
+            raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
+        if runtime == "onnx-int8" and onnx_path is None:
+            raise ValueError("runtime='onnx-int8' needs onnx_path, an INT8 model (write one "
+                             "with 'ledgepose export ledge --int8 --onnx F')")
         self.model = model.eval()
         self.input_hw = (int(input_hw[0]), int(input_hw[1]))
         self.runtime = runtime
@@ -163,7 +174,7 @@ class LedgeDetector:
         self.threads = config.threads or int(os.environ.get("LEDGEPOSE_THREADS", "2"))
         self._decoded = DecodedYOLOv2(self.model)
         self._runner = None
-        if runtime == "onnx":
+        if runtime != "torch":
             from ledgepose.export import OnnxRunner
 
             path = onnx_path or _onnx_cache(model, self.input_hw, key or _state_key(model))
@@ -178,7 +189,8 @@ class LedgeDetector:
 
         Args:
             name: manifest entry (default: the manifest's ``default``).
-            runtime: ``"onnx"`` (default) or ``"torch"``.
+            runtime: ``"onnx"`` (default), ``"onnx-int8"`` (the entry's shipped INT8 model,
+                sub-entry ``int8``, checked against its sha256) or ``"torch"``.
             config: thresholds/threads; ``overrides`` replace single fields
                 (``score_threshold=0.5``). The default threshold is the manifest's.
         """
@@ -188,8 +200,9 @@ class LedgeDetector:
         payload = load_weights(path, entry["sha256"])
         cfg = config or DetectorConfig(score_threshold=float(entry.get("score_threshold", 0.25)))
         cfg = replace(cfg, **overrides) if overrides else cfg
+        onnx_path = _shipped_int8(entry, base, name) if runtime == "onnx-int8" else None
         return cls(_model_from_payload(payload), tuple(entry["input_hw"]), runtime, cfg,
-                   name=name, key=entry["sha256"])
+                   onnx_path=onnx_path, name=name, key=entry["sha256"])
 
     @classmethod
     def from_weights(cls, path: str | Path, runtime: str = "torch",
@@ -267,6 +280,70 @@ class LedgeDetector:
                            metadata=meta, output_names=OUTPUT_NAMES)
 
 
+def _shipped_int8(entry: dict[str, Any], base: Path, name: str) -> Path:
+    """The INT8 model of a manifest entry, its sha256 checked (``ValueError`` otherwise)."""
+    sub = entry.get("int8")
+    if not sub:
+        raise ValueError(f"ledge detector {name!r} ships no INT8 model (manifest sub-entry "
+                         "'int8'); write one with 'ledgepose export ledge --int8 --onnx F'")
+    path = base / sub["file"]
+    if not path.is_file():
+        raise ValueError(f"INT8 model not found: {path}")
+    digest = sha256_file(path)
+    if digest != sub["sha256"]:
+        raise ValueError(f"sha256 mismatch for {path}: the manifest lists {sub['sha256']}, the "
+                         f"file has {digest}; the file is damaged or was replaced")
+    return path
+
+
+def calibration_batches(det: LedgeDetector, frames: Sequence[Any] | None = None, n: int = 128,
+                        seed: int = 910) -> list[np.ndarray]:
+    """Network inputs ``(1, 1, h, w)`` float32 for INT8 calibration: ``frames`` preprocessed
+    as at inference, or ``n`` rendered thermal scenes (``scene_seed(seed, i)``, all presets,
+    negatives included; seed 910 is neither a training nor a bench seed)."""
+    if frames is None:
+        from ledgepose.synth.thermal import render_scene, scene_seed
+
+        frames = [render_scene(scene_seed(seed, i)).frame for i in range(n)]
+    return [preprocess_frames([f], det.pre)[0].numpy() for f in frames]
+
+
+def write_int8(det: LedgeDetector, path: str | Path, frames: Sequence[Any] | None = None,
+               n: int = 128, seed: int = 910) -> Path:
+    """Export ``det``'s network and quantise it to a static INT8 model at ``path``."""
+    from ledgepose.export import quantize_int8
+
+    batches = calibration_batches(det, frames, n, seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        fp32 = det.export_onnx(Path(tmp) / "fp32.onnx")
+        calib = (f"{len(batches)} frames given" if frames is not None
+                 else f"{n} rendered scenes, scene_seed({seed}, i)")
+        return quantize_int8(fp32, path, batches, metadata={"calibration_frames": calib})
+
+
+def ship_int8(name: str | None = None, n: int = 128, seed: int = 910,
+              out_dir: str | Path | None = None, metrics: dict[str, Any] | None = None) -> Path:
+    """Quantise the shipped detector ``name`` and list the INT8 model in the manifest
+    (sub-entry ``int8``: file, sha256, bytes, calibration, command, ``metrics``).
+    Re-shipping the float weights (:func:`write_shipped_weights`) drops the sub-entry, since
+    the INT8 model belongs to the weights it was made from."""
+    out_dir = Path(out_dir) if out_dir else weights_dir()
+    man_path = out_dir / MANIFEST
+    det = LedgeDetector.from_pretrained(name, runtime="torch", manifest=man_path)
+    dst = write_int8(det, out_dir / f"{det.name}.int8.onnx", n=n, seed=seed)
+    man = read_manifest(man_path)
+    man["models"][det.name]["int8"] = {
+        "file": dst.name, "sha256": sha256_file(dst), "bytes": dst.stat().st_size,
+        "format": "ONNX QDQ, int8 per-channel weights, uint8 activations (min/max); the "
+                  "first and the last convolution stay float",
+        "calibration": f"{n} rendered scenes, scene_seed({seed}, i) (not a training or a bench "
+                       "seed)",
+        "command": f"ledgepose export ledge --int8 --ship --calib-n {n} --calib-seed {seed}",
+        "weights_sha256": man["models"][det.name]["sha256"], "metrics": metrics or {}}
+    write_manifest(man_path, man)
+    return dst
+
+
 def _frame_hw(frame: Any) -> tuple[int, int]:
     shape = getattr(frame, "shape", None)
     if shape is None or len(shape) < 2:
@@ -334,24 +411,74 @@ def load_box_refiner(name: str | None = None, manifest: str | Path | None = None
 
 
 def cli_export(argv: list[str]) -> int:
-    """``ledgepose export ledge --onnx OUT.onnx [--weights best.pt | --name NAME]``."""
+    """``ledgepose export ledge --onnx OUT.onnx [--weights best.pt | --name NAME] [--int8
+    [--calib DIR | --calib-n N --calib-seed S]]``, or ``--int8 --ship`` to quantise the
+    shipped detector into ``models/weights`` and list it in the manifest."""
     p = argparse.ArgumentParser(prog="ledgepose export ledge",
                                 description="Export the ledge detector to ONNX (decoded outputs "
                                             "boxes/scores/labels/angles; NMS stays outside).")
-    p.add_argument("--onnx", type=Path, required=True, help="output .onnx file")
+    p.add_argument("--onnx", type=Path, help="output .onnx file")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--weights", type=Path, help="a weights file from training (best.pt)")
     src.add_argument("--name", help="a shipped manifest entry (default: the default)")
+    p.add_argument("--int8", action="store_true",
+                   help="static INT8 quantisation (QDQ), calibrated on --calib frames or on "
+                        "rendered scenes")
+    p.add_argument("--calib", type=Path,
+                   help="folder of representative frames for INT8 calibration (PNG/TIFF/JPEG/NPY)")
+    p.add_argument("--calib-n", type=int, default=128,
+                   help="rendered calibration scenes without --calib (default 128)")
+    p.add_argument("--calib-seed", type=int, default=910)
+    p.add_argument("--ship", action="store_true",
+                   help="with --int8: write the shipped detector's INT8 model into "
+                        "models/weights and list it in the manifest")
     a = p.parse_args(argv)
+    if a.ship and not a.int8:
+        p.error("--ship goes with --int8")
+    if a.ship and (a.weights or a.calib or a.onnx):
+        p.error("--ship quantises the shipped weights on rendered scenes; it takes no "
+                "--weights, --calib or --onnx")
+    if not a.ship and a.onnx is None:
+        p.error("--onnx is required")
+    if a.calib_n < 1:
+        p.error(f"--calib-n must be >= 1, got {a.calib_n}")
     try:
+        if a.ship:
+            path = ship_int8(a.name, a.calib_n, a.calib_seed)
+            print(f"wrote {path} and its manifest entry")
+            return 0
         det = (LedgeDetector.from_weights(a.weights, runtime="torch") if a.weights
                else LedgeDetector.from_pretrained(a.name, runtime="torch"))
-        path = det.export_onnx(a.onnx)
+        if a.int8:
+            frames = _calibration_frames(a.calib) if a.calib else None
+            path = write_int8(det, a.onnx, frames, a.calib_n, a.calib_seed)
+        else:
+            path = det.export_onnx(a.onnx)
     except ValueError as exc:
         print(f"ledgepose export ledge: {exc}")
         return 1
     from ledgepose.export import OPSET
 
-    print(f"wrote {path} (opset {OPSET}, input 1x{det.input_hw[0]}x{det.input_hw[1]} with "
-          f"dynamic batch, outputs {', '.join(OUTPUT_NAMES)})")
+    kind = "INT8 (QDQ) " if a.int8 else ""
+    print(f"wrote {kind}{path} (opset {OPSET}, input 1x{det.input_hw[0]}x{det.input_hw[1]} "
+          f"with dynamic batch, outputs {', '.join(OUTPUT_NAMES)})")
     return 0
+
+
+def _calibration_frames(folder: Path) -> list[np.ndarray]:
+    """Every readable frame under ``folder`` (sorted); ``ValueError`` when there is none."""
+    from ledgepose.io import read_frame
+
+    if not folder.is_dir():
+        raise ValueError(f"--calib: not a folder: {folder}")
+    exts = {".png", ".tif", ".tiff", ".jpg", ".jpeg", ".npy"}
+    files = sorted(f for f in folder.rglob("*") if f.suffix.lower() in exts and f.is_file())
+    frames = []
+    for f in files:
+        try:
+            frames.append(read_frame(f))
+        except ValueError as exc:
+            print(f"  skipping {f}: {exc}")
+    if not frames:
+        raise ValueError(f"--calib: no readable frame in {folder}")
+    return frames

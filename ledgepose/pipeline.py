@@ -223,12 +223,15 @@ class LedgePoseEstimator:
     def from_pretrained(cls, runtime: str = "onnx", geometry_config: Any = None,
                         config: PipelineConfig | None = None, refine_boxes: bool = True,
                         **detector_kwargs: Any) -> LedgePoseEstimator:
-        """The shipped detector (``runtime="onnx"`` onnxruntime or ``"torch"`` eager, CPU, no
+        """The shipped detector (``runtime="onnx"`` onnxruntime, ``"onnx-int8"`` onnxruntime on
+        the shipped static INT8 model, or ``"torch"`` eager, CPU, no
         network) composed with the geometry stage, with the shipped box refiner between
         them when the manifest lists one and ``refine_boxes``. ``detector_kwargs`` go to
         :meth:`ledgepose.LedgeDetector.from_pretrained` (e.g. ``threads``)."""
-        if runtime not in ("onnx", "torch"):
-            raise ValueError(f"runtime must be 'onnx' or 'torch', got {runtime!r}")
+        from ledgepose.detector import RUNTIMES
+
+        if runtime not in RUNTIMES:
+            raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
         from ledgepose.detector import LedgeDetector, load_box_refiner
 
         det = LedgeDetector.from_pretrained(runtime=runtime, **detector_kwargs)

@@ -140,7 +140,7 @@ def measure_latency(det: LedgeDetector, frame: np.ndarray, reps: int) -> dict[st
 
 
 def _latency_table(shipped: LedgeDetector, reps: int, full_width: bool, threads: int,
-                   log) -> list[dict[str, Any]]:
+                   log, int8: LedgeDetector | None = None) -> list[dict[str, Any]]:
     from ledgepose.synth.thermal import render_scene
 
     frame = render_scene(BENCH_SEED, preset="optris-pi450-o53", negative=False).frame
@@ -153,8 +153,12 @@ def _latency_table(shipped: LedgeDetector, reps: int, full_width: bool, threads:
                 model = shipped.model
             else:
                 model = YOLOv2(YOLOv2Config(width=width, anchors=shipped.model.config.anchors))
-            for runtime in ("torch", "onnx"):
-                det = LedgeDetector(model.eval(), hw, runtime, DetectorConfig(threads=threads))
+            runtimes = ["torch", "onnx"]
+            if int8 is not None and model is shipped.model and hw == shipped.input_hw:
+                runtimes.append("onnx-int8")
+            for runtime in runtimes:
+                det = (int8 if runtime == "onnx-int8" else
+                       LedgeDetector(model.eval(), hw, runtime, DetectorConfig(threads=threads)))
                 r = {"width": width, "input_hw": list(hw), "runtime": runtime,
                      "params_m": sum(p.numel() for p in model.parameters()) / 1e6,
                      **measure_latency(det, frame, reps if width < 1 else max(3, reps // 4))}
@@ -167,20 +171,24 @@ def _latency_table(shipped: LedgeDetector, reps: int, full_width: bool, threads:
 
 def run(det: LedgeDetector, n: int = 550, n_clutter: int = 100, n_alt: int = 100,
         reps: int = 30, full_width: bool = True, seed: int = BENCH_SEED,
-        log=print) -> dict[str, Any]:
-    """The whole benchmark; returns the JSON-ready report."""
+        log=print, int8: LedgeDetector | None = None) -> dict[str, Any]:
+    """The whole benchmark; returns the JSON-ready report. With ``int8`` (the same network
+    on ``runtime="onnx-int8"``) its accuracy on the same frames (``accuracy_int8``) and its
+    latency row are added."""
     torch.set_num_threads(det.threads)
     t0 = time.perf_counter()
     samples = render_samples(n, n_clutter, n_alt, seed)
     log(f"rendered {len(samples)} frames in {time.perf_counter() - t0:.0f} s")
     acc = evaluate_samples(det, samples)
+    acc8 = evaluate_samples(int8, samples) if int8 is not None else None
     log(f"measuring latency (382x288 frame, {det.threads} threads)")
-    lat = _latency_table(det, reps, full_width, det.threads, log)
+    lat = _latency_table(det, reps, full_width, det.threads, log, int8)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return {"detector": det.name, "input_hw": list(det.input_hw), "load_avg_1min": load,
             "score_threshold": det.config.score_threshold, "threads": det.threads,
             "seed": seed, "n_main": n, "n_clutter": n_clutter, "n_alt": n_alt,
-            "accuracy": acc, "latency": lat}
+            "accuracy": acc, "latency": lat,
+            **({"accuracy_int8": acc8} if acc8 is not None else {})}
 
 
 def format_report(rep: dict[str, Any]) -> str:
@@ -192,11 +200,16 @@ def format_report(rep: dict[str, Any]) -> str:
     for name, m in rep["accuracy"].items():
         lines.append(f"{name:34s} {m['n_frames']:6d} {m['ap50']:6.3f} {m['recall']:6.3f} "
                      f"{m['fp_per_negative']:6.3f} {m['angle_err_median_deg']:11.2f} deg")
-    lines += ["", f"{'width':>5s} {'input':>8s} {'runtime':>8s} {'params M':>8s} "
+    for name, m in rep.get("accuracy_int8", {}).items():
+        if name.startswith("source:"):
+            lines.append(f"{'int8 ' + name:34s} {m['n_frames']:6d} {m['ap50']:6.3f} "
+                         f"{m['recall']:6.3f} {m['fp_per_negative']:6.3f} "
+                         f"{m['angle_err_median_deg']:11.2f} deg")
+    lines += ["", f"{'width':>5s} {'input':>8s} {'runtime':>9s} {'params M':>8s} "
                   f"{'end-to-end ms (best)':>21s} {'network ms (best)':>18s}"]
     for r in rep["latency"]:
         lines.append(f"{r['width']:5.2f} {r['input_hw'][0]:>4d}x{r['input_hw'][1]:<3d} "
-                     f"{r['runtime']:>8s} {r['params_m']:8.2f} {r['end_to_end_ms']:12.1f} "
+                     f"{r['runtime']:>9s} {r['params_m']:8.2f} {r['end_to_end_ms']:12.1f} "
                      f"({r['end_to_end_best_ms']:6.1f}) {r['network_ms']:10.1f} "
                      f"({r['network_best_ms']:5.1f})")
     return "\n".join(lines)
@@ -214,6 +227,8 @@ def cli(argv: list[str]) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--reps", type=int, default=30, help="latency repetitions")
     ap.add_argument("--no-full-width", action="store_true", help="skip width 1.0 timings")
+    ap.add_argument("--no-int8", action="store_true",
+                    help="skip the shipped INT8 model (measured by default when shipped)")
     ap.add_argument("--json", type=Path, default=None, help="write the report here")
     a = ap.parse_args(argv)
     cfg = DetectorConfig(threads=a.threads)
@@ -223,7 +238,13 @@ def cli(argv: list[str]) -> int:
     except ValueError as exc:
         print(f"ledgepose bench detector: {exc}")
         return 1
-    rep = run(det, a.n, a.clutter, a.alt, a.reps, not a.no_full_width, a.seed)
+    int8 = None
+    if not (a.weights or a.no_int8):
+        try:
+            int8 = LedgeDetector.from_pretrained(runtime="onnx-int8", threads=a.threads)
+        except ValueError as exc:
+            print(f"no INT8 rows: {exc}")
+    rep = run(det, a.n, a.clutter, a.alt, a.reps, not a.no_full_width, a.seed, int8=int8)
     print(format_report(rep))
     print(json.dumps(rep))
     if a.json is not None:
