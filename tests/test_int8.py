@@ -188,3 +188,24 @@ def test_shipped_int8_agrees_with_float(tmp_path, monkeypatch):
         else:
             same += not a and not b
     assert same >= 5
+
+
+def test_bench_detector_reports_int8(shipped, tmp_path, monkeypatch):
+    """``ledgepose bench detector``'s run() with an INT8 detector: accuracy on the same
+    frames and an interleaved latency row (a smoke test on 10 frames, not a measurement)."""
+    from ledgepose.bench.detector import format_report, run
+
+    monkeypatch.setenv("LEDGEPOSE_CACHE", str(tmp_path))
+    tmp, _ = shipped
+    man = tmp / "manifest.json"
+    fp = LedgeDetector.from_pretrained(runtime="onnx", manifest=man)
+    q8 = LedgeDetector.from_pretrained(runtime="onnx-int8", manifest=man)
+    rep = run(fp, n=6, n_clutter=2, n_alt=2, reps=2, full_width=False, log=lambda s: None,
+              int8=q8)
+    assert set(rep["accuracy_int8"]) == set(rep["accuracy"])
+    assert rep["accuracy_int8"]["source:main"]["n_frames"] == 6
+    runtimes = [(r["runtime"], tuple(r["input_hw"])) for r in rep["latency"]]
+    assert ("onnx-int8", INPUT_HW) in runtimes and len(runtimes) == 5  # int8: shipped size only
+    assert all(r["end_to_end_ms"] >= r["end_to_end_best_ms"] > 0 for r in rep["latency"])
+    text = format_report(rep)
+    assert "int8 source:main" in text and "onnx-int8" in text

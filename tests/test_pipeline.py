@@ -285,7 +285,7 @@ def test_onnx_and_torch_agree(shipped):
 
 
 def test_bench_pipeline_command(tmp_path, monkeypatch, capsys):
-    """The bench runs both runtimes in fresh processes and reports every number it promises
+    """The bench runs every runtime in a fresh process and reports every number it promises
     (here with the oracle detector on 3 rendered frames: a smoke test, not a measurement)."""
     from ledgepose.bench.pipeline import _cached_set, cli
 
@@ -307,10 +307,12 @@ def test_bench_pipeline_command(tmp_path, monkeypatch, capsys):
                 "ledge_doubles:oracle_estimator"])
     assert code == 0
     res = json.loads(out.read_text())
-    assert [r["runtime"] for r in res["results"]] == ["onnx", "torch"]
+    assert [r["runtime"] for r in res["results"]] == ["onnx", "onnx-int8", "torch"]
     for r in res["results"]:
         assert r["frames"] == 3 and r["positives"] == 2 and r["negatives"] == 1
         assert r["frames_per_s"] > 0 and r["p99_ms"] >= r["p50_ms"] > 0
         assert r["peak_rss_mib"] > 50 and r["false_pose_rate"] == 0.0
         assert set(STAGES) <= set(r["stage_ms"])
-    assert "| onnx |" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "| onnx |" in printed and "| onnx-int8 |" in printed
+    assert cli(["--runtimes", "onnx,int4", "--out", str(out)]) == 2

@@ -115,32 +115,40 @@ def evaluate_samples(det: LedgeDetector, samples: list[Sample]) -> dict[str, Any
     return report
 
 
-def _time_ms(fn, reps: int) -> tuple[float, float]:
-    """(median, best) wall ms over ``reps`` calls after one warm-up. On a shared machine the
-    best-of is the closer estimate of the uncontended cost; both are reported."""
-    fn()
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
+def _time_ms(fns: list[Any], reps: int) -> list[tuple[float, float]]:
+    """(median, best) wall ms over ``reps`` calls of each of ``fns`` after one warm-up each,
+    interleaved (call 1 of each, then call 2 of each, ...) so that a load change on this
+    shared machine hits every row alike. The best-of is the closer estimate of the
+    uncontended cost; both are reported."""
+    for fn in fns:
         fn()
-        times.append(time.perf_counter() - t0)
-    return 1000.0 * float(np.median(times)), 1000.0 * float(np.min(times))
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(reps):
+        for k, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return [(1000.0 * float(np.median(t)), 1000.0 * float(np.min(t))) for t in times]
 
 
-def measure_latency(det: LedgeDetector, frame: np.ndarray, reps: int) -> dict[str, float]:
-    """ms per frame, median and best-of: end to end (``det(frame)``) and network only
-    (decode included)."""
+def measure_latency(dets: list[LedgeDetector], frame: np.ndarray, reps: int
+                    ) -> list[dict[str, float]]:
+    """ms per frame for each detector, median and best-of, interleaved: end to end
+    (``det(frame)``) and network only (decode included)."""
     from ledgepose.preprocess import preprocess_frames
 
-    x, _ = preprocess_frames([frame], det.pre)
-    e2e = _time_ms(lambda: det(frame), reps)
-    net = _time_ms(lambda: det.raw_outputs(x), reps)
-    return {"end_to_end_ms": e2e[0], "end_to_end_best_ms": e2e[1], "network_ms": net[0],
-            "network_best_ms": net[1]}
+    xs = [preprocess_frames([frame], d.pre)[0] for d in dets]
+    e2e = _time_ms([lambda d=d: d(frame) for d in dets], reps)
+    net = _time_ms([lambda d=d, x=x: d.raw_outputs(x) for d, x in zip(dets, xs, strict=True)],
+                   reps)
+    return [{"end_to_end_ms": e[0], "end_to_end_best_ms": e[1], "network_ms": n[0],
+             "network_best_ms": n[1]} for e, n in zip(e2e, net, strict=True)]
 
 
 def _latency_table(shipped: LedgeDetector, reps: int, full_width: bool, threads: int,
                    log, int8: LedgeDetector | None = None) -> list[dict[str, Any]]:
+    """One row per (width, input size, runtime); the runtimes of one network and size are
+    timed interleaved."""
     from ledgepose.synth.thermal import render_scene
 
     frame = render_scene(BENCH_SEED, preset="optris-pi450-o53", negative=False).frame
@@ -153,16 +161,15 @@ def _latency_table(shipped: LedgeDetector, reps: int, full_width: bool, threads:
                 model = shipped.model
             else:
                 model = YOLOv2(YOLOv2Config(width=width, anchors=shipped.model.config.anchors))
-            runtimes = ["torch", "onnx"]
+            dets = [LedgeDetector(model.eval(), hw, runtime, DetectorConfig(threads=threads))
+                    for runtime in ("torch", "onnx")]
             if int8 is not None and model is shipped.model and hw == shipped.input_hw:
-                runtimes.append("onnx-int8")
-            for runtime in runtimes:
-                det = (int8 if runtime == "onnx-int8" else
-                       LedgeDetector(model.eval(), hw, runtime, DetectorConfig(threads=threads)))
-                r = {"width": width, "input_hw": list(hw), "runtime": runtime,
-                     "params_m": sum(p.numel() for p in model.parameters()) / 1e6,
-                     **measure_latency(det, frame, reps if width < 1 else max(3, reps // 4))}
-                log(f"  latency width {width} {hw[0]}x{hw[1]} {runtime}: "
+                dets.append(int8)
+            times = measure_latency(dets, frame, reps if width < 1 else max(3, reps // 4))
+            for det, t in zip(dets, times, strict=True):
+                r = {"width": width, "input_hw": list(hw), "runtime": det.runtime,
+                     "params_m": sum(p.numel() for p in model.parameters()) / 1e6, **t}
+                log(f"  latency width {width} {hw[0]}x{hw[1]} {det.runtime}: "
                     f"{r['end_to_end_ms']:.1f} ms end to end (best {r['end_to_end_best_ms']:.1f})"
                     f", {r['network_ms']:.1f} ms network (best {r['network_best_ms']:.1f})")
                 rows.append(r)

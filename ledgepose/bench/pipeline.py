@@ -1,7 +1,8 @@
 """``ledgepose bench pipeline``: the estimator end to end on rendered 382x288 frames.
 
 One run renders ``--n`` ledge frames and ``--negatives`` frames without a ledge (fixed seeds,
-the same frames for every runtime), then, for onnxruntime and for torch eager in turn, in a
+the same frames for every runtime), then, for onnxruntime, onnxruntime on the INT8 model and
+torch eager in turn, in a
 fresh process each (so peak RSS is per runtime) with ``--threads`` threads (default 2 = this
 machine's cores):
 
@@ -32,6 +33,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ledgepose.detector import RUNTIMES
 
 __all__ = ["cli", "render_bench_set", "measure", "summarize", "format_table"]
 
@@ -195,7 +198,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=900_000, help="first render seed")
     p.add_argument("--threads", type=int, default=2, help="threads per runtime (cores)")
     p.add_argument("--warmup", type=int, default=10, help="untimed frames first")
-    p.add_argument("--runtimes", default="onnx,torch", help="comma list of onnx, torch")
+    p.add_argument("--runtimes", default="onnx,onnx-int8,torch",
+                   help="comma list of onnx, onnx-int8, torch")
     p.add_argument("--out", default="bench_pipeline.json", help="JSON results file")
     p.add_argument("--cache", default=None, metavar="F.npz",
                    help="reuse / store the rendered frames here")
@@ -208,7 +212,7 @@ def cli(argv: list[str]) -> int:
     """Entry point of ``ledgepose bench pipeline``."""
     args = _parser().parse_args(argv)
     runtimes = [r.strip() for r in args.runtimes.split(",") if r.strip()]
-    if not runtimes or any(r not in ("onnx", "torch") for r in runtimes) or args.n < 1 \
+    if not runtimes or any(r not in RUNTIMES for r in runtimes) or args.n < 1 \
             or args.negatives < 0 or args.threads < 1:
         print("ledgepose bench pipeline: bad --runtimes/--n/--negatives/--threads",
               file=sys.stderr)
