@@ -476,8 +476,9 @@ def _parse(parser: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespa
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera", metavar="PRESET|calib.yaml",
                    help="camera preset name or OpenCV calibration YAML/JSON (metric results)")
-    p.add_argument("--runtime", choices=("onnx", "torch"), default="onnx",
-                   help="detector runtime (default onnx = onnxruntime)")
+    p.add_argument("--runtime", choices=("onnx", "onnx-int8", "torch"), default="onnx",
+                   help="detector runtime (default onnx = onnxruntime; onnx-int8: the shipped "
+                        "INT8 model)")
     p.add_argument("--estimator", default=DEFAULT_FACTORY, metavar="MODULE:FACTORY",
                    help="advanced: a callable (runtime=..., threads=...) -> estimator; "
                         "default: the shipped model")

@@ -336,3 +336,16 @@ def test_demo_runs_the_shipped_model(tmp_path, capsys):
     assert hits >= 3, capsys.readouterr().out  # of 8 (7 ledges, 1 negative)
     assert len(list((out / "overlays").glob("*.png"))) == len(rows)
     assert "orient" in capsys.readouterr().out
+
+
+def test_detect_with_int8_runtime(capsys):
+    """``ledgepose detect --runtime onnx-int8`` runs the shipped INT8 detector on a bundled
+    frame; an unknown runtime is a usage error (2)."""
+    frame = sorted(sample_dir().glob("frame_*.png"))[0]
+    truth = json.loads(frame.with_suffix(".json").read_text())
+    args = [str(frame), "--camera", truth["camera"]["name"], "--altitude",
+            str(truth["altitude_m"])]
+    assert cli_detect(args + ["--runtime", "onnx-int8"]) == 0
+    pose = json.loads(capsys.readouterr().out)
+    assert pose is not None and 0.0 <= pose["orientation_deg"] < 180.0
+    assert cli_detect(args + ["--runtime", "int4"]) == 2

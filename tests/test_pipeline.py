@@ -273,6 +273,23 @@ def test_shipped_model_end_to_end(shipped):
     assert sum(est(n.frame) is not None for n in negs) <= 1
 
 
+def test_int8_runtime_end_to_end():
+    """The estimator on the shipped INT8 detector: loads, and finds the ledges the float
+    detector finds on most frames (its boxes differ slightly, so the poses may too)."""
+    a_est = LedgePoseEstimator.from_pretrained(runtime="onnx")
+    b_est = LedgePoseEstimator.from_pretrained(runtime="onnx-int8")
+    assert b_est.detector.runtime == "onnx-int8"
+    same = 0
+    for i in range(6):
+        s = render_scene(7200 + i, preset=PRESET)
+        a = a_est(s.frame, camera=s.camera, altitude_m=s.altitude_m)
+        b = b_est(s.frame, camera=s.camera, altitude_m=s.altitude_m)
+        same += (a is None and b is None) or (
+            a is not None and b is not None
+            and _angle_err(a.orientation_deg, b.orientation_deg) < 2.0)
+    assert same >= 4, same
+
+
 def test_onnx_and_torch_agree(shipped):
     for i in range(4):
         s = render_scene(7200 + i, preset=PRESET)
