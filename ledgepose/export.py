@@ -72,7 +72,7 @@ def quantize_int8(src: str | Path, dst: str | Path, calibration: Sequence[np.nda
 
     QDQ format, weights int8 per output channel, activations uint8 with min/max ranges
     calibrated on ``calibration``. Dynamic quantisation is not offered: it turns Conv into
-    ConvInteger, which runs several times slower on CPU (see REFERENCES.md). Only
+    ConvInteger, which is often several times slower on CPU. Only
     ``op_types`` are quantised (decode arithmetic, sigmoid/exp, stays float). The metadata of
     ``src`` is kept, plus ``quantization`` (the settings) and any ``metadata`` given.
 
