@@ -87,3 +87,27 @@ def sample_scenes() -> list[Any]:
 def oracle_estimator(runtime: str = "onnx", threads: int | None = None) -> LedgePoseEstimator:
     """Factory for ``ledgepose batch --estimator``: the oracle detector + real geometry."""
     return LedgePoseEstimator(OracleDetector.from_env())
+
+
+TINY_INPUT_HW = (64, 96)
+
+
+def ship_tiny_detector(folder: Path) -> tuple[Path, object]:
+    """A tiny random-weights YOLOv2 (width 0.125, two anchors, a few confident boxes so that
+    detections exist), trained-checkpoint ``best.pt`` and shipped as ``tiny`` into ``folder``
+    (its own manifest). Returns ``(shipped weights path, model)``."""
+    import torch
+    from ledgepose.models.yolov2 import YOLOv2, YOLOv2Config
+
+    from ledgepose.detector import write_shipped_weights
+    from ledgepose.train.ledge import TrainConfig, export_weights
+
+    torch.manual_seed(0)
+    model = YOLOv2(YOLOv2Config(width=0.125, anchors=((1.0, 2.0), (2.0, 1.0))))
+    with torch.no_grad():
+        model.head.bias[4::8] += 4.0
+    export_weights(model.eval(), folder / "best.pt", TrainConfig(input_hw=TINY_INPUT_HW),
+                   {"ap50": 0.5})
+    path = write_shipped_weights(folder / "best.pt", "tiny", {"epochs": 0}, {"ap50": 0.5},
+                                 out_dir=folder)
+    return path, model

@@ -4,6 +4,8 @@ frame kinds and bad input."""
 from __future__ import annotations
 
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,26 +18,21 @@ from ledgepose.detector import (
     cli_export,
     load_weights,
     read_manifest,
-    write_shipped_weights,
 )
 from ledgepose.export import OPSET, OnnxRunner, export_onnx, read_metadata
-from ledgepose.train.ledge import TrainConfig, export_weights
 from ledgepose.types import Detection
 
-INPUT_HW = (64, 96)
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from ledge_doubles import TINY_INPUT_HW, ship_tiny_detector  # noqa: E402
+
+INPUT_HW = TINY_INPUT_HW
 
 
 @pytest.fixture(scope="module")
 def shipped(tmp_path_factory):
     """A tiny random-weights detector shipped into a temporary weights folder."""
-    torch.manual_seed(0)
     tmp = tmp_path_factory.mktemp("weights")
-    model = YOLOv2(YOLOv2Config(width=0.125, anchors=((1.0, 2.0), (2.0, 1.0))))
-    with torch.no_grad():  # make a few confident boxes so detections exist
-        model.head.bias[4::8] += 4.0
-    export_weights(model.eval(), tmp / "best.pt", TrainConfig(input_hw=INPUT_HW), {"ap50": 0.5})
-    path = write_shipped_weights(tmp / "best.pt", "tiny", {"epochs": 0}, {"ap50": 0.5},
-                                 out_dir=tmp)
+    path, model = ship_tiny_detector(tmp)
     return tmp, path, model
 
 

@@ -4,12 +4,13 @@
 from __future__ import annotations
 
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import onnx
 import pytest
 import torch
-from ledgepose.models.yolov2 import YOLOv2, YOLOv2Config
 
 from ledgepose.detector import (
     LedgeDetector,
@@ -21,21 +22,18 @@ from ledgepose.detector import (
 )
 from ledgepose.export import OnnxRunner, export_onnx, quantize_int8, read_metadata
 from ledgepose.train.det_metrics import box_iou_np
-from ledgepose.train.ledge import TrainConfig, export_weights
 
-INPUT_HW = (64, 96)
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from ledge_doubles import TINY_INPUT_HW, ship_tiny_detector  # noqa: E402
+
+INPUT_HW = TINY_INPUT_HW
 
 
 @pytest.fixture(scope="module")
 def shipped(tmp_path_factory):
     """A tiny detector shipped into a temporary weights folder, with its INT8 model."""
-    torch.manual_seed(0)
     tmp = tmp_path_factory.mktemp("weights8")
-    model = YOLOv2(YOLOv2Config(width=0.125, anchors=((1.0, 2.0), (2.0, 1.0))))
-    with torch.no_grad():  # make a few confident boxes so detections exist
-        model.head.bias[4::8] += 4.0
-    export_weights(model.eval(), tmp / "best.pt", TrainConfig(input_hw=INPUT_HW), {"ap50": 0.5})
-    write_shipped_weights(tmp / "best.pt", "tiny", {"epochs": 0}, {"ap50": 0.5}, out_dir=tmp)
+    ship_tiny_detector(tmp)
     int8 = ship_int8("tiny", n=12, seed=3, out_dir=tmp)
     return tmp, int8
 
