@@ -39,6 +39,7 @@ import numpy as np
 
 from ledgepose.camera import Camera
 from ledgepose.io import IMAGE_SUFFIXES, read_frame
+from ledgepose.types import RUNTIMES
 
 __all__ = [
     "cli_detect", "cli_batch", "cli_demo", "list_frames", "read_altitude_file", "resolve_camera",
@@ -476,7 +477,7 @@ def _parse(parser: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespa
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera", metavar="PRESET|calib.yaml",
                    help="camera preset name or OpenCV calibration YAML/JSON (metric results)")
-    p.add_argument("--runtime", choices=("onnx", "onnx-int8", "torch"), default="onnx",
+    p.add_argument("--runtime", choices=RUNTIMES, default="onnx",
                    help="detector runtime (default onnx = onnxruntime; onnx-int8: the shipped "
                         "INT8 model)")
     p.add_argument("--estimator", default=DEFAULT_FACTORY, metavar="MODULE:FACTORY",

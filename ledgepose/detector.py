@@ -30,7 +30,7 @@ import torch
 
 from ledgepose.models.yolov2 import DecodedYOLOv2, YOLOv2, YOLOv2Config, postprocess
 from ledgepose.preprocess import PreprocessConfig, boxes_from_network, preprocess_frames
-from ledgepose.types import Detection
+from ledgepose.types import RUNTIMES, Detection
 from ledgepose.weights import manifest_entry, sha256_file, weights_dir, write_manifest
 from ledgepose.weights import read_manifest as _read_manifest
 
@@ -127,9 +127,6 @@ def _metadata(model: YOLOv2, input_hw: tuple[int, int]) -> dict[str, Any]:
             "classes": list(c.classes), "width": c.width, "angle": c.angle,
             "outputs": list(OUTPUT_NAMES), "box_format": "xyxy network-input pixels",
             "preprocess": "percentile 1-99 normalise to [0,1], letterbox, pad 0.5"}
-
-
-RUNTIMES: tuple[str, ...] = ("torch", "onnx", "onnx-int8")
 
 
 class LedgeDetector:

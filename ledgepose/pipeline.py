@@ -228,11 +228,10 @@ class LedgePoseEstimator:
         network) composed with the geometry stage, with the shipped box refiner between
         them when the manifest lists one and ``refine_boxes``. ``detector_kwargs`` go to
         :meth:`ledgepose.LedgeDetector.from_pretrained` (e.g. ``threads``)."""
-        from ledgepose.detector import RUNTIMES
+        from ledgepose.detector import RUNTIMES, LedgeDetector, load_box_refiner
 
         if runtime not in RUNTIMES:
             raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
-        from ledgepose.detector import LedgeDetector, load_box_refiner
 
         det = LedgeDetector.from_pretrained(runtime=runtime, **detector_kwargs)
         refiner = load_box_refiner(det.name) if refine_boxes else None

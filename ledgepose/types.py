@@ -9,7 +9,11 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Detection", "LedgePose", "Landmark", "LANDMARK_CLASSES"]
+__all__ = ["Detection", "LedgePose", "Landmark", "LANDMARK_CLASSES", "RUNTIMES"]
+
+#: ledge detector runtimes: torch eager, onnxruntime float32, onnxruntime on the static INT8
+#: model (:func:`ledgepose.export.quantize_int8`)
+RUNTIMES: tuple[str, ...] = ("torch", "onnx", "onnx-int8")
 
 LANDMARK_CLASSES: tuple[str, ...] = (
     "t_shape", "h_shape", "eight_squares", "concentric_circles", "h_in_circles",

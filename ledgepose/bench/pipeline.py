@@ -2,9 +2,8 @@
 
 One run renders ``--n`` ledge frames and ``--negatives`` frames without a ledge (fixed seeds,
 the same frames for every runtime), then, for onnxruntime, onnxruntime on the INT8 model and
-torch eager in turn, in a
-fresh process each (so peak RSS is per runtime) with ``--threads`` threads (default 2 = this
-machine's cores):
+torch eager in turn, in a fresh process each (so peak RSS is per runtime) with ``--threads``
+threads (default 2 = this machine's cores):
 
 - frames/s (frames / sum of per-frame latencies, one frame at a time, as on the UAV), p50 and
   p99 latency (ms), peak RSS (MiB), mean ms per stage (``LedgePoseEstimator.last_timings``);
@@ -34,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from ledgepose.detector import RUNTIMES
+from ledgepose.types import RUNTIMES
 
 __all__ = ["cli", "render_bench_set", "measure", "summarize", "format_table"]
 
