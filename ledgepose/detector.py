@@ -439,6 +439,9 @@ def cli_export(argv: list[str]) -> int:
         p.error("--onnx is required")
     if a.calib_n < 1:
         p.error(f"--calib-n must be >= 1, got {a.calib_n}")
+    if a.int8 and not a.calib:
+        print(f"INT8: rendering {a.calib_n} calibration scenes (seed {a.calib_seed}) ...",
+              flush=True)
     try:
         if a.ship:
             path = ship_int8(a.name, a.calib_n, a.calib_seed)
