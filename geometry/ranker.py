@@ -191,16 +191,15 @@ def default_ranker() -> PairRanker | None:
     Raises:
         ValueError: the file fails the manifest's sha256 (corrupt or modified).
     """
-    from ledgepose.weights import sha256_file, weights_dir
+    from ledgepose.weights import check_file, weights_dir
 
     path = weights_dir() / "pair_ranker.json"
     if not path.is_file():
         return None
     man_path = weights_dir() / "manifest.json"
     entry = json.loads(man_path.read_text()).get("pair_ranker") if man_path.is_file() else None
-    if entry and entry.get("sha256") and sha256_file(path) != entry["sha256"]:
-        raise ValueError(f"pair ranker {path} failed the sha256 check of {man_path} "
-                         "(corrupt or modified file)")
+    check_file(path, (entry or {}).get("sha256") or None, f"pair ranker weights (listed in "
+               f"{man_path})")
     return PairRanker.load(path)
 
 

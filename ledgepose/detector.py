@@ -31,7 +31,13 @@ import torch
 from ledgepose.models.yolov2 import DecodedYOLOv2, YOLOv2, YOLOv2Config, postprocess
 from ledgepose.preprocess import PreprocessConfig, boxes_from_network, preprocess_frames
 from ledgepose.types import RUNTIMES, Detection
-from ledgepose.weights import manifest_entry, sha256_file, weights_dir, write_manifest
+from ledgepose.weights import (
+    check_file,
+    manifest_entry,
+    sha256_file,
+    weights_dir,
+    write_manifest,
+)
 from ledgepose.weights import read_manifest as _read_manifest
 
 __all__ = ["LedgeDetector", "DetectorConfig", "read_manifest", "sha256_file", "load_weights",
@@ -72,14 +78,7 @@ def load_weights(path: str | Path, sha256: str | None = None) -> dict[str, Any]:
         ValueError: the file is missing, its sha256 differs from ``sha256`` (corrupt or
             tampered), or it is not a ledge detector weights file (the message names the path).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"ledge detector weights file not found: {path}")
-    if sha256 is not None:
-        got = sha256_file(path)
-        if got != sha256:
-            raise ValueError(f"ledge detector weights {path} failed the sha256 check: file has "
-                             f"{got}, manifest expects {sha256} (corrupt or modified file)")
+    path = check_file(path, sha256, "ledge detector weights")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for a bad pickle/zip
@@ -283,14 +282,7 @@ def _shipped_int8(entry: dict[str, Any], base: Path, name: str) -> Path:
     if not sub:
         raise ValueError(f"ledge detector {name!r} ships no INT8 model (manifest sub-entry "
                          "'int8'); write one with 'ledgepose export ledge --int8 --onnx F'")
-    path = base / sub["file"]
-    if not path.is_file():
-        raise ValueError(f"INT8 model not found: {path}")
-    digest = sha256_file(path)
-    if digest != sub["sha256"]:
-        raise ValueError(f"sha256 mismatch for {path}: the manifest lists {sub['sha256']}, the "
-                         f"file has {digest}; the file is damaged or was replaced")
-    return path
+    return check_file(base / sub["file"], sub["sha256"], "ledge detector INT8 weights")
 
 
 def calibration_batches(det: LedgeDetector, frames: Sequence[Any] | None = None, n: int = 128,

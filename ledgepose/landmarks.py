@@ -58,7 +58,13 @@ from ledgepose.models.landmark_refiner import (
     decode_refiner,
 )
 from ledgepose.types import LANDMARK_CLASSES, Landmark
-from ledgepose.weights import manifest_entry, sha256_file, weights_dir, write_manifest
+from ledgepose.weights import (
+    check_file,
+    manifest_entry,
+    sha256_file,
+    weights_dir,
+    write_manifest,
+)
 from ledgepose.weights import read_manifest as _read_manifest
 
 __all__ = [
@@ -94,12 +100,7 @@ def load_weights(path: str | Path, sha256: str | None = None
 def _read_blob(path: str | Path, sha256: str | None, what: str) -> dict[str, Any]:
     """A ``{"model", "config"}`` file loaded with ``weights_only=True`` after its sha256 check
     (``ValueError`` naming ``what`` and the path on a missing, corrupt or foreign file)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{what} not found: {path}")
-    if sha256 is not None and sha256_file(path) != sha256:
-        raise ValueError(f"{what} {path} are corrupt: sha256 {sha256_file(path)} does "
-                         f"not match the manifest's {sha256}")
+    path = check_file(path, sha256, what)
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for a bad file

@@ -31,6 +31,21 @@ def sha256_file(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def check_file(path: str | Path, sha256: str | None, what: str) -> Path:
+    """``path`` as a :class:`Path` after checking that it is a file and, when ``sha256`` is
+    given, that its digest matches. ``ValueError`` names ``what``, the path and, on a
+    mismatch, both digests."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} not found: {path}")
+    if sha256 is not None:
+        got = sha256_file(path)
+        if got != sha256:
+            raise ValueError(f"{what} {path} are corrupt: sha256 mismatch, the file has {got}, "
+                             f"the manifest lists {sha256} (damaged or replaced file)")
+    return path
+
+
 def read_manifest(path: str | Path, what: str) -> dict[str, Any]:
     """Read a weights manifest; ``ValueError`` naming ``what`` and the path when it is
     missing, not JSON, or lacks ``default`` / ``models``."""
