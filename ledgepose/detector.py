@@ -459,14 +459,13 @@ def cli_export(argv: list[str]) -> int:
 
 def _calibration_frames(folder: Path) -> list[np.ndarray]:
     """Every readable frame under ``folder`` (sorted); ``ValueError`` when there is none."""
+    from ledgepose.batch import list_frames
     from ledgepose.io import read_frame
 
     if not folder.is_dir():
         raise ValueError(f"--calib: not a folder: {folder}")
-    exts = {".png", ".tif", ".tiff", ".jpg", ".jpeg", ".npy"}
-    files = sorted(f for f in folder.rglob("*") if f.suffix.lower() in exts and f.is_file())
     frames = []
-    for f in files:
+    for f in (folder / rel for rel in list_frames(folder)):
         try:
             frames.append(read_frame(f))
         except ValueError as exc:
