@@ -37,7 +37,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FEATURES", "pair_features", "PairRanker", "default_ranker", "ship_ranker"]
+__all__ = ["FEATURES", "PATCH_HW", "pair_patches", "pair_features", "PairRanker", "PatchRanker",
+           "load_ranker", "default_ranker", "ship_ranker"]
 
 _TERMS = ("centrality", "coverage", "prior", "width", "fit", "contrast", "homogeneity", "sides")
 
@@ -109,6 +110,57 @@ def pair_features(lines: np.ndarray, i: np.ndarray, j: np.ndarray, width: np.nda
         v = np.log(np.clip(terms[t], 1e-9, None)) if t in terms else np.zeros(c_n)
         cols.append(v - v.max())
     return np.stack(cols, 1)
+
+
+#: ``(rows, cols)`` of a candidate's strip patch (:func:`pair_patches`).
+PATCH_HW: tuple[int, int] = (24, 32)
+
+
+def pair_patches(image: np.ndarray, t: np.ndarray, s0: np.ndarray, s1: np.ndarray,
+                 rho_a: np.ndarray, rho_b: np.ndarray, nadir_px: Any = None,
+                 hw: tuple[int, int] = PATCH_HW) -> np.ndarray:
+    """``(C, rows, cols)`` float32 strip patches of candidate pairs, resampled into the pair's
+    own frame so that every candidate looks alike whatever its angle, length and width.
+
+    Columns run along the pair's overlap (``s0 .. s1`` along ``t``); rows run across it from
+    one width beyond the first edge to one width beyond the second (the edges sit at 1/3
+    and 2/3 of the rows, so each side shows as much context as the strip is wide). With
+    ``nadir_px`` the rows are ordered from the side facing the nadir point outwards, so a
+    wall (which perspective shows on the side away from the nadir) is always below the
+    strip. Each patch is normalised to zero mean and unit standard deviation (+ 0.02).
+
+    Args:
+        image: ``(H, W)`` float image the candidates were found in (e.g. the unit crop).
+        t: ``(C, 2)`` unit directions; ``s0``, ``s1`` ``(C,)`` the overlap along ``t``;
+            ``rho_a``, ``rho_b`` ``(C,)`` the two edges' offsets along ``n = (-t_y, t_x)``
+            (all in ``image`` pixels, centres at integers).
+        nadir_px: ``(u, v)`` of the nadir point in the same frame, or ``None``.
+    """
+    import cv2
+
+    rows, cols = hw
+    c_n = len(s0)
+    if c_n == 0:
+        return np.zeros((0, rows, cols), np.float32)
+    t = np.asarray(t, np.float64).reshape(c_n, 2)
+    n = np.stack([-t[:, 1], t[:, 0]], 1)
+    lo, hi = np.minimum(rho_a, rho_b), np.maximum(rho_a, rho_b)
+    w = np.maximum(hi - lo, 1e-3)
+    across = (np.arange(rows) + 0.5) / rows * 3.0 - 1.0          # -1 .. 2 widths from lo
+    r = lo[:, None] + w[:, None] * across[None, :]                # (C, rows)
+    if nadir_px is not None:
+        rho_nadir = n @ np.asarray(nadir_px, np.float64).reshape(2)
+        far = rho_nadir > 0.5 * (lo + hi)   # nadir on the high side: run rows high -> low
+        r = np.where(far[:, None], (lo + hi)[:, None] - r, r)
+    s = s0[:, None] + (s1 - s0)[:, None] * ((np.arange(cols) + 0.5) / cols)[None, :]
+    x = s[:, None, :] * t[:, None, None, 0] + r[:, :, None] * n[:, None, None, 0]
+    y = s[:, None, :] * t[:, None, None, 1] + r[:, :, None] * n[:, None, None, 1]
+    img = np.ascontiguousarray(image, np.float32)
+    v = cv2.remap(img, x.reshape(c_n * rows, cols).astype(np.float32),
+                  y.reshape(c_n * rows, cols).astype(np.float32), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_REPLICATE).reshape(c_n, rows, cols)
+    v = v - v.mean(axis=(1, 2), keepdims=True)
+    return (v / (v.std(axis=(1, 2), keepdims=True) + 0.02)).astype(np.float32)
 
 
 class PairRanker:
@@ -183,44 +235,133 @@ class PairRanker:
             raise ValueError(f"pair ranker file {path} is not a ranker JSON: {exc}") from None
 
 
+class PatchRanker:
+    """:class:`PairRanker`'s job done by :class:`ledgepose.models.pair_ranker.PairPatchNet`,
+    which also reads each candidate's strip patch (:func:`pair_patches`).
+
+    Args:
+        net: the network (put in eval mode).
+        mean, std: ``(F,)`` feature normalisation.
+        calibration: ``(a, b, c)`` as :class:`PairRanker`'s.
+        meta: the training recipe and measured numbers (kept in the file).
+    """
+
+    #: :func:`ledgepose.geometry.search.find_ledge` passes the candidates' patches.
+    needs_patches = True
+
+    def __init__(self, net: Any, mean: Any, std: Any,
+                 calibration: tuple[float, float, float] = (1.0, 0.0, 0.0),
+                 meta: dict[str, Any] | None = None) -> None:
+        self.net = net.eval()
+        self.mean, self.std = np.asarray(mean, np.float64), np.asarray(std, np.float64)
+        if self.mean.shape != (len(FEATURES),) or self.std.shape != self.mean.shape:
+            raise ValueError(f"patch ranker normalisation has shape {self.mean.shape}, "
+                             f"{self.std.shape}; expected ({len(FEATURES)},)")
+        self.calibration = tuple(float(v) for v in calibration)
+        self.meta = meta or {}
+
+    def logits(self, x: np.ndarray, patches: np.ndarray) -> np.ndarray:
+        """``(C, F)`` features + ``(C, rows, cols)`` patches -> ``(C,)`` ranking logits."""
+        import torch
+
+        z = (np.asarray(x, np.float64) - self.mean) / self.std
+        with torch.inference_mode():
+            out = self.net(torch.from_numpy(np.ascontiguousarray(patches, np.float32)),
+                           torch.from_numpy(z.astype(np.float32)))
+        return out.double().numpy()
+
+    confidence = PairRanker.confidence
+
+    def save(self, path: str | Path) -> None:
+        import torch
+
+        torch.save({"kind": "pair_patch_ranker", "features": list(FEATURES),
+                    "patch_hw": list(PATCH_HW), "config": self.net.config,
+                    "state_dict": self.net.state_dict(), "mean": self.mean.tolist(),
+                    "std": self.std.tolist(), "calibration": list(self.calibration),
+                    "meta": self.meta}, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> PatchRanker:
+        """Read a patch ranker file; ``ValueError`` naming the file when it is missing, not
+        a patch ranker, or made for other features or another patch size."""
+        import torch
+        from ledgepose.models.pair_ranker import PairPatchNet
+
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"patch ranker file not found: {path}")
+        try:
+            d = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # noqa: BLE001 - torch raises many kinds on a bad file
+            raise ValueError(f"patch ranker file {path} cannot be read: {exc}") from None
+        if not isinstance(d, dict) or d.get("kind") != "pair_patch_ranker":
+            raise ValueError(f"{path} is not a patch ranker file")
+        if tuple(d["features"]) != FEATURES or tuple(d["patch_hw"]) != PATCH_HW:
+            raise ValueError(f"patch ranker {path} was trained on features {d['features']} "
+                             f"and {tuple(d['patch_hw'])} patches; this version computes "
+                             f"{list(FEATURES)} and {PATCH_HW}")
+        cfg = d["config"]
+        net = PairPatchNet(cfg["n_features"], tuple(cfg["patch_hw"]), tuple(cfg["channels"]),
+                           cfg["hidden"])
+        net.load_state_dict(d["state_dict"])
+        return cls(net, d["mean"], d["std"], tuple(d["calibration"]), d.get("meta"))
+
+
+def load_ranker(path: str | Path) -> PairRanker | PatchRanker:
+    """A ranker file: ``.json`` a :class:`PairRanker`, anything else a :class:`PatchRanker`."""
+    return PairRanker.load(path) if Path(path).suffix == ".json" else PatchRanker.load(path)
+
+
 @functools.lru_cache(maxsize=1)
-def default_ranker() -> PairRanker | None:
-    """The shipped ranker (``models/weights/pair_ranker.json``, listed with its sha256 as
-    ``pair_ranker`` in ``manifest.json``), or ``None`` if not shipped.
+def default_ranker() -> PairRanker | PatchRanker | None:
+    """The shipped ranker (the file the ``pair_ranker`` entry of ``models/weights/
+    manifest.json`` lists, sha256 checked; ``pair_ranker.json`` when the entry is missing),
+    or ``None`` if none is shipped.
 
     Raises:
         ValueError: the file fails the manifest's sha256 (corrupt or modified).
     """
     from ledgepose.weights import check_file, weights_dir
 
-    path = weights_dir() / "pair_ranker.json"
-    if not path.is_file():
-        return None
     man_path = weights_dir() / "manifest.json"
     entry = json.loads(man_path.read_text()).get("pair_ranker") if man_path.is_file() else None
+    path = weights_dir() / ((entry or {}).get("file") or "pair_ranker.json")
+    if not path.is_file():
+        return None
     check_file(path, (entry or {}).get("sha256") or None, f"pair ranker weights (listed in "
                f"{man_path})")
-    return PairRanker.load(path)
+    return load_ranker(path)
 
 
 def ship_ranker(path: str | Path, out_dir: str | Path | None = None) -> Path:
-    """Copy a ranker JSON into the weights folder and list it (sha256, recipe, measured
-    numbers) as ``pair_ranker`` in ``manifest.json``."""
+    """Copy a ranker file (``.json`` :class:`PairRanker`, ``.pt`` :class:`PatchRanker`) into
+    the weights folder as ``pair_ranker.json`` / ``pair_ranker.pt`` and list it (sha256,
+    recipe, measured numbers) as ``pair_ranker`` in ``manifest.json``; the other kind's
+    file, if there, is removed (one ranker is shipped)."""
     import shutil
 
     from ledgepose.weights import sha256_file, weights_dir, write_manifest
 
     out_dir = Path(out_dir) if out_dir else weights_dir()
-    ranker = PairRanker.load(path)
-    dst = out_dir / "pair_ranker.json"
+    ranker = load_ranker(path)
+    patch = isinstance(ranker, PatchRanker)
+    dst = out_dir / ("pair_ranker.pt" if patch else "pair_ranker.json")
     if Path(path).resolve() != dst.resolve():
         shutil.copyfile(path, dst)
+    other = out_dir / ("pair_ranker.json" if patch else "pair_ranker.pt")
+    other.unlink(missing_ok=True)
     man_path = out_dir / "manifest.json"
     man = json.loads(man_path.read_text())
     man["pair_ranker"] = {"file": dst.name, "sha256": sha256_file(dst),
-                          "bytes": dst.stat().st_size, "hidden": int(len(ranker.b1)),
+                          "bytes": dst.stat().st_size,
+                          "kind": "patch" if patch else "mlp",
+                          "hidden": int(ranker.net.config["hidden"] if patch
+                                        else len(ranker.b1)),
                           "features": list(FEATURES), "training": ranker.meta.get("command"),
                           "validation": ranker.meta.get("validation")}
+    if patch:
+        man["pair_ranker"]["patch_hw"] = list(PATCH_HW)
     write_manifest(man_path, man)
     default_ranker.cache_clear()
     return dst

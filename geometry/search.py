@@ -106,7 +106,7 @@ from ledgepose.geometry.lines import (
     close_angle_pairs,
     segment_angles_deg,
 )
-from ledgepose.geometry.ranker import default_ranker, pair_features
+from ledgepose.geometry.ranker import default_ranker, pair_features, pair_patches
 
 from ledgepose.checks import as_numpy_frame, describe
 
@@ -161,6 +161,9 @@ class SearchConfig:
             (:mod:`ledgepose.geometry.ranker`) when it is shipped: the pair with the highest
             ranking logit wins (it keeps its hand-made score; the ranker's confidence is
             in its terms). Off: the product of the factors ranks.
+        keep_patches: also put the candidates' strip patches
+            (:func:`ledgepose.geometry.ranker.pair_patches`) in ``LedgePair.candidates``
+            (``"patches"``), e.g. to train a patch ranker on them.
     """
 
     delta_max_deg: float = 4.0
@@ -196,6 +199,7 @@ class SearchConfig:
     wall_fit_gain: float = 2.0
     box_guided: bool = True
     use_ranker: bool = True
+    keep_patches: bool = False
 
 
 @dataclass(frozen=True)
@@ -525,9 +529,12 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
         feats = pair_features(lines, p.i, p.j, p.width, p.overlap, terms, rng,
                               None if box is None else tuple(box))
         rk = ranker if ranker is not None else (default_ranker() if cfg.use_ranker else None)
+        needs = rk is not None and getattr(rk, "needs_patches", False)
+        patches = pair_patches(img, p.t, p.s0, p.s1, p.rho_i, p.rho_j, nadir_px) \
+            if needs or cfg.keep_patches else None
         if rk is not None:
             hand = score
-            logit = rk.logits(feats)
+            logit = rk.logits(feats, patches) if needs else rk.logits(feats)
             terms["ranker_logit"] = logit
             terms["ranker_confidence"] = np.full(len(logit), rk.confidence(logit))
             # ranks the candidates the hand-made score does not rule out (no contrast at
@@ -535,6 +542,8 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
             score = np.where(hand > 0, logit, -np.inf)
         cands = {"features": feats, "width_px": p.width.copy(), "score": score.copy(),
                  "orientation_deg": np.degrees(np.arctan2(p.t[:, 1], p.t[:, 0])) % 180.0}
+        if cfg.keep_patches:
+            cands["patches"] = patches
     elif box is None:  # nothing but geometry: the literal "longest pair" (times the prior)
         score = 2.0 * p.overlap * terms.get("prior", 1.0)
     best = int(np.argmax(score))

@@ -60,11 +60,12 @@ def _loose(box: tuple[float, ...], shape: tuple[int, ...], rng: np.random.Genera
 
 
 def collect(n: int, seed: int, detector: Any = None, progress: bool = True,
-            with_prior: bool = False) -> dict[str, np.ndarray]:
+            with_prior: bool = False, patches: bool = False) -> dict[str, np.ndarray]:
     """Candidates of ``n`` rendered scenes: ``features (R, F)``, ``label (R,)``, ``group (R,)``
     (one group per searched crop), ``hand (R,)`` (the hand-made score), ``kind (R,)``
     (0 true box, 1 detector box, 2 a loose box around the truth, 3 the true box with the
-    true angle + N(0, 3 deg) as the prior)."""
+    true angle + N(0, 3 deg) as the prior); with ``patches`` also ``patches (R, rows, cols)``
+    float16 (:func:`ledgepose.geometry.ranker.pair_patches`)."""
     from ledgepose.geometry import GeometryConfig, estimate
     from ledgepose.pipeline import default_geometry_config
     from ledgepose.synth.thermal import render_scene
@@ -73,8 +74,11 @@ def collect(n: int, seed: int, detector: Any = None, progress: bool = True,
     g_true = replace(g_true, search=replace(g_true.search, use_ranker=False))
     g_det = default_geometry_config()
     g_det = replace(g_det, search=replace(g_det.search, use_ranker=False))
+    if patches:
+        g_true = replace(g_true, search=replace(g_true.search, keep_patches=True))
+        g_det = replace(g_det, search=replace(g_det.search, keep_patches=True))
     rng = np.random.default_rng(seed)
-    feats, labels, groups, hand, kinds = [], [], [], [], []
+    feats, labels, groups, hand, kinds, strips = [], [], [], [], [], []
     group, t0 = 0, time.time()
     for k in range(n):
         sc = render_scene(seed + k, preset=_PRESETS[k % len(_PRESETS)], negative=False)
@@ -98,14 +102,19 @@ def collect(n: int, seed: int, detector: Any = None, progress: bool = True,
             hand.append(c["score"])
             groups.append(np.full(len(c["score"]), group))
             kinds.append(np.full(len(c["score"]), kind))
+            if patches:
+                strips.append(c["patches"].astype(np.float16))
             group += 1
         if progress and (k + 1) % 250 == 0:
             print(f"  {k + 1}/{n} scenes, {group} crops, {time.time() - t0:.0f} s", flush=True)
     if not feats:
         raise ValueError("no candidates were collected")
-    return {"features": np.concatenate(feats), "label": np.concatenate(labels),
-            "group": np.concatenate(groups), "hand": np.concatenate(hand),
-            "kind": np.concatenate(kinds)}
+    out = {"features": np.concatenate(feats), "label": np.concatenate(labels),
+           "group": np.concatenate(groups), "hand": np.concatenate(hand),
+           "kind": np.concatenate(kinds)}
+    if patches:
+        out["patches"] = np.concatenate(strips)
+    return out
 
 
 def top1(score: np.ndarray, data: dict[str, np.ndarray], kind: int | None = None) -> float:
@@ -127,6 +136,8 @@ def _listwise_loss(s: torch.Tensor, g: torch.Tensor, y: torch.Tensor, n: int) ->
     den = torch.zeros(n, dtype=s.dtype).index_add_(0, g, e)
     num = torch.zeros(n, dtype=s.dtype).index_add_(0, g, e * y)
     ok = num > 0
+    if not bool(ok.any()):
+        return (s * 0.0).sum()  # no crop with a right candidate: nothing to learn
     return -(torch.log(num[ok] + 1e-30) - torch.log(den[ok])).mean()
 
 
@@ -168,6 +179,75 @@ def fit_ranker(data: dict[str, np.ndarray], hidden: int = 64, epochs: int = 1000
     return ranker
 
 
+def fit_patch_ranker(data: dict[str, np.ndarray], epochs: int = 6, groups_per_batch: int = 64,
+                     lr: float = 2e-3, weight_decay: float = 1e-4, hidden: int = 64,
+                     seed: int = 0, val: dict[str, np.ndarray] | None = None,
+                     meta: dict[str, Any] | None = None, progress: bool = True) -> Any:
+    """A :class:`ledgepose.geometry.ranker.PatchRanker` fitted to candidates collected with
+    ``patches`` (:func:`collect`).
+
+    Listwise like :func:`fit_ranker`, but on mini-batches of crops (AdamW, cosine learning
+    rate, each patch flipped along the pair at random: the pair has no "along" direction).
+    With ``val`` the validation top-1 (all crops) is printed after each epoch."""
+    from ledgepose.geometry.ranker import PatchRanker
+    from ledgepose.models.pair_ranker import PairPatchNet
+
+    x = data["features"].astype(np.float64)
+    mean, std = x.mean(0), x.std(0) + 1e-6
+    xt = torch.tensor((x - mean) / std, dtype=torch.float32)
+    pt = torch.from_numpy(np.ascontiguousarray(data["patches"]))  # float16, converted per batch
+    yt = torch.tensor(data["label"].astype(np.float32))
+    group = data["group"].astype(np.int64)
+    order = np.argsort(group, kind="stable")
+    bounds = np.searchsorted(group[order], np.arange(group.max() + 2))
+    n_groups = int(group.max()) + 1
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    net = PairPatchNet(x.shape[1], tuple(data["patches"].shape[1:]), hidden=hidden)
+    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=weight_decay)
+    steps = epochs * int(np.ceil(n_groups / groups_per_batch))
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps,
+                                                pct_start=0.05)
+    ranker = PatchRanker(net, mean, std, meta=meta)
+    t0 = time.time()
+    for ep in range(epochs):
+        net.train()
+        perm = rng.permutation(n_groups)
+        total = 0.0
+        for b in range(0, n_groups, groups_per_batch):
+            gs = perm[b:b + groups_per_batch]
+            idx = np.concatenate([order[bounds[g]:bounds[g + 1]] for g in gs])
+            local = np.repeat(np.arange(len(gs)), [bounds[g + 1] - bounds[g] for g in gs])
+            patches = pt[idx].float()
+            flip = torch.from_numpy(rng.random(len(idx)) < 0.5)
+            patches[flip] = patches[flip].flip(-1)
+            out = net(patches, xt[idx])
+            loss = _listwise_loss(out, torch.from_numpy(local), yt[idx], len(gs))
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            total += float(loss.detach()) * len(gs)
+        net.eval()
+        msg = f"  epoch {ep + 1}/{epochs}: loss {total / n_groups:.4f}"
+        if val is not None:
+            msg += f", validation top-1 {100 * top1(_logits(ranker, val), val):.1f} %"
+        if progress:
+            print(msg + f", {time.time() - t0:.0f} s", flush=True)
+    ranker.calibration = calibrate(ranker, data)
+    return ranker
+
+
+def _logits(ranker: Any, data: dict[str, np.ndarray]) -> np.ndarray:
+    """The ranker's logits of every collected candidate (in chunks for a patch ranker)."""
+    if not getattr(ranker, "needs_patches", False):
+        return ranker.logits(data["features"])
+    n = len(data["label"])
+    return np.concatenate([ranker.logits(data["features"][a:a + 8192],
+                                         data["patches"][a:a + 8192].astype(np.float32))
+                           for a in range(0, n, 8192)]) if n else np.zeros(0)
+
+
 def _top_two(logit: np.ndarray, group: np.ndarray, label: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per crop: the top logit, its margin over the second, and whether the top is right."""
@@ -183,8 +263,7 @@ def _top_two(logit: np.ndarray, group: np.ndarray, label: np.ndarray
 def calibrate(ranker: Any, data: dict[str, np.ndarray]) -> tuple[float, float, float]:
     """``(a, b, c)`` of :meth:`PairRanker.confidence`: a logistic fit (LBFGS) of "the crop's
     top candidate is the ledge" on its logit and its margin over the runner-up."""
-    top, margin, right = _top_two(ranker.logits(data["features"]), data["group"],
-                                  data["label"])
+    top, margin, right = _top_two(_logits(ranker, data), data["group"], data["label"])
     x = torch.tensor(np.stack([top, margin], 1))
     y = torch.tensor(right)
     w = torch.zeros(3, dtype=torch.float64, requires_grad=True)
@@ -217,6 +296,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="also search each true box with the true angle + N(0, 3 deg) as prior "
                         "(measured: truth-prior bench row 75.2 -> 78.0 %%, but on the bundled "
                         "sample it picked weaker pairs; not the shipped recipe)")
+    p.add_argument("--patches", action="store_true",
+                   help="train the patch ranker (a small CNN that also reads each candidate's "
+                        "strip patch; ledgepose.models.pair_ranker) instead of the perceptron")
+    p.add_argument("--patch-epochs", type=int, default=6, help="epochs of the patch ranker")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--cache", default=None, metavar="F.npz",
                    help="keep the collected candidates here (reused when present)")
@@ -232,6 +315,10 @@ def cli(argv: list[str]) -> int:
     import cv2
 
     cv2.setNumThreads(args.threads)
+    if args.out and Path(args.out).suffix != (".pt" if args.patches else ".json"):
+        print(f"ledgepose train pair-ranker: --out must end in "
+              f"{'.pt' if args.patches else '.json'} for this ranker, got {args.out}")
+        return 2
     if args.n < 10 or args.val_n < 10:
         print("ledgepose train pair-ranker: --n and --val-n must be at least 10")
         return 2
@@ -242,27 +329,32 @@ def cli(argv: list[str]) -> int:
         det = LedgeDetector.from_pretrained(runtime="onnx", threads=args.threads)
     cache = Path(args.cache) if args.cache else None
     key = (f"{args.n}-{args.seed}-{args.val_n}-{args.val_seed}-{int(det is not None)}"
-           f"-{int(args.with_prior)}")
+           f"-{int(args.with_prior)}" + ("-p" if args.patches else ""))
     if cache is not None and cache.is_file() and str(np.load(cache)["key"]) == key:
         z = np.load(cache)
         tr = {k[3:]: z[k] for k in z.files if k.startswith("tr_")}
         va = {k[3:]: z[k] for k in z.files if k.startswith("va_")}
     else:
         print(f"collecting candidates of {args.n} training scenes", flush=True)
-        tr = collect(args.n, args.seed, det, with_prior=args.with_prior)
+        tr = collect(args.n, args.seed, det, with_prior=args.with_prior, patches=args.patches)
         print(f"collecting candidates of {args.val_n} validation scenes", flush=True)
-        va = collect(args.val_n, args.val_seed, det, with_prior=args.with_prior)
+        va = collect(args.val_n, args.val_seed, det, with_prior=args.with_prior,
+                     patches=args.patches)
         if cache is not None:
             np.savez(cache, key=key, **{f"tr_{k}": v for k, v in tr.items()},
                      **{f"va_{k}": v for k, v in va.items()})
     meta = {"command": "ledgepose train pair-ranker " + " ".join(argv),
             "train_crops": int(tr["group"].max() + 1), "train_candidates": len(tr["label"])}
-    ranker = fit_ranker(tr, hidden=args.hidden, epochs=args.epochs, meta=meta)
+    if args.patches:
+        ranker = fit_patch_ranker(tr, epochs=args.patch_epochs, hidden=args.hidden, val=va,
+                                  meta=meta)
+    else:
+        ranker = fit_ranker(tr, hidden=args.hidden, epochs=args.epochs, meta=meta)
     rows = {}
     for name, kind in (("true boxes", 0), ("true boxes + angle prior", 3), ("loose boxes", 2),
                        ("detector boxes", 1), ("all", None)):
         rows[name] = {"hand_top1": top1(va["hand"], va, kind),
-                      "ranker_top1": top1(ranker.logits(va["features"]), va, kind),
+                      "ranker_top1": top1(_logits(ranker, va), va, kind),
                       "oracle": top1(va["label"].astype(float), va, kind)}
     ranker.meta["validation"] = rows
     print("| crops (validation) | hand-made top-1 | ranker top-1 | right pair among them |")
@@ -278,9 +370,10 @@ def cli(argv: list[str]) -> int:
 
         from ledgepose.geometry.ranker import ship_ranker
 
+        name = "pair_ranker.pt" if args.patches else "pair_ranker.json"
         with tempfile.TemporaryDirectory() as tmp:
-            ranker.save(Path(tmp) / "pair_ranker.json")
-            out = ship_ranker(Path(tmp) / "pair_ranker.json")
+            ranker.save(Path(tmp) / name)
+            out = ship_ranker(Path(tmp) / name)
     print(f"wrote {out}")
     print(json.dumps(rows))
     return 0
