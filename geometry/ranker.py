@@ -23,6 +23,18 @@ brighter than the ledge, in a box that is not tight) it takes the pipe at every 
 the hand-made score takes the ledge; ``SearchConfig(use_ranker=False)`` restores the
 hand-made ranking for scenes unlike the renderer's.
 
+A second kind, :class:`PatchRanker` (``ledgepose train pair-ranker --patches``), also reads
+each candidate's strip patch (:func:`pair_patches`) with a small CNN
+(:mod:`ledgepose.models.pair_ranker`). **Measured, not shipped:** trained on 2,500 scenes
+(304,216 candidates, seeds 500000..502499, 6 epochs, 15 min on 2 cores), on 400 validation
+scenes (seeds 600000..) it put the right pair first in 78.8 / 60.8 / 64.5 % of true /
+detector / loose-box crops against the shipped perceptron's 78.5 / 58.4 / 64.2 %; on 300
+rendered scenes with true boxes (geometry bench, tuning seeds 5 and 6) the geometry stage
+succeeded in 77.7 and 78.3 % with it against 80.0 and 78.7 %; in the pipeline (150 + 50
+tuning frames, seed 800000) it gave 48.0 % success at <= 5 % false poses against 47.3 % and
+tripled the search's time (22.6 against 5.4 ms a frame, two runs on the shared host,
+torch on one thread).
+
 Trained by ``ledgepose train pair-ranker`` on rendered frames the detector never saw, with
 true, loose and detector boxes; shipped as ``models/weights/pair_ranker.json`` (plain JSON: the
 feature names, their normalisation and the weights). :data:`FEATURES` documents each input.

@@ -80,8 +80,10 @@ def test_shipped_ranker_loads():
         pytest.skip("no ranker shipped")
     assert r.meta.get("validation"), "the shipped ranker records its measured numbers"
     img, lines, box = _scene()
-    pair = find_ledge(lines, SearchConfig(), (6.0, 40.0), image=img, box=box)
-    logits = r(pair.candidates["features"])
+    pair = find_ledge(lines, SearchConfig(keep_patches=True), (6.0, 40.0), image=img, box=box)
+    c = pair.candidates
+    logits = r.logits(c["features"], c["patches"]) if getattr(r, "needs_patches", False) \
+        else r(c["features"])
     np.testing.assert_allclose(logits, pair.candidates["score"])  # what the search ranked by
     assert pair.terms["ranker_confidence"] == pytest.approx(r.confidence(logits))
     # more margin over the runner-up: more confidence

@@ -16,7 +16,10 @@
 3. fits a two-layer perceptron, listwise (the candidates of a crop compete in a softmax;
    AdamW, fixed seed), calibrates its output into a probability, and reports, on the ``M``
    validation scenes, how often the top candidate is the ledge with the hand-made score and
-   with the ranker.
+   with the ranker. With ``--patches`` the candidates' strip patches are collected too and
+   the patch ranker (:class:`ledgepose.geometry.ranker.PatchRanker`, a small CNN) is fitted
+   on mini-batches of crops instead (``--out`` then ends in ``.pt``; measured against the
+   perceptron in :mod:`ledgepose.geometry.ranker`, not shipped).
 
 Use seeds that no benchmark uses (the benchmarks: geometry ``scene_seed(0, i)``, pipeline
 900000+, tuning 800000+).
@@ -353,6 +356,8 @@ def cli(argv: list[str]) -> int:
     rows = {}
     for name, kind in (("true boxes", 0), ("true boxes + angle prior", 3), ("loose boxes", 2),
                        ("detector boxes", 1), ("all", None)):
+        if kind is not None and not (va["kind"] == kind).any():
+            continue  # crops of this kind were not collected (e.g. without --with-prior)
         rows[name] = {"hand_top1": top1(va["hand"], va, kind),
                       "ranker_top1": top1(_logits(ranker, va), va, kind),
                       "oracle": top1(va["label"].astype(float), va, kind)}
