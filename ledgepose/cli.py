@@ -21,6 +21,7 @@ COMMANDS: dict[tuple[str, str | None], str] = {
     ("train", "landmark-refiner"): "ledgepose.train.landmark_refiner:cli",
     ("train", "ledge-refiner"): "ledgepose.train.ledge_refiner:cli",
     ("train", "pair-ranker"): "ledgepose.train.pair_ranker:cli",
+    ("train", "pose-verifier"): "ledgepose.train.pose_verifier:cli",
     ("export", "ledge"): "ledgepose.detector:cli_export",
     ("export", "landmarks"): "ledgepose.landmarks:cli_export",
     ("bench", "geometry"): "ledgepose.bench.geometry:cli",

@@ -42,7 +42,7 @@ from ledgepose.types import Detection, LedgePose
 
 __all__ = [
     "PipelineConfig", "LedgePoseEstimator", "PipelineDebug", "STAGES", "same_ledge",
-    "default_geometry_config",
+    "default_geometry_config", "UNVERIFIED_MIN_SCORE",
 ]
 
 # Stage names of ``last_timings`` (ms), in pipeline order.
@@ -57,6 +57,14 @@ class _Detector(Protocol):
     def __call__(self, frame: np.ndarray) -> list[Detection]: ...
 
 
+#: Default ``min_score`` for poses scored detector score x geometry score (no verifier, or
+#: no camera / altitude): on 200 rendered tuning frames (``ledgepose bench pipeline --n 150
+#: --negatives 50 --seed 800000``, not the bench's seeds) with the shipped detector and pair
+#: ranker, 0.02 / 0.05 / 0.1 / 0.2 gave 49.3 / 45.3 / 38.0 / 19.3 % success and 12 / 6 / 2 /
+#: 0 % false poses on the negatives.
+UNVERIFIED_MIN_SCORE = 0.05
+
+
 @dataclass(frozen=True)
 class PipelineConfig:
     """Settings of :class:`LedgePoseEstimator`.
@@ -67,12 +75,13 @@ class PipelineConfig:
             at least its detector score (geometry scores lie in [0, 1], so it cannot win):
             with a confident top box one geometry pass is all it costs.
         min_detection_score: detections below this score are not searched.
-        min_score: poses whose combined score (detector x geometry) is below this are
-            dropped (``None`` is returned instead). 0.05: on 200 rendered tuning frames
-            (``ledgepose bench pipeline --n 150 --negatives 50 --seed 800000``, not the
-            bench's seeds) with the shipped detector and pair ranker, 0.02 / 0.05 / 0.1 /
-            0.2 give 49.3 / 45.3 / 38.0 / 19.3 % success and 12 / 6 / 2 / 0 % false poses on
-            the negatives (``ledgepose bench pipeline`` writes every score, to re-tune).
+        min_score: poses whose score is below this are dropped (``None`` is returned
+            instead). The score is the pose verifier's probability when a verifier scores
+            the pose (:mod:`ledgepose.verifier`; it needs a camera and an altitude), else
+            detector score x geometry score. ``None`` (default): the verifier's own
+            threshold (``PoseVerifier.threshold``, chosen on tuning frames and recorded in
+            its file), or :data:`UNVERIFIED_MIN_SCORE` for the product. ``ledgepose bench
+            pipeline`` writes every score, to re-tune.
         use_angle_prior: pass the detector's axis angle to the pair search as ``prior_deg``.
         dedup_angle_deg, dedup_offset_frac: with ``all=True``, two poses closer than this in
             angle and whose centre lines are closer than ``dedup_offset_frac`` x width are
@@ -81,7 +90,7 @@ class PipelineConfig:
 
     max_candidates: int = 3
     min_detection_score: float = 0.0
-    min_score: float = 0.05
+    min_score: float | None = None
     use_angle_prior: bool = True
     dedup_angle_deg: float = 8.0
     dedup_offset_frac: float = 1.0
@@ -91,7 +100,9 @@ class PipelineConfig:
             raise ValueError(f"max_candidates must be an integer >= 1, got {self.max_candidates!r}")
         for key in ("min_detection_score", "min_score"):
             v = getattr(self, key)
-            if not 0.0 <= v <= 1.0:
+            if v is None and key == "min_score":
+                continue
+            if not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
                 raise ValueError(f"{key} must lie in [0, 1], got {v}")
 
 
@@ -105,12 +116,19 @@ class PipelineDebug:
         crops: the searched crop per candidate (``(x0, y0, x1, y1)`` raw pixels, the box
             grown by the margin), from geometry's debug.
         geometry: geometry's debug per candidate (``None`` where it gave none).
-        poses: the pose per candidate (``None`` where geometry found nothing), combined score.
+        poses: the pose per candidate (``None`` where geometry found nothing), with the
+            detector x geometry score; the ones scored for return (the best, or all with
+            ``all=True``) carry their final score instead, or are ``None`` when it fell
+            below ``min_score``.
         chosen: index into the candidates of the returned pose, or ``None``.
         timings_ms: milliseconds per stage for this frame.
         refined: the candidates as the geometry stage saw them (boxes refined by the box
             refiner when there is one, else the detections themselves).
         box_probability: the box refiner's probability that each candidate holds a ledge.
+        raw_scores: detector score x geometry score per candidate pose (``None`` where
+            geometry found nothing): what ranks the poses.
+        verified: the pose verifier's probability per candidate it scored (``None`` for
+            the others).
     """
 
     frame: np.ndarray
@@ -123,6 +141,8 @@ class PipelineDebug:
     poses: list[LedgePose | None] = field(default_factory=list)
     chosen: int | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
+    raw_scores: list[float | None] = field(default_factory=list)
+    verified: list[float | None] = field(default_factory=list)
 
 
 def default_geometry_config(margin_frac: float = 0.2, margin_px: float = 10.0,
@@ -196,6 +216,8 @@ class LedgePoseEstimator:
         box_refiner: optional :class:`ledgepose.models.ledge_refiner.LedgeRefiner`; each
             candidate box is refined with it before the geometry stage (``from_pretrained``
             loads the shipped one).
+        verifier: optional :class:`ledgepose.verifier.PoseVerifier`; it re-scores the
+            returned poses (``from_pretrained`` loads the shipped one).
 
     Example:
         >>> est = LedgePoseEstimator.from_pretrained()            # doctest: +SKIP
@@ -205,7 +227,7 @@ class LedgePoseEstimator:
 
     def __init__(self, detector: _Detector | Callable[[np.ndarray], list[Detection]],
                  geometry_config: Any = None, config: PipelineConfig | None = None,
-                 box_refiner: Any = None) -> None:
+                 box_refiner: Any = None, verifier: Any = None) -> None:
         if not callable(detector):
             raise TypeError(f"detector must be callable frame -> list[Detection], "
                             f"got {describe(detector)}")
@@ -217,25 +239,35 @@ class LedgePoseEstimator:
             raise TypeError(f"box_refiner must have refine(frame, boxes), got "
                             f"{describe(box_refiner)}")
         self.box_refiner = box_refiner
+        if verifier is not None and not callable(verifier):
+            raise TypeError(f"verifier must be callable features -> probability, got "
+                            f"{describe(verifier)}")
+        self.verifier = verifier
         self.last_timings: dict[str, float] = {}
 
     @classmethod
     def from_pretrained(cls, runtime: str = "onnx", geometry_config: Any = None,
                         config: PipelineConfig | None = None, refine_boxes: bool = True,
+                        verify_poses: bool = True,
                         **detector_kwargs: Any) -> LedgePoseEstimator:
         """The shipped detector (``runtime="onnx"`` onnxruntime, ``"onnx-int8"`` onnxruntime on
         the shipped static INT8 model, or ``"torch"`` eager, CPU, no
         network) composed with the geometry stage, with the shipped box refiner between
-        them when the manifest lists one and ``refine_boxes``. ``detector_kwargs`` go to
-        :meth:`ledgepose.LedgeDetector.from_pretrained` (e.g. ``threads``)."""
+        them when the manifest lists one and ``refine_boxes``, and the shipped pose
+        verifier scoring the poses when one is shipped and ``verify_poses``.
+        ``detector_kwargs`` go to :meth:`ledgepose.LedgeDetector.from_pretrained` (e.g.
+        ``threads``)."""
         from ledgepose.detector import RUNTIMES, LedgeDetector, load_box_refiner
+        from ledgepose.verifier import default_verifier
 
         if runtime not in RUNTIMES:
             raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
 
         det = LedgeDetector.from_pretrained(runtime=runtime, **detector_kwargs)
         refiner = load_box_refiner(det.name) if refine_boxes else None
-        return cls(det, geometry_config=geometry_config, config=config, box_refiner=refiner)
+        verifier = default_verifier() if verify_poses else None
+        return cls(det, geometry_config=geometry_config, config=config, box_refiner=refiner,
+                   verifier=verifier)
 
     # ------------------------------------------------------------------ one frame
     def __call__(self, frame: Any, camera: Camera | None = None, altitude_m: float | None = None,
@@ -362,6 +394,7 @@ class LedgePoseEstimator:
             debug.box_refiner_ms = 1e3 * (time.perf_counter() - t0)
         debug.refined = list(candidates)
         best = -1.0
+        raw: list[LedgePose | None] = []
         for det in candidates:
             if not all and best >= float(det.score):
                 break  # geometry scores lie in [0, 1]: this box cannot beat the best pose
@@ -371,26 +404,55 @@ class LedgePoseEstimator:
                                     prior_deg=prior, return_debug=True)
             if pose is not None:
                 pose = replace(pose, score=float(det.score) * float(pose.score))
-                if pose.score < cfg.min_score:
-                    pose = None
-            if pose is not None:
                 best = max(best, pose.score)
             debug.crops.append(gdebug.get("crop_box") if isinstance(gdebug, dict) else None)
             debug.geometry.append(gdebug)
-            debug.poses.append(pose)
-        found = [(p.score, i) for i, p in enumerate(debug.poses) if p is not None]
-        found.sort(key=lambda si: -si[0])
+            raw.append(pose)
+        debug.raw_scores = [None if p is None else float(p.score) for p in raw]
+        # the detector x geometry score ranks; the verifier (when it can) re-scores what is
+        # returned; min_score drops what scores too low
+        order = sorted((i for i, p in enumerate(raw) if p is not None),
+                       key=lambda i: -raw[i].score)
         if not all:
-            debug.chosen = found[0][1] if found else None
+            order = order[:1]
+        debug.verified = [None] * len(raw)
+        debug.poses = list(raw)
+        for i in order:
+            pose, thr = self._final_score(raw[i], candidates[i], debug.geometry[i], i,
+                                          frame.shape)
+            if pose is not raw[i]:
+                debug.verified[i] = float(pose.score)
+            debug.poses[i] = pose if pose.score >= thr else None
+        found = [i for i in order if debug.poses[i] is not None]
+        debug.chosen = found[0] if found else None
+        if not all:
             return debug.poses[debug.chosen] if found else None
         kept: list[LedgePose] = []
-        for _, i in found:
+        for i in found:
             p = debug.poses[i]
             if not any(same_ledge(q, p, cfg.dedup_angle_deg, cfg.dedup_offset_frac)
                        for q in kept):
                 kept.append(p)
-        debug.chosen = found[0][1] if found else None
         return kept
+
+    def _final_score(self, pose: LedgePose, det: Detection, gdebug: Any, rank: int,
+                     shape: tuple[int, ...]) -> tuple[LedgePose, float]:
+        """The pose with its final score (the verifier's probability when it can score it)
+        and the threshold that score must reach."""
+        from ledgepose.verifier import pose_features
+
+        cfg = self.config
+        feats = None
+        if self.verifier is not None and isinstance(gdebug, dict):
+            feats = pose_features(det, pose, gdebug.get("pair"), gdebug["width_range_px"],
+                                  rank, shape[:2])
+        if feats is None:
+            thr = UNVERIFIED_MIN_SCORE if cfg.min_score is None else cfg.min_score
+            return pose, thr
+        prob = float(np.asarray(self.verifier(feats)).reshape(-1)[0])
+        thr = float(getattr(self.verifier, "threshold", 0.5)) if cfg.min_score is None \
+            else cfg.min_score
+        return replace(pose, score=prob), thr
 
     @staticmethod
     def _timings(debug: PipelineDebug, pre_s: float, det_s: float,

@@ -1,0 +1,251 @@
+"""Training of the pose verifier (:mod:`ledgepose.verifier`).
+
+``ledgepose train pose-verifier [--n N --negatives M --seed S] [--val-n ...] [--out F.json]``:
+
+1. renders ``N`` frames with a ledge and ``M`` without (``ledgepose.bench.pipeline.
+   render_bench_set``: 382 x 288, the three Optris lenses in turn, seeds ``S, S+1, ...``)
+   and as many validation frames from ``--val-seed``;
+2. runs the shipped pipeline (onnxruntime detector, no verifier, no score threshold) on each
+   with its true camera and altitude, and keeps the pose of each of the best three
+   detections with its features (:func:`ledgepose.verifier.pose_features`) and whether it
+   is right (orientation within 2 deg and width within 10 % of the truth; every pose on a
+   frame without a ledge is wrong);
+3. fits the perceptron (full-batch Adam on the logistic loss, fixed seed) and picks its
+   threshold on the validation frames: the lowest that lets through at most
+   ``--max-false`` of the frames without a ledge;
+4. prints, on the validation frames, success (a right pose returned) against false poses
+   for thresholds on the detector x geometry score and on the verifier, with the pose
+   ranked first by detector x geometry as the pipeline returns it.
+
+Use seeds that no benchmark uses (pipeline bench 900000+, tuning 800000+).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+__all__ = ["collect", "fit_verifier", "frame_picks", "rates_at", "choose_threshold", "cli"]
+
+_ORIENT_TOL_DEG = 2.0
+_WIDTH_TOL = 0.10
+_MAX_RANK = 3
+
+
+def collect(n: int, negatives: int, seed: int, estimator: Any = None,
+            progress: bool = True) -> dict[str, np.ndarray]:
+    """Poses of rendered frames: ``features (R, F)``, ``label (R,)`` (right pose),
+    ``frame (R,)``, ``rank (R,)``, ``raw (R,)`` (detector x geometry score), and per frame
+    ``positive (n + negatives,)``."""
+    from ledgepose.bench.pipeline import render_bench_set
+    from ledgepose.camera import Camera
+    from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
+    from ledgepose.verifier import pose_features
+
+    if estimator is None:
+        estimator = LedgePoseEstimator.from_pretrained(
+            runtime="onnx", config=PipelineConfig(min_score=0.0), verify_poses=False,
+            threads=1)
+    t0 = time.time()
+    data = render_bench_set(n, negatives, seed)
+    feats, labels, frames, ranks, raws = [], [], [], [], []
+    for f in range(len(data["frames"])):
+        c = data["cameras"][f]
+        cam = Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
+        alt = float(data["altitude_m"][f])
+        _, dbg = estimator(data["frames"][f], camera=cam, altitude_m=alt, all=True,
+                           return_debug=True)
+        for r, (det, pose, g) in enumerate(zip(dbg.refined, dbg.poses, dbg.geometry,
+                                               strict=False)):
+            if r >= _MAX_RANK:
+                break
+            x = None if pose is None else pose_features(det, pose, g.get("pair"),
+                                                        g["width_range_px"], r,
+                                                        data["frames"][f].shape)
+            if x is None:
+                continue
+            right = False
+            if data["positive"][f]:
+                o = abs((pose.orientation_deg - data["orientation_deg"][f] + 90) % 180 - 90)
+                w = abs(pose.width_m - data["width_m"][f]) / data["width_m"][f]
+                right = bool(o < _ORIENT_TOL_DEG and w < _WIDTH_TOL)
+            feats.append(x)
+            labels.append(right)
+            frames.append(f)
+            ranks.append(r)
+            raws.append(float(pose.score))
+        if progress and (f + 1) % 250 == 0:
+            print(f"  {f + 1}/{len(data['frames'])} frames, {len(labels)} poses, "
+                  f"{time.time() - t0:.0f} s", flush=True)
+    if not feats:
+        raise ValueError("no poses were collected")
+    return {"features": np.stack(feats), "label": np.array(labels), "frame": np.array(frames),
+            "rank": np.array(ranks), "raw": np.array(raws),
+            "positive": np.asarray(data["positive"], bool)}
+
+
+def fit_verifier(data: dict[str, np.ndarray], hidden: int = 16, epochs: int = 1500,
+                 lr: float = 1e-2, weight_decay: float = 1e-3, seed: int = 0,
+                 meta: dict[str, Any] | None = None) -> Any:
+    """A :class:`ledgepose.verifier.PoseVerifier` fitted to collected poses (full-batch
+    Adam on the logistic loss; the threshold stays 0.5 until :func:`choose_threshold`)."""
+    from ledgepose.verifier import PoseVerifier
+
+    x = data["features"].astype(np.float64)
+    mean, std = x.mean(0), x.std(0) + 1e-9
+    xt = torch.tensor((x - mean) / std)
+    yt = torch.tensor(data["label"].astype(np.float64))
+    torch.manual_seed(seed)
+    net = torch.nn.Sequential(torch.nn.Linear(x.shape[1], hidden), torch.nn.ReLU(),
+                              torch.nn.Linear(hidden, 1)).double()
+    opt = torch.optim.Adam(net.parameters(), lr, weight_decay=weight_decay)
+    for _ in range(epochs):
+        opt.zero_grad()
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(net(xt)[:, 0], yt)
+        loss.backward()
+        opt.step()
+    return PoseVerifier(mean, std, net[0].weight.detach().numpy().T,
+                        net[0].bias.detach().numpy(), net[2].weight.detach().numpy()[0],
+                        float(net[2].bias.detach()[0]), meta=meta)
+
+
+def frame_picks(score: np.ndarray, data: dict[str, np.ndarray]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per frame the pose the pipeline returns (the best detector x geometry score):
+    ``(score of it, it is right, frame has a ledge)``; frames without a pose score -inf."""
+    n_frames = len(data["positive"])
+    best_raw = np.full(n_frames, -np.inf)
+    pick_s = np.full(n_frames, -np.inf)
+    pick_y = np.zeros(n_frames, bool)
+    for k in range(len(data["frame"])):
+        f = int(data["frame"][k])
+        if data["raw"][k] > best_raw[f]:
+            best_raw[f], pick_s[f], pick_y[f] = data["raw"][k], score[k], data["label"][k]
+    return pick_s, pick_y, data["positive"]
+
+
+def rates_at(score: np.ndarray, data: dict[str, np.ndarray], threshold: float
+             ) -> tuple[float, float]:
+    """``(success, false)``: the fraction of ledge frames whose returned pose is right and
+    scores >= ``threshold``, and of frames without a ledge that return a pose."""
+    s, y, pos = frame_picks(score, data)
+    keep = s >= threshold
+    return float((keep & y & pos).sum() / max(pos.sum(), 1)), \
+        float((keep & ~pos).sum() / max((~pos).sum(), 1))
+
+
+def choose_threshold(score: np.ndarray, data: dict[str, np.ndarray], max_false: float
+                     ) -> float:
+    """The lowest threshold that lets through at most ``max_false`` of the frames without
+    a ledge (just above the score of the first one it must stop)."""
+    s, _, pos = frame_picks(score, data)
+    neg = np.sort(s[~pos])[::-1]
+    k = int(math.floor(max_false * len(neg) + 1e-9))
+    if k >= len(neg) or not np.isfinite(neg[k]):
+        return 0.0
+    return float(np.nextafter(neg[k], np.inf))
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ledgepose train pose-verifier",
+                                description="Fit the pose verifier on rendered frames.")
+    p.add_argument("--n", type=int, default=2000, help="training frames with a ledge")
+    p.add_argument("--negatives", type=int, default=2200, help="training frames without one")
+    p.add_argument("--seed", type=int, default=810_000, help="first training render seed")
+    p.add_argument("--val-n", type=int, default=500)
+    p.add_argument("--val-negatives", type=int, default=500)
+    p.add_argument("--val-seed", type=int, default=820_000)
+    p.add_argument("--hidden", type=int, default=16)
+    p.add_argument("--epochs", type=int, default=1500)
+    p.add_argument("--max-false", type=float, default=0.02,
+                   help="false poses (share of frames without a ledge) the threshold allows")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--cache", default=None, metavar="F.npz",
+                   help="keep the collected poses here (reused when present)")
+    p.add_argument("--out", default=None, help="verifier JSON to write (default: the shipped "
+                                               "models/weights/pose_verifier.json)")
+    return p
+
+
+def _collect_cached(args: argparse.Namespace) -> tuple[dict[str, np.ndarray], ...]:
+    key = (f"{args.n}-{args.negatives}-{args.seed}-{args.val_n}-{args.val_negatives}-"
+           f"{args.val_seed}")
+    cache = Path(args.cache) if args.cache else None
+    if cache is not None and cache.is_file():
+        with np.load(cache) as z:
+            if str(z["key"]) == key:
+                return ({k[3:]: z[k] for k in z.files if k.startswith("tr_")},
+                        {k[3:]: z[k] for k in z.files if k.startswith("va_")})
+    from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
+
+    est = LedgePoseEstimator.from_pretrained(runtime="onnx", config=PipelineConfig(
+        min_score=0.0), verify_poses=False, threads=args.threads)
+    print(f"collecting poses of {args.n} + {args.negatives} training frames", flush=True)
+    tr = collect(args.n, args.negatives, args.seed, est)
+    print(f"collecting poses of {args.val_n} + {args.val_negatives} validation frames",
+          flush=True)
+    va = collect(args.val_n, args.val_negatives, args.val_seed, est)
+    if cache is not None:
+        np.savez(cache, key=key, **{f"tr_{k}": v for k, v in tr.items()},
+                 **{f"va_{k}": v for k, v in va.items()})
+    return tr, va
+
+
+def cli(argv: list[str]) -> int:
+    """``ledgepose train pose-verifier [--n N] [--negatives M] [--out F.json]``."""
+    args = _parser().parse_args(argv)
+    if args.n < 10 or args.negatives < 10 or args.val_n < 10 or args.val_negatives < 10:
+        print("ledgepose train pose-verifier: --n, --negatives, --val-n and --val-negatives "
+              "must be at least 10")
+        return 2
+    if not 0.0 <= args.max_false < 1.0:
+        print(f"ledgepose train pose-verifier: --max-false must lie in [0, 1), got "
+              f"{args.max_false}")
+        return 2
+    torch.set_num_threads(args.threads)
+    import cv2
+
+    cv2.setNumThreads(args.threads)
+    tr, va = _collect_cached(args)
+    meta = {"command": "ledgepose train pose-verifier " + " ".join(argv),
+            "train_poses": len(tr["label"]), "train_right": int(tr["label"].sum())}
+    ver = fit_verifier(tr, hidden=args.hidden, epochs=args.epochs, meta=meta)
+    v_score, v_raw = ver(va["features"]), va["raw"]
+    ver.threshold = choose_threshold(v_score, va, args.max_false)
+    rows = []
+    for fp in (0.02, 0.05, 0.10, 0.20):
+        t_raw, t_ver = choose_threshold(v_raw, va, fp), choose_threshold(v_score, va, fp)
+        rows.append({"max_false": fp, "raw_threshold": t_raw,
+                     "raw": rates_at(v_raw, va, t_raw), "verifier_threshold": t_ver,
+                     "verifier": rates_at(v_score, va, t_ver)})
+    ver.meta["validation"] = {"frames": [int(va["positive"].sum()),
+                                         int((~va["positive"]).sum())], "rows": rows,
+                              "threshold": ver.threshold, "max_false": args.max_false}
+    print("| false poses allowed | det x geo: success / false | verifier: success / false |")
+    print("|---|---|---|")
+    for r in rows:
+        print(f"| <= {100 * r['max_false']:.0f} % | {100 * r['raw'][0]:.1f} / "
+              f"{100 * r['raw'][1]:.1f} % | {100 * r['verifier'][0]:.1f} / "
+              f"{100 * r['verifier'][1]:.1f} % |")
+    print(f"threshold (<= {100 * args.max_false:.0f} % false poses): {ver.threshold:.4g}")
+    if args.out:
+        out = Path(args.out)
+        ver.save(out)
+    else:
+        import tempfile
+
+        from ledgepose.verifier import ship_verifier
+
+        with tempfile.TemporaryDirectory() as tmp:
+            ver.save(Path(tmp) / "pose_verifier.json")
+            out = ship_verifier(Path(tmp) / "pose_verifier.json")
+    print(f"wrote {out}")
+    print(json.dumps(ver.meta["validation"]))
+    return 0

@@ -1,0 +1,215 @@
+"""The pose verifier: features of a real pose, the JSON file and its errors, that training
+learns and picks its threshold right, that the pipeline re-scores with it (and keeps its
+own score where it cannot), and a short run of ``ledgepose train pose-verifier``."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ledgepose.geometry import estimate
+
+from ledgepose.pipeline import UNVERIFIED_MIN_SCORE, LedgePoseEstimator, PipelineConfig
+from ledgepose.synth.thermal import render_scene
+from ledgepose.types import Detection
+from ledgepose.verifier import FEATURES, PoseVerifier, default_verifier, pose_features
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from ledge_doubles import OracleDetector, frame_key, oracle_entry  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return render_scene(830_001, preset="optris-pi450-o53")
+
+
+def _verifier(weights: np.ndarray | None = None, bias: float = 0.0,
+              threshold: float = 0.5) -> PoseVerifier:
+    """A verifier whose logit is ``weights . features + bias`` (one ReLU unit on a shifted
+    copy, so that it is exactly linear for the features used here)."""
+    f = len(FEATURES)
+    w = np.zeros(f) if weights is None else np.asarray(weights, np.float64)
+    return PoseVerifier(np.zeros(f), np.ones(f), w[:, None], np.array([1e6]),
+                        np.array([1.0]), bias - 1e6, threshold=threshold)
+
+
+def test_pose_features_of_a_real_pose(scene):
+    led = scene.ledge
+    det = Detection(led.box, 0.8, "ledge", led.orientation_deg + 1.0)
+    pose, dbg = estimate(scene.frame, led.box, camera=scene.camera, altitude_m=scene.altitude_m,
+                         return_debug=True)
+    x = pose_features(det, pose, dbg["pair"], dbg["width_range_px"], 1, scene.frame.shape)
+    assert x.shape == (len(FEATURES),) and np.isfinite(x).all()
+    feat = dict(zip(FEATURES, x, strict=True))
+    assert feat["log_det_score"] == pytest.approx(np.log(0.8))
+    assert feat["log_geo_score"] == pytest.approx(np.log(dbg["pair"].score))
+    assert feat["rank"] == 1.0
+    assert feat["angle_vs_detector_deg"] == pytest.approx(
+        abs((pose.orientation_deg - det.angle_deg + 90) % 180 - 90))
+    assert feat["log_width_m"] == pytest.approx(np.log(pose.width_m))
+    # no detector angle: a fixed 45 deg; no camera (no metric width): cannot be verified
+    x2 = pose_features(Detection(led.box, 0.8), pose, dbg["pair"], dbg["width_range_px"], 0,
+                       scene.frame.shape)
+    assert dict(zip(FEATURES, x2, strict=True))["angle_vs_detector_deg"] == 45.0
+    px, dbg_px = estimate(scene.frame, led.box, return_debug=True)
+    assert pose_features(det, px, dbg_px["pair"], dbg_px["width_range_px"], 0,
+                         scene.frame.shape) is None
+    assert pose_features(det, None, None, (1, 2), 0, scene.frame.shape) is None
+
+
+def test_verifier_json_round_trip_and_errors(tmp_path):
+    rng = np.random.default_rng(0)
+    v = _verifier(rng.normal(size=len(FEATURES)), 0.3, threshold=0.7)
+    path = tmp_path / "v.json"
+    v.save(path)
+    back = PoseVerifier.load(path)
+    x = rng.normal(size=(6, len(FEATURES)))
+    np.testing.assert_allclose(back(x), v(x))
+    assert back.threshold == 0.7 and ((back(x) > 0) & (back(x) < 1)).all()
+    d = json.loads(path.read_text())
+    d["features"] = d["features"][:-1]
+    path.write_text(json.dumps(d))
+    with pytest.raises(ValueError, match="trained on features"):
+        PoseVerifier.load(path)
+    path.write_text("{not json")
+    with pytest.raises(ValueError, match="not a verifier JSON"):
+        PoseVerifier.load(path)
+    with pytest.raises(ValueError, match="not found"):
+        PoseVerifier.load(tmp_path / "missing.json")
+    with pytest.raises(ValueError, match="threshold"):
+        _verifier(threshold=1.5)
+    f = len(FEATURES)
+    with pytest.raises(ValueError, match="inconsistent shapes"):
+        PoseVerifier(np.zeros(f), np.ones(f), np.zeros((f - 1, 2)), np.zeros(2), np.zeros(2), 0)
+
+
+def _toy(n_frames: int, seed: int) -> dict[str, np.ndarray]:
+    """Two poses per frame; the right ones (only on ledge frames) have feature 0 > 0."""
+    rng = np.random.default_rng(seed)
+    frame = np.repeat(np.arange(n_frames), 2)
+    positive = rng.random(n_frames) < 0.5
+    label = np.zeros(len(frame), bool)
+    label[0::2] = positive & (rng.random(n_frames) < 0.8)
+    x = rng.normal(size=(len(frame), len(FEATURES)))
+    x[:, 0] = np.where(label, rng.uniform(0.5, 2.0, len(frame)), rng.uniform(-2.0, 0.3,
+                                                                              len(frame)))
+    raw = np.where(np.arange(len(frame)) % 2 == 0, 0.9, 0.1)  # the first pose is returned
+    return {"features": x, "label": label, "frame": frame, "rank": np.tile([0, 1], n_frames),
+            "raw": raw, "positive": positive}
+
+
+def test_fit_learns_and_the_threshold_keeps_false_poses_down():
+    from ledgepose.train.pose_verifier import choose_threshold, fit_verifier, rates_at
+
+    tr, va = _toy(300, 0), _toy(200, 1)
+    v = fit_verifier(tr, hidden=8, epochs=300)
+    s = v(va["features"])
+    thr = choose_threshold(s, va, 0.02)
+    success, false = rates_at(s, va, thr)
+    right = (va["label"][0::2] & va["positive"]).sum() / va["positive"].sum()
+    assert false <= 0.02 and success >= 0.9 * right
+    # the raw score says nothing here: at the same false-pose rate it keeps nothing right
+    assert rates_at(va["raw"], va, choose_threshold(va["raw"], va, 0.02))[0] == 0.0
+
+
+def test_threshold_and_rates_by_hand():
+    from ledgepose.train.pose_verifier import choose_threshold, frame_picks, rates_at
+
+    # 3 ledge frames (0..2), 4 without (3..6); frame 6 returns no pose
+    data = {"frame": np.array([0, 0, 1, 2, 3, 4, 5]), "raw": np.array([.9, .1, .5, .5, .5, .5, .5]),
+            "label": np.array([True, False, False, True, False, False, False]),
+            "positive": np.array([True] * 3 + [False] * 4)}
+    score = np.array([0.8, 0.99, 0.7, 0.6, 0.9, 0.4, 0.3])
+    s, y, pos = frame_picks(score, data)
+    np.testing.assert_allclose(s[:6], [0.8, 0.7, 0.6, 0.9, 0.4, 0.3])  # frame 0: raw .9 wins
+    assert s[6] == -np.inf and list(y[:3]) == [True, False, True]
+    thr = choose_threshold(score, data, 0.25)  # one of four negatives may pass: stop 0.4
+    assert 0.4 < thr < 0.4 + 1e-12
+    assert rates_at(score, data, thr) == (pytest.approx(2 / 3), 0.25)
+    assert choose_threshold(score, data, 0.0) > 0.9
+    assert choose_threshold(score, data, 0.9) == 0.0  # nothing to stop
+
+
+class _Recording:
+    """A verifier double: a fixed probability, recording the features it was given."""
+
+    threshold = 0.5
+
+    def __init__(self, prob: float):
+        self.prob, self.seen = prob, []
+
+    def __call__(self, x):
+        self.seen.append(np.asarray(x))
+        return np.array([self.prob])
+
+
+def _oracle(scene) -> OracleDetector:
+    return OracleDetector({frame_key(scene.frame): oracle_entry(scene)})
+
+
+@pytest.mark.parametrize("prob, found", [(0.8, True), (0.3, False)])
+def test_pipeline_rescores_with_the_verifier(scene, prob, found):
+    rec = _Recording(prob)
+    est = LedgePoseEstimator(_oracle(scene), verifier=rec)
+    pose, dbg = est(scene.frame, camera=scene.camera, altitude_m=scene.altitude_m,
+                    return_debug=True)
+    assert len(rec.seen) == 1 and rec.seen[0].shape == (len(FEATURES),)
+    assert dbg.verified[0] == pytest.approx(prob) and dbg.raw_scores[0] > 0
+    if found:
+        assert pose.score == pytest.approx(prob) and dbg.chosen == 0
+    else:
+        assert pose is None and dbg.chosen is None
+    # min_score overrides the verifier's own threshold
+    low = LedgePoseEstimator(_oracle(scene), verifier=_Recording(prob),
+                             config=PipelineConfig(min_score=0.1))
+    assert low(scene.frame, camera=scene.camera, altitude_m=scene.altitude_m).score \
+        == pytest.approx(prob)
+
+
+def test_pipeline_keeps_its_own_score_without_a_camera(scene):
+    rec = _Recording(0.01)
+    pose, dbg = LedgePoseEstimator(_oracle(scene), verifier=rec)(scene.frame,
+                                                                  return_debug=True)
+    assert rec.seen == [] and pose is not None and dbg.verified == [None]
+    assert pose.score == pytest.approx(dbg.raw_scores[0]) and pose.score >= UNVERIFIED_MIN_SCORE
+    with pytest.raises(TypeError, match="verifier"):
+        LedgePoseEstimator(_oracle(scene), verifier="not callable")
+
+
+def test_train_cli_fits_reports_and_ships(tmp_path, capsys, monkeypatch):
+    import ledgepose.weights
+    from ledgepose.train.pose_verifier import cli
+    from ledgepose.verifier import ship_verifier
+
+    out = tmp_path / "v.json"
+    assert cli(["--n", "12", "--negatives", "12", "--seed", "830100", "--val-n", "10",
+                "--val-negatives", "10", "--val-seed", "831100", "--epochs", "50",
+                "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| <= 2 % |" in text and "verifier: success / false" in text
+    v = PoseVerifier.load(out)
+    assert v.meta["validation"]["frames"] == [10, 10] and 0.0 <= v.threshold <= 1.0
+    assert cli(["--n", "3"]) == 2 and cli(["--max-false", "1.5"]) == 2
+    # shipping lists it in the manifest; a damaged file then fails its sha256
+    wdir = tmp_path / "w"
+    wdir.mkdir()
+    shutil.copyfile(ledgepose.weights.weights_dir() / "manifest.json", wdir / "manifest.json")
+    dst = ship_verifier(out, wdir)
+    man = json.loads((wdir / "manifest.json").read_text())
+    assert man["pose_verifier"]["file"] == dst.name and man["pose_verifier"]["threshold"] \
+        == v.threshold
+    monkeypatch.setattr(ledgepose.weights, "weights_dir", lambda: wdir)
+    default_verifier.cache_clear()
+    try:
+        assert isinstance(default_verifier(), PoseVerifier)
+        dst.write_text(dst.read_text().replace("0.", "1.", 1))
+        default_verifier.cache_clear()
+        with pytest.raises(ValueError, match="sha256"):
+            default_verifier()
+    finally:
+        monkeypatch.undo()
+        default_verifier.cache_clear()
