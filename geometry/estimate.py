@@ -206,7 +206,12 @@ def _edges(crop: _Crop, pair: LedgePair, camera: Camera | None, cfg: GeometryCon
     sig = torch.full((2,), cfg.unrefined_sigma_px, dtype=torch.float64)
     if cfg.use_refine:
         ref, det = refine_edges(crop.image, pair.edges, cfg.refine, return_details=True)
-        if bool((det["weights"].sum(1) > 0).all()):
+        # kept only when every edge had support and none collapsed (an edge fitted to
+        # nothing can shrink to a point; its angle is then undefined)
+        length = torch.hypot(ref[:, 2] - ref[:, 0], ref[:, 3] - ref[:, 1])
+        before = torch.hypot(lines[:, 2] - lines[:, 0], lines[:, 3] - lines[:, 1])
+        if bool((det["weights"].sum(1) > 0).all()) and bool(torch.isfinite(ref).all()) \
+                and bool((length >= 0.5 * before).all()):
             lines, sig = ref, det["endpoint_sigma_px"]
     if cfg.wall_correction and nadir is not None:
         lines = torch.as_tensor(correct_wall_edge(crop.image, lines.numpy(), nadir))

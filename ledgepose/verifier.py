@@ -60,7 +60,7 @@ def _term(terms: dict[str, Any], key: str, default: float) -> float:
 def pose_features(detection: Any, pose: Any, pair: Any, width_range_px: tuple[float, float],
                   rank: int, frame_hw: tuple[int, int]) -> np.ndarray | None:
     """``(len(FEATURES),)`` float64 features of one pose, or ``None`` when the pose has no
-    metric width (no camera / altitude) and cannot be verified.
+    metric width (no camera / altitude) or a non-finite value and cannot be verified.
 
     Args:
         detection: the :class:`ledgepose.types.Detection` the pose was found in.
@@ -93,7 +93,8 @@ def pose_features(detection: Any, pose: Any, pair: Any, width_range_px: tuple[fl
     b = detection.box
     area = max((b[2] - b[0]) * (b[3] - b[1]), 1.0)
     f.append(math.log(area / float(frame_hw[0] * frame_hw[1])))
-    return np.array(f, np.float64)
+    x = np.array(f, np.float64)
+    return x if np.isfinite(x).all() else None
 
 
 class PoseVerifier:

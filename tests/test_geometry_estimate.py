@@ -177,3 +177,31 @@ def test_rendered_scene_smoke() -> None:
     sc = thermal.render_scene(7, negative=False)
     pose = estimate(sc.frame, sc.ledge.box, sc.camera, sc.altitude_m)
     assert pose is None or (0.0 <= pose.orientation_deg < 180.0 and pose.width_m > 0)
+
+
+def test_a_refinement_that_collapses_an_edge_is_not_used(monkeypatch) -> None:
+    """An edge fitted to nothing can shrink to a point (seen on a rendered frame without a
+    ledge: NaN orientation and width); the unrefined pair is kept instead."""
+    import sys
+
+    import torch
+
+    est_mod = sys.modules["ledgepose.geometry.estimate"]  # the name is also the function
+
+    frame = _frame(30.0, 14.0)
+    good = estimate(frame, BOX, CAM, 3.0, config=HAND)
+    real = est_mod.refine_edges
+
+    def collapsing(image, edges, cfg=None, return_details=False):
+        ref, det = real(image, edges, cfg, return_details=True)
+        ref = ref.clone()
+        ref[1, 2:] = ref[1, :2]  # the second edge becomes a point
+        return (ref, det) if return_details else ref
+
+    monkeypatch.setattr(est_mod, "refine_edges", collapsing)
+    pose, dbg = estimate(frame, BOX, CAM, 3.0, config=HAND, return_debug=True)
+    assert np.isfinite([pose.orientation_deg, pose.width_px, pose.width_m]).all()
+    assert abs((pose.orientation_deg - 30.0 + 90) % 180 - 90) < 1.0
+    assert pose.width_px == pytest.approx(good.width_px, rel=0.1)
+    e = torch.as_tensor(dbg["edges_raw"])
+    assert bool((torch.hypot(e[:, 2] - e[:, 0], e[:, 3] - e[:, 1]) > 10).all())
