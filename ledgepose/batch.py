@@ -31,13 +31,14 @@ import os
 import sys
 import time
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ledgepose.camera import Camera
+from ledgepose.checks import describe
 from ledgepose.io import IMAGE_SUFFIXES, read_frame
 from ledgepose.types import RUNTIMES
 
@@ -293,9 +294,26 @@ class _Job:
     factory: str
     runtime: str
     threads: int
+    min_score: float | None = None
 
 
 _WORKER: dict[str, Any] = {}
+
+
+def with_min_score(est: Any, min_score: float | None) -> Any:
+    """``est`` with ``config.min_score`` replaced (``None``: left as it is).
+
+    Raises:
+        UsageError: the estimator has no ``config.min_score`` to replace.
+    """
+    if min_score is None:
+        return est
+    cfg = getattr(est, "config", None)
+    if cfg is None or not hasattr(cfg, "min_score"):
+        raise UsageError(f"--min-score: the estimator ({describe(est)}) has no "
+                         f"config.min_score")
+    est.config = replace(cfg, min_score=float(min_score))
+    return est
 
 
 def _init_worker(job: _Job) -> None:
@@ -306,7 +324,9 @@ def _init_worker(job: _Job) -> None:
     cv2.setNumThreads(job.threads)
     _WORKER["job"] = job
     try:
-        _WORKER["est"] = _load_factory(job.factory)(runtime=job.runtime, threads=job.threads)
+        _WORKER["est"] = with_min_score(
+            _load_factory(job.factory)(runtime=job.runtime, threads=job.threads),
+            job.min_score)
     except (ValueError, OSError) as exc:  # missing / corrupt weights: say so, no traceback
         raise UsageError(f"could not load the estimator: {exc}") from None
 
@@ -402,8 +422,9 @@ def run_batch(root: str | Path, out: str | Path, *, csv_path: str | Path | None 
               altitude_m: float | None = None, altitude_table: dict[str, float] | None = None,
               workers: int = 1, resume: bool = False, overwrite: bool = False,
               factory: str = DEFAULT_FACTORY, runtime: str = "onnx",
-              progress: bool = True) -> BatchSummary:
+              min_score: float | None = None, progress: bool = True) -> BatchSummary:
     """Library form of ``ledgepose batch`` (see the module docstring for the guarantees).
+    ``min_score`` replaces the estimator's ``config.min_score`` (``None``: its default).
 
     Raises:
         UsageError: ``root`` is not a folder, or ``out`` holds rows and neither ``resume``
@@ -430,7 +451,7 @@ def run_batch(root: str | Path, out: str | Path, *, csv_path: str | Path | None 
     summary.no_altitude = sum(a is None for _, a in items) if table else 0
     threads = max(1, (os.cpu_count() or 2) // max(1, workers))
     job = _Job(str(root), camera, None if overlays is None else str(overlays), factory,
-               runtime, threads)
+               runtime, threads, min_score)
     t0 = time.perf_counter()
     with RowWriter(out) as writer, _progress(len(items), progress) as bar:
         for row in _results(job, items, workers):
@@ -444,6 +465,16 @@ def run_batch(root: str | Path, out: str | Path, *, csv_path: str | Path | None 
     if csv_path is not None:
         write_csv(load_rows(out, repair=False), csv_path)
     return summary
+
+
+def _unit(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"must lie in [0, 1], got {text!r}")
+    return v
 
 
 def _positive(text: str) -> float:
@@ -480,6 +511,10 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--runtime", choices=RUNTIMES, default="onnx",
                    help="detector runtime (default onnx = onnxruntime; onnx-int8: the shipped "
                         "INT8 model)")
+    p.add_argument("--min-score", type=_unit, default=None, metavar="S",
+                   help="report poses scoring at least S in [0, 1] (default: the shipped "
+                        "pose verifier's threshold, chosen for <= 2 %% false poses on "
+                        "rendered frames; lower finds more ledges and more false ones)")
     p.add_argument("--estimator", default=DEFAULT_FACTORY, metavar="MODULE:FACTORY",
                    help="advanced: a callable (runtime=..., threads=...) -> estimator; "
                         "default: the shipped model")
@@ -518,7 +553,7 @@ def cli_batch(argv: list[str]) -> int:
             args.dir, args.out, csv_path=args.csv, overlays=args.overlays, camera=camera,
             altitude_m=args.altitude, altitude_table=table, workers=args.workers,
             resume=args.resume, overwrite=args.overwrite, factory=args.estimator,
-            runtime=args.runtime, progress=not args.quiet)
+            runtime=args.runtime, min_score=args.min_score, progress=not args.quiet)
     except UsageError as exc:
         print(f"ledgepose batch: error: {exc}", file=sys.stderr)
         return 2
@@ -548,9 +583,12 @@ def cli_detect(argv: list[str]) -> int:
         return 2
     try:
         frame = read_frame(args.frame)
-        est = factory(runtime=args.runtime, threads=None)
+        est = with_min_score(factory(runtime=args.runtime, threads=None), args.min_score)
         result, debug = est(frame, camera=camera, altitude_m=args.altitude, all=args.all,
                             return_debug=True)
+    except UsageError as exc:
+        print(f"ledgepose detect: error: {exc}", file=sys.stderr)
+        return 2
     except (ValueError, TypeError) as exc:
         print(f"ledgepose detect: {exc}", file=sys.stderr)
         return 1
@@ -619,6 +657,7 @@ def cli_demo(argv: list[str]) -> int:
         summary = run_batch(sample, out / "results.jsonl", csv_path=out / "results.csv",
                             overlays=out / "overlays", camera=camera, altitude_table=table,
                             overwrite=True, factory=args.estimator, runtime=args.runtime,
+                            min_score=args.min_score,
                             progress=not args.quiet)
     except UsageError as exc:
         print(f"ledgepose demo: error: {exc}", file=sys.stderr)

@@ -63,7 +63,10 @@ class LedgePose:
 
     Attributes:
         box: ``(x1, y1, x2, y2)`` pixels of the raw frame (the region searched).
-        score: confidence in [0, 1] (detector score x geometry score when both exist).
+        score: confidence in [0, 1]: from :class:`ledgepose.LedgePoseEstimator` with a
+            camera and an altitude, the pose verifier's probability that the pose is right
+            (:mod:`ledgepose.verifier`); otherwise detector score x geometry score (the
+            geometry stage alone: its pair score).
         edges: the two edge segments ``((u1, v1, u2, v2), (u1, v1, u2, v2))`` in undistorted
             pixels.
         orientation_deg: long-axis angle, ``atan2(dv, du) mod 180``, undistorted pixels.

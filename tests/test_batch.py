@@ -331,8 +331,10 @@ def test_demo_runs_the_shipped_model(tmp_path, capsys):
             continue
         d = abs(r["pose"]["orientation_deg"] - truth["orientation_deg"]) % 180
         hits += min(d, 180 - d) < 2.0 and abs(r["pose"]["width_m"] / truth["width_m"] - 1) < 0.1
-    # Regression floor at the shipped model's measured level (4 of 8 at 2026-12-13); the
-    # issue's target (>= 97 % success) is not met yet: see README "Pipeline end to end".
+    # Regression floor at the shipped model's measured level (3 of 8 at 2026-12-14: with
+    # the pose verifier's <= 2 % false-pose threshold fewer poses are returned; 4 of 8
+    # before it); the issue's target (>= 97 % success) is not met: see README "Pipeline end
+    # to end".
     assert hits >= 3, capsys.readouterr().out  # of 8 (7 ledges, 1 negative)
     assert len(list((out / "overlays").glob("*.png"))) == len(rows)
     assert "orient" in capsys.readouterr().out
@@ -345,7 +347,35 @@ def test_detect_with_int8_runtime(capsys):
     truth = json.loads(frame.with_suffix(".json").read_text())
     args = [str(frame), "--camera", truth["camera"]["name"], "--altitude",
             str(truth["altitude_m"])]
-    assert cli_detect(args + ["--runtime", "onnx-int8"]) == 0
+    # --min-score 0: every pose is printed (this tests the runtime, not the threshold)
+    assert cli_detect(args + ["--runtime", "onnx-int8", "--min-score", "0"]) == 0
     pose = json.loads(capsys.readouterr().out)
     assert pose is not None and 0.0 <= pose["orientation_deg"] < 180.0
     assert cli_detect(args + ["--runtime", "int4"]) == 2
+
+
+def test_min_score_option(capsys):
+    """``--min-score`` replaces the estimator's threshold; bad values and estimators without
+    one are usage errors (2)."""
+    from ledgepose.batch import UsageError, with_min_score
+
+    frame = sorted(sample_dir().glob("frame_*.png"))[0]
+    truth = json.loads(frame.with_suffix(".json").read_text())
+    args = [str(frame), "--camera", truth["camera"]["name"], "--altitude",
+            str(truth["altitude_m"])]
+    assert cli_detect(args + ["--min-score", "0"]) == 0
+    low = json.loads(capsys.readouterr().out)
+    assert low is not None and 0.0 <= low["score"] <= 1.0
+    assert cli_detect(args + ["--min-score", str(min(1.0, low["score"] + 1e-6))]) == 0
+    assert json.loads(capsys.readouterr().out) is None  # the same pose, now below the bar
+    assert cli_detect(args + ["--min-score", "1.5"]) == 2
+    assert cli_detect(args + ["--min-score", "x"]) == 2
+
+    class NoConfig:
+        def __call__(self, frame, **kw):
+            return None
+
+    with pytest.raises(UsageError, match="min-score"):
+        with_min_score(NoConfig(), 0.3)
+    est = NoConfig()
+    assert with_min_score(est, None) is est

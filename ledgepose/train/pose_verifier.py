@@ -157,10 +157,10 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ledgepose train pose-verifier",
                                 description="Fit the pose verifier on rendered frames.")
     p.add_argument("--n", type=int, default=2000, help="training frames with a ledge")
-    p.add_argument("--negatives", type=int, default=2200, help="training frames without one")
+    p.add_argument("--negatives", type=int, default=4000, help="training frames without one")
     p.add_argument("--seed", type=int, default=810_000, help="first training render seed")
     p.add_argument("--val-n", type=int, default=500)
-    p.add_argument("--val-negatives", type=int, default=500)
+    p.add_argument("--val-negatives", type=int, default=2000)
     p.add_argument("--val-seed", type=int, default=820_000)
     p.add_argument("--hidden", type=int, default=16)
     p.add_argument("--epochs", type=int, default=1500)
