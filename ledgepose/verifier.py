@@ -1,10 +1,11 @@
 """The pose verifier: how likely a pose the pipeline found is a right one (beyond the paper).
 
 The pipeline's own score, detector score x geometry score, ranks the poses of one frame
-well but separates right poses from wrong ones poorly: on 500 + 150 rendered tuning frames
-(``render_bench_set(500, 150, 820000)``) a threshold on it that lets through at most 2 % of
-the frames without a ledge keeps a right pose in 26 % of the frames with one (32 % at
-<= 5 %). The verifier is a small perceptron over everything the pipeline knows about the
+well but separates right poses from wrong ones poorly: on 500 + 2000 rendered validation
+frames (``render_bench_set(500, 2000, 820000)``) a threshold on it that lets through at
+most 2 % of the frames without a ledge keeps a right pose in 16.0 % of the frames with one
+(28.4 % at <= 5 %); a threshold on the verifier's probability keeps 29.8 % (47.6 %). The
+verifier is a small perceptron over everything the pipeline knows about the
 chosen pose (:data:`FEATURES`: both scores, every factor of the pair search, the detector's
 angle against the pose's, the width against the expected range, the metric width and the
 edge-fit uncertainties, how many candidates competed, the box's rank and size), trained
@@ -12,7 +13,10 @@ on rendered frames (``ledgepose train pose-verifier``) to say whether the pose i
 (orientation within 2 deg and width within 10 % of the truth; any pose on a frame without
 a ledge is wrong). Its probability becomes ``LedgePose.score`` and ``PipelineConfig.min_score``
 thresholds it. It re-scores; it does not choose: the pose the detector x geometry score
-ranks first is still the one returned (choosing by the verifier measured the same).
+ranks first is still the one returned (choosing by the verifier measured the same). The
+shipped threshold (0.655, the <= 2 % point on those frames) gave 32.0 % success and 2.3 %
+false poses on 300 + 300 frames neither training nor the threshold saw (seed 840000), and
+26.3 % / 5 % on the pipeline bench's 300 + 100 (see the README).
 
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
 detector x geometry score. Shipped as ``models/weights/pose_verifier.json`` (plain JSON,
