@@ -132,6 +132,9 @@ def test_threshold_and_rates_by_hand():
     assert rates_at(score, data, thr) == (pytest.approx(2 / 3), 0.25)
     assert choose_threshold(score, data, 0.0) > 0.9
     assert choose_threshold(score, data, 0.9) == 0.0  # nothing to stop
+    sure = score.copy()
+    sure[4] = 1.0  # a negative the verifier is sure of: the threshold stays a probability
+    assert choose_threshold(sure, data, 0.0) == 1.0
 
 
 class _Recording:

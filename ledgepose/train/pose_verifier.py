@@ -2,9 +2,9 @@
 
 ``ledgepose train pose-verifier [--n N --negatives M --seed S] [--val-n ...] [--out F.json]``:
 
-1. renders ``N`` frames with a ledge and ``M`` without (``ledgepose.bench.pipeline.
-   render_bench_set``: 382 x 288, the three Optris lenses in turn, seeds ``S, S+1, ...``)
-   and as many validation frames from ``--val-seed``;
+1. renders ``N`` frames with a ledge and ``M`` without (``render_scene(S + i)``, every
+   camera preset in turn, ``--presets`` to choose) and the validation frames from
+   ``--val-seed``;
 2. runs the shipped pipeline (onnxruntime detector, no verifier, no score threshold) on each
    with its true camera and altitude, and keeps the pose of each of the best three
    detections with its features (:func:`ledgepose.verifier.pose_features`) and whether it
@@ -37,16 +37,20 @@ __all__ = ["collect", "fit_verifier", "frame_picks", "rates_at", "choose_thresho
 _ORIENT_TOL_DEG = 2.0
 _WIDTH_TOL = 0.10
 _MAX_RANK = 3
+#: Every camera preset, in turn (the verifier's inputs differ between sensors).
+PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80", "flir-lepton-3.5",
+           "flir-boson-640")
 
 
 def collect(n: int, negatives: int, seed: int, estimator: Any = None,
-            progress: bool = True) -> dict[str, np.ndarray]:
-    """Poses of rendered frames: ``features (R, F)``, ``label (R,)`` (right pose),
-    ``frame (R,)``, ``rank (R,)``, ``raw (R,)`` (detector x geometry score), and per frame
-    ``positive (n + negatives,)``."""
-    from ledgepose.bench.pipeline import render_bench_set
-    from ledgepose.camera import Camera
+            presets: tuple[str, ...] = PRESETS, progress: bool = True
+            ) -> dict[str, np.ndarray]:
+    """Poses of rendered frames (``render_scene(seed + i, preset=presets[i % len(presets)],
+    negative=i >= n)``): ``features (R, F)``, ``label (R,)`` (right pose), ``frame (R,)``,
+    ``rank (R,)``, ``raw (R,)`` (detector x geometry score), and per frame ``positive (n +
+    negatives,)``."""
     from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
+    from ledgepose.synth.thermal import render_scene
     from ledgepose.verifier import pose_features
 
     if estimator is None:
@@ -54,13 +58,11 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
             runtime="onnx", config=PipelineConfig(min_score=0.0), verify_poses=False,
             threads=1)
     t0 = time.time()
-    data = render_bench_set(n, negatives, seed)
+    total = n + negatives
     feats, labels, frames, ranks, raws = [], [], [], [], []
-    for f in range(len(data["frames"])):
-        c = data["cameras"][f]
-        cam = Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
-        alt = float(data["altitude_m"][f])
-        _, dbg = estimator(data["frames"][f], camera=cam, altitude_m=alt, all=True,
+    for f in range(total):
+        sc = render_scene(seed + f, preset=presets[f % len(presets)], negative=f >= n)
+        _, dbg = estimator(sc.frame, camera=sc.camera, altitude_m=sc.altitude_m, all=True,
                            return_debug=True)
         for r, (det, pose, g) in enumerate(zip(dbg.refined, dbg.poses, dbg.geometry,
                                                strict=False)):
@@ -68,13 +70,14 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
                 break
             x = None if pose is None else pose_features(det, pose, g.get("pair"),
                                                         g["width_range_px"], r,
-                                                        data["frames"][f].shape)
+                                                        sc.frame.shape)
             if x is None:
                 continue
             right = False
-            if data["positive"][f]:
-                o = abs((pose.orientation_deg - data["orientation_deg"][f] + 90) % 180 - 90)
-                w = abs(pose.width_m - data["width_m"][f]) / data["width_m"][f]
+            if sc.ledge is not None:
+                led = sc.ledge
+                o = abs((pose.orientation_deg - led.orientation_deg + 90) % 180 - 90)
+                w = abs(pose.width_m - led.width_m) / led.width_m
                 right = bool(o < _ORIENT_TOL_DEG and w < _WIDTH_TOL)
             feats.append(x)
             labels.append(right)
@@ -82,13 +85,13 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
             ranks.append(r)
             raws.append(float(pose.score))
         if progress and (f + 1) % 250 == 0:
-            print(f"  {f + 1}/{len(data['frames'])} frames, {len(labels)} poses, "
-                  f"{time.time() - t0:.0f} s", flush=True)
+            print(f"  {f + 1}/{total} frames, {len(labels)} poses, {time.time() - t0:.0f} s",
+                  flush=True)
     if not feats:
         raise ValueError("no poses were collected")
     return {"features": np.stack(feats), "label": np.array(labels), "frame": np.array(frames),
             "rank": np.array(ranks), "raw": np.array(raws),
-            "positive": np.asarray(data["positive"], bool)}
+            "positive": np.arange(total) < n}
 
 
 def fit_verifier(data: dict[str, np.ndarray], hidden: int = 16, epochs: int = 1500,
@@ -144,13 +147,13 @@ def rates_at(score: np.ndarray, data: dict[str, np.ndarray], threshold: float
 def choose_threshold(score: np.ndarray, data: dict[str, np.ndarray], max_false: float
                      ) -> float:
     """The lowest threshold that lets through at most ``max_false`` of the frames without
-    a ledge (just above the score of the first one it must stop)."""
+    a ledge (just above the score of the first one it must stop; at most 1)."""
     s, _, pos = frame_picks(score, data)
     neg = np.sort(s[~pos])[::-1]
     k = int(math.floor(max_false * len(neg) + 1e-9))
     if k >= len(neg) or not np.isfinite(neg[k]):
         return 0.0
-    return float(np.nextafter(neg[k], np.inf))
+    return float(min(np.nextafter(neg[k], np.inf), 1.0))  # a probability of 1 cannot be stopped
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -164,6 +167,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--val-seed", type=int, default=820_000)
     p.add_argument("--hidden", type=int, default=16)
     p.add_argument("--epochs", type=int, default=1500)
+    p.add_argument("--presets", default=",".join(PRESETS),
+                   help="camera presets the frames cycle through (default: all five)")
     p.add_argument("--max-false", type=float, default=0.02,
                    help="false poses (share of frames without a ledge) the threshold allows")
     p.add_argument("--threads", type=int, default=1)
@@ -176,7 +181,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _collect_cached(args: argparse.Namespace) -> tuple[dict[str, np.ndarray], ...]:
     key = (f"{args.n}-{args.negatives}-{args.seed}-{args.val_n}-{args.val_negatives}-"
-           f"{args.val_seed}")
+           f"{args.val_seed}-{args.presets}")
     cache = Path(args.cache) if args.cache else None
     if cache is not None and cache.is_file():
         with np.load(cache) as z:
@@ -188,10 +193,11 @@ def _collect_cached(args: argparse.Namespace) -> tuple[dict[str, np.ndarray], ..
     est = LedgePoseEstimator.from_pretrained(runtime="onnx", config=PipelineConfig(
         min_score=0.0), verify_poses=False, threads=args.threads)
     print(f"collecting poses of {args.n} + {args.negatives} training frames", flush=True)
-    tr = collect(args.n, args.negatives, args.seed, est)
+    presets = tuple(args.presets.split(","))
+    tr = collect(args.n, args.negatives, args.seed, est, presets)
     print(f"collecting poses of {args.val_n} + {args.val_negatives} validation frames",
           flush=True)
-    va = collect(args.val_n, args.val_negatives, args.val_seed, est)
+    va = collect(args.val_n, args.val_negatives, args.val_seed, est, presets)
     if cache is not None:
         np.savez(cache, key=key, **{f"tr_{k}": v for k, v in tr.items()},
                  **{f"va_{k}": v for k, v in va.items()})
@@ -204,6 +210,13 @@ def cli(argv: list[str]) -> int:
     if args.n < 10 or args.negatives < 10 or args.val_n < 10 or args.val_negatives < 10:
         print("ledgepose train pose-verifier: --n, --negatives, --val-n and --val-negatives "
               "must be at least 10")
+        return 2
+    from ledgepose.camera import Camera
+
+    unknown = [p for p in args.presets.split(",") if p not in Camera.presets()]
+    if unknown or not args.presets:
+        print(f"ledgepose train pose-verifier: unknown camera presets {unknown}; known: "
+              f"{Camera.presets()}")
         return 2
     if not 0.0 <= args.max_false < 1.0:
         print(f"ledgepose train pose-verifier: --max-false must lie in [0, 1), got "
