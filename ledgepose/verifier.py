@@ -2,9 +2,9 @@
 
 The pipeline's own score, detector score x geometry score, ranks the poses of one frame
 well but separates right poses from wrong ones poorly: on 500 + 2000 rendered validation
-frames (``render_bench_set(500, 2000, 820000)``) a threshold on it that lets through at
-most 2 % of the frames without a ledge keeps a right pose in 16.0 % of the frames with one
-(28.4 % at <= 5 %); a threshold on the verifier's probability keeps 29.8 % (47.6 %). The
+frames (every camera preset in turn, seeds 820000..) a threshold on it that lets through at
+most 2 % of the frames without a ledge keeps a right pose in 20.8 % of the frames with one
+(31.6 % at <= 5 %); a threshold on the verifier's probability keeps 27.2 % (44.8 %). The
 verifier is a small perceptron over everything the pipeline knows about the
 chosen pose (:data:`FEATURES`: both scores, every factor of the pair search, the detector's
 angle against the pose's, the width against the expected range, the metric width and the
@@ -14,9 +14,10 @@ on rendered frames (``ledgepose train pose-verifier``) to say whether the pose i
 a ledge is wrong). Its probability becomes ``LedgePose.score`` and ``PipelineConfig.min_score``
 thresholds it. It re-scores; it does not choose: the pose the detector x geometry score
 ranks first is still the one returned (choosing by the verifier measured the same). The
-shipped threshold (0.655, the <= 2 % point on those frames) gave 32.0 % success and 2.3 %
-false poses on 300 + 300 frames neither training nor the threshold saw (seed 840000), and
-26.3 % / 5 % on the pipeline bench's 300 + 100 (see the README).
+shipped threshold (0.641, the <= 2 % point on those frames) gave 33.0 % success and 2.3 %
+false poses on 300 + 300 Optris frames neither training nor the threshold saw (seed
+840000), and 27.0 % / 4 % on the pipeline bench's 300 + 100 (see the README for the other
+sensors).
 
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
 detector x geometry score. Shipped as ``models/weights/pose_verifier.json`` (plain JSON,
