@@ -197,6 +197,8 @@ def test_train_cli_fits_reports_and_ships(tmp_path, capsys, monkeypatch):
     v = PoseVerifier.load(out)
     assert v.meta["validation"]["frames"] == [10, 10] and 0.0 <= v.threshold <= 1.0
     assert cli(["--n", "3"]) == 2 and cli(["--max-false", "1.5"]) == 2
+    assert cli(["--presets", "optris-pi450-o53,no-such-camera"]) == 2
+    assert "no-such-camera" in capsys.readouterr().out
     # shipping lists it in the manifest; a damaged file then fails its sha256
     wdir = tmp_path / "w"
     wdir.mkdir()
