@@ -379,3 +379,21 @@ def test_min_score_option(capsys):
         with_min_score(NoConfig(), 0.3)
     est = NoConfig()
     assert with_min_score(est, None) is est
+
+
+def test_run_batch_min_score_reaches_the_workers(tmp_path):
+    """``run_batch(min_score=...)`` (``batch --min-score``) replaces the threshold in the
+    worker processes: 0 returns at least the poses the default returns, 1 fewer, all of
+    them scored in [0, 1]."""
+    from ledgepose.batch import run_batch
+
+    sample = sample_dir()
+    kw = dict(camera=lp.Camera.from_file(sample / "calib.yaml"),
+              altitude_table=read_altitude_file(sample / "altitude.csv"), workers=2,
+              progress=False)
+    default = run_batch(sample, tmp_path / "d.jsonl", **kw)
+    every = run_batch(sample, tmp_path / "e.jsonl", min_score=0.0, **kw)
+    none = run_batch(sample, tmp_path / "n.jsonl", min_score=1.0, **kw)
+    assert every.poses >= default.poses >= none.poses and every.poses > none.poses
+    rows = load_rows(tmp_path / "e.jsonl")
+    assert all(0.0 <= r["pose"]["score"] <= 1.0 for r in rows if r["pose"])
