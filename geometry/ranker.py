@@ -334,16 +334,10 @@ def default_ranker() -> PairRanker | PatchRanker | None:
     Raises:
         ValueError: the file fails the manifest's sha256 (corrupt or modified).
     """
-    from ledgepose.weights import check_file, weights_dir
+    from ledgepose.weights import listed_file
 
-    man_path = weights_dir() / "manifest.json"
-    entry = json.loads(man_path.read_text()).get("pair_ranker") if man_path.is_file() else None
-    path = weights_dir() / ((entry or {}).get("file") or "pair_ranker.json")
-    if not path.is_file():
-        return None
-    check_file(path, (entry or {}).get("sha256") or None, f"pair ranker weights (listed in "
-               f"{man_path})")
-    return load_ranker(path)
+    path = listed_file("pair_ranker", "pair_ranker.json", "pair ranker weights")
+    return None if path is None else load_ranker(path)
 
 
 def ship_ranker(path: str | Path, out_dir: str | Path | None = None) -> Path:
@@ -351,29 +345,20 @@ def ship_ranker(path: str | Path, out_dir: str | Path | None = None) -> Path:
     the weights folder as ``pair_ranker.json`` / ``pair_ranker.pt`` and list it (sha256,
     recipe, measured numbers) as ``pair_ranker`` in ``manifest.json``; the other kind's
     file, if there, is removed (one ranker is shipped)."""
-    import shutil
-
-    from ledgepose.weights import sha256_file, weights_dir, write_manifest
+    from ledgepose.weights import ship_listed_file, weights_dir
 
     out_dir = Path(out_dir) if out_dir else weights_dir()
     ranker = load_ranker(path)
     patch = isinstance(ranker, PatchRanker)
-    dst = out_dir / ("pair_ranker.pt" if patch else "pair_ranker.json")
-    if Path(path).resolve() != dst.resolve():
-        shutil.copyfile(path, dst)
-    other = out_dir / ("pair_ranker.json" if patch else "pair_ranker.pt")
-    other.unlink(missing_ok=True)
-    man_path = out_dir / "manifest.json"
-    man = json.loads(man_path.read_text())
-    man["pair_ranker"] = {"file": dst.name, "sha256": sha256_file(dst),
-                          "bytes": dst.stat().st_size,
-                          "kind": "patch" if patch else "mlp",
-                          "hidden": int(ranker.net.config["hidden"] if patch
-                                        else len(ranker.b1)),
-                          "features": list(FEATURES), "training": ranker.meta.get("command"),
-                          "validation": ranker.meta.get("validation")}
+    fields: dict[str, Any] = {
+        "kind": "patch" if patch else "mlp",
+        "hidden": int(ranker.net.config["hidden"] if patch else len(ranker.b1)),
+        "features": list(FEATURES), "training": ranker.meta.get("command"),
+        "validation": ranker.meta.get("validation")}
     if patch:
-        man["pair_ranker"]["patch_hw"] = list(PATCH_HW)
-    write_manifest(man_path, man)
+        fields["patch_hw"] = list(PATCH_HW)
+    dst = ship_listed_file(path, out_dir, "pair_ranker.pt" if patch else "pair_ranker.json",
+                           "pair_ranker", fields)
+    (out_dir / ("pair_ranker.json" if patch else "pair_ranker.pt")).unlink(missing_ok=True)
     default_ranker.cache_clear()
     return dst

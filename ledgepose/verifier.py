@@ -179,39 +179,23 @@ def default_verifier() -> PoseVerifier | None:
     Raises:
         ValueError: the file fails the manifest's sha256 (corrupt or modified).
     """
-    from ledgepose.weights import check_file, weights_dir
+    from ledgepose.weights import listed_file
 
-    man_path = weights_dir() / "manifest.json"
-    entry = json.loads(man_path.read_text()).get("pose_verifier") if man_path.is_file() \
-        else None
-    path = weights_dir() / ((entry or {}).get("file") or "pose_verifier.json")
-    if not path.is_file():
-        return None
-    check_file(path, (entry or {}).get("sha256") or None, f"pose verifier weights (listed in "
-               f"{man_path})")
-    return PoseVerifier.load(path)
+    path = listed_file("pose_verifier", "pose_verifier.json", "pose verifier weights")
+    return None if path is None else PoseVerifier.load(path)
 
 
 def ship_verifier(path: str | Path, out_dir: str | Path | None = None) -> Path:
     """Copy a verifier JSON into the weights folder as ``pose_verifier.json`` and list it
     (sha256, recipe, measured numbers) as ``pose_verifier`` in ``manifest.json``."""
-    import shutil
+    from ledgepose.weights import ship_listed_file, weights_dir
 
-    from ledgepose.weights import sha256_file, weights_dir, write_manifest
-
-    out_dir = Path(out_dir) if out_dir else weights_dir()
     verifier = PoseVerifier.load(path)
-    dst = out_dir / "pose_verifier.json"
-    if Path(path).resolve() != dst.resolve():
-        shutil.copyfile(path, dst)
-    man_path = out_dir / "manifest.json"
-    man = json.loads(man_path.read_text())
-    man["pose_verifier"] = {"file": dst.name, "sha256": sha256_file(dst),
-                            "bytes": dst.stat().st_size, "hidden": int(len(verifier.b1)),
-                            "threshold": verifier.threshold,
+    dst = ship_listed_file(path, Path(out_dir) if out_dir else weights_dir(),
+                           "pose_verifier.json", "pose_verifier",
+                           {"hidden": int(len(verifier.b1)), "threshold": verifier.threshold,
                             "features": list(FEATURES),
                             "training": verifier.meta.get("command"),
-                            "validation": verifier.meta.get("validation")}
-    write_manifest(man_path, man)
+                            "validation": verifier.meta.get("validation")})
     default_verifier.cache_clear()
     return dst

@@ -12,7 +12,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-__all__ = ["weights_dir", "sha256_file", "read_manifest", "write_manifest", "manifest_entry"]
+__all__ = ["weights_dir", "sha256_file", "read_manifest", "write_manifest", "manifest_entry",
+           "listed_file", "ship_listed_file"]
 
 
 def weights_dir() -> Path:
@@ -81,3 +82,39 @@ def manifest_entry(manifest: dict[str, Any], name: str | None, base: Path,
                          f"{sorted(manifest['models'])}")
     entry = manifest["models"][name]
     return name, entry, base / entry["file"]
+
+
+def listed_file(key: str, default_name: str, what: str) -> Path | None:
+    """A shipped side file (the pair ranker, the pose verifier): the file that the top-level
+    entry ``key`` of ``weights_dir() / "manifest.json"`` lists (``default_name`` when the
+    entry or its ``file`` is missing), checked against the entry's sha256; ``None`` when no
+    such file is shipped.
+
+    Raises:
+        ValueError: the file fails the manifest's sha256 (names ``what`` and the manifest).
+    """
+    man_path = weights_dir() / "manifest.json"
+    entry = (json.loads(man_path.read_text()).get(key) if man_path.is_file() else None) or {}
+    path = weights_dir() / (entry.get("file") or default_name)
+    if not path.is_file():
+        return None
+    return check_file(path, entry.get("sha256") or None, f"{what} (listed in {man_path})")
+
+
+def ship_listed_file(src: str | Path, out_dir: str | Path, name: str, key: str,
+                     fields: dict[str, Any]) -> Path:
+    """Copy ``src`` into ``out_dir`` as ``name`` (unless it is that file) and list it as the
+    top-level entry ``key`` of ``out_dir / "manifest.json"``: ``file``, ``sha256``, ``bytes``,
+    then ``fields``. Returns the shipped path."""
+    import shutil
+
+    out_dir = Path(out_dir)
+    dst = out_dir / name
+    if Path(src).resolve() != dst.resolve():
+        shutil.copyfile(src, dst)
+    man_path = out_dir / "manifest.json"
+    man = json.loads(man_path.read_text())
+    man[key] = {"file": dst.name, "sha256": sha256_file(dst), "bytes": dst.stat().st_size,
+                **fields}
+    write_manifest(man_path, man)
+    return dst

@@ -32,10 +32,11 @@ from typing import Any
 import numpy as np
 import torch
 
+# a pose is right by the pipeline bench's criterion (orientation and width tolerances)
+from ledgepose.bench.pipeline import _ORIENT_TOL_DEG, _WIDTH_TOL
+
 __all__ = ["collect", "fit_verifier", "frame_picks", "rates_at", "choose_threshold", "cli"]
 
-_ORIENT_TOL_DEG = 2.0
-_WIDTH_TOL = 0.10
 _MAX_RANK = 3
 #: Every camera preset, in turn (the verifier's inputs differ between sensors).
 PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80", "flir-lepton-3.5",
