@@ -4,8 +4,9 @@ The pipeline's own score, detector score x geometry score, ranks the poses of on
 well but separates right poses from wrong ones poorly: on 500 + 2000 rendered validation
 frames (every camera preset in turn, seeds 820000..) a threshold on it that lets through at
 most 2 % of the frames without a ledge keeps a right pose in 20.8 % of the frames with one
-(31.6 % at <= 5 %); a threshold on the verifier's probability keeps 27.2 % (44.8 %). The
-verifier is a small perceptron over everything the pipeline knows about the
+(31.6 % at <= 5 %); a threshold on the verifier's probability keeps 32.2 % (47.4 %). The
+verifier is a small ensemble of perceptrons (five, from five training seeds; their mean
+probability) over everything the pipeline knows about the
 chosen pose (:data:`FEATURES`: both scores, every factor of the pair search, the detector's
 angle against the pose's, the width against the expected range, the metric width and the
 edge-fit uncertainties, how many candidates competed, the box's rank and size), trained
@@ -14,10 +15,11 @@ on rendered frames (``ledgepose train pose-verifier``) to say whether the pose i
 a ledge is wrong). Its probability becomes ``LedgePose.score`` and ``PipelineConfig.min_score``
 thresholds it. It re-scores; it does not choose: the pose the detector x geometry score
 ranks first is still the one returned (choosing by the verifier measured the same). The
-shipped threshold (0.641, the <= 2 % point on those frames) gave 33.0 % success and 2.3 %
+shipped threshold (0.594, the <= 2 % point on those frames) gave 38.3 % success and 3.0 %
 false poses on 300 + 300 Optris frames neither training nor the threshold saw (seed
-840000), and 27.0 % / 4 % on the pipeline bench's 300 + 100 (see the README for the other
-sensors).
+840000), and 33.3 % / 4 % on the pipeline bench's 300 + 100 (see the README for the other
+sensors). A single network (seed 0, shipped before the ensemble, threshold 0.641): 27.2 %
+(44.8 %) on validation, 33.0 % / 2.3 % on the Optris frames, 27.0 % / 4 % on the bench.
 
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
 detector x geometry score. Shipped as ``models/weights/pose_verifier.json`` (plain JSON,
@@ -103,12 +105,19 @@ def pose_features(detection: Any, pose: Any, pair: Any, width_range_px: tuple[fl
 
 
 class PoseVerifier:
-    """A one-hidden-layer perceptron over :data:`FEATURES`: ``P(the pose is right)``.
+    """One-hidden-layer perceptrons over :data:`FEATURES`: ``P(the pose is right)``.
+
+    An ensemble of ``K`` such networks (the same data, ``K`` training seeds) gives the mean
+    of their probabilities; ``K = 1`` is a single network. On the 500 + 2000 validation
+    frames single networks of six seeds kept a right pose in 27.2-33.0 % of the ledge
+    frames at <= 2 % false poses and the mean of five 32.2 % (the shipped file records its
+    own numbers in ``meta``).
 
     Args:
         mean, std: ``(F,)`` feature normalisation.
-        w1 ``(F, H)``, b1 ``(H,)``, w2 ``(H,)``, b2: the weights (ReLU hidden layer, logistic
-            output).
+        w1 ``(F, H)`` or ``(K, F, H)``, b1 ``(H,)`` / ``(K, H)``, w2 ``(H,)`` / ``(K, H)``, b2
+            scalar / ``(K,)``: the weights (ReLU hidden layer, logistic output) of one
+            network or of ``K``.
         features: the feature names the weights were trained with (must equal
             :data:`FEATURES`).
         threshold: the probability a pose must reach to be returned by default (chosen on
@@ -116,39 +125,65 @@ class PoseVerifier:
         meta: the training recipe and measured numbers (kept in the JSON).
     """
 
-    def __init__(self, mean: Any, std: Any, w1: Any, b1: Any, w2: Any, b2: float,
+    def __init__(self, mean: Any, std: Any, w1: Any, b1: Any, w2: Any, b2: Any,
                  features: tuple[str, ...] = FEATURES, meta: dict[str, Any] | None = None,
                  threshold: float = 0.5):
         if tuple(features) != FEATURES:
             raise ValueError(f"pose verifier was trained on features {list(features)}, this "
                              f"version computes {list(FEATURES)}")
         self.mean, self.std = np.asarray(mean, np.float64), np.asarray(std, np.float64)
-        self.w1, self.b1 = np.asarray(w1, np.float64), np.asarray(b1, np.float64)
-        self.w2, self.b2 = np.asarray(w2, np.float64), float(b2)
+        w1, b1 = np.asarray(w1, np.float64), np.asarray(b1, np.float64)
+        w2, b2 = np.asarray(w2, np.float64), np.asarray(b2, np.float64)
+        self._single = w1.ndim == 2
+        if self._single:  # one network: add the member axis
+            w1, b1, w2, b2 = w1[None], b1[None], w2[None], b2.reshape(1)
+        self.w1, self.b1, self.w2, self.b2 = w1, b1, w2, b2
         f = len(FEATURES)
-        if self.mean.shape != (f,) or self.std.shape != (f,) or self.w1.shape != (
-                f, len(self.b1)) or self.w2.shape != self.b1.shape:
+        k, h = b1.shape if b1.ndim == 2 else (0, 0)
+        if k == 0 or self.mean.shape != (f,) or self.std.shape != (f,) \
+                or w1.shape != (k, f, h) or w2.shape != (k, h) or b2.shape != (k,):
             raise ValueError(f"pose verifier weights have inconsistent shapes: mean "
-                             f"{self.mean.shape}, w1 {self.w1.shape}, b1 {self.b1.shape}, "
-                             f"w2 {self.w2.shape}")
+                             f"{self.mean.shape}, w1 {w1.shape}, b1 {b1.shape}, "
+                             f"w2 {w2.shape}, b2 {b2.shape}")
         if not 0.0 <= float(threshold) <= 1.0:
             raise ValueError(f"pose verifier threshold must lie in [0, 1], got {threshold}")
         self.threshold = float(threshold)
         self.meta = meta or {}
 
-    def logits(self, x: np.ndarray) -> np.ndarray:
-        """``(N, F)`` (or ``(F,)``) features -> ``(N,)`` (or scalar) logits."""
+    @property
+    def members(self) -> int:
+        """How many networks the verifier averages."""
+        return int(self.b2.shape[0])
+
+    @property
+    def hidden(self) -> int:
+        """Hidden units per network."""
+        return int(self.b1.shape[1])
+
+    def member_logits(self, x: np.ndarray) -> np.ndarray:
+        """``(N, F)`` (or ``(F,)``) features -> ``(K, N)`` (or ``(K,)``) logits per network."""
         z = (np.asarray(x, np.float64) - self.mean) / self.std
-        return np.maximum(z @ self.w1 + self.b1, 0.0) @ self.w2 + self.b2
+        hid = np.maximum(np.einsum("...f,kfh->k...h", z, self.w1)
+                         + self.b1.reshape(self.b1.shape[:1] + (1,) * (z.ndim - 1) + (-1,)),
+                         0.0)
+        return np.einsum("k...h,kh->k...", hid, self.w2) + self.b2.reshape(
+            (-1,) + (1,) * (z.ndim - 1))
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        """Probability that each pose is right, in [0, 1]."""
-        return 1.0 / (1.0 + np.exp(-np.clip(self.logits(x), -50.0, 50.0)))
+        """Probability that each pose is right, in [0, 1] (the mean over the networks):
+        ``(N, F)`` -> ``(N,)``, ``(F,)`` -> scalar."""
+        p = 1.0 / (1.0 + np.exp(-np.clip(self.member_logits(x), -50.0, 50.0)))
+        return p.mean(0)
 
     def to_dict(self) -> dict[str, Any]:
+        if self._single:  # the one-network layout (files written before ensembles)
+            w = {"w1": self.w1[0].tolist(), "b1": self.b1[0].tolist(),
+                 "w2": self.w2[0].tolist(), "b2": float(self.b2[0])}
+        else:
+            w = {"w1": self.w1.tolist(), "b1": self.b1.tolist(), "w2": self.w2.tolist(),
+                 "b2": self.b2.tolist()}
         return {"features": list(FEATURES), "mean": self.mean.tolist(),
-                "std": self.std.tolist(), "w1": self.w1.tolist(), "b1": self.b1.tolist(),
-                "w2": self.w2.tolist(), "b2": self.b2, "threshold": self.threshold,
+                "std": self.std.tolist(), **w, "threshold": self.threshold,
                 "meta": self.meta}
 
     def save(self, path: str | Path) -> None:
@@ -193,7 +228,8 @@ def ship_verifier(path: str | Path, out_dir: str | Path | None = None) -> Path:
     verifier = PoseVerifier.load(path)
     dst = ship_listed_file(path, Path(out_dir) if out_dir else weights_dir(),
                            "pose_verifier.json", "pose_verifier",
-                           {"hidden": int(len(verifier.b1)), "threshold": verifier.threshold,
+                           {"hidden": verifier.hidden, "members": verifier.members,
+                            "threshold": verifier.threshold,
                             "features": list(FEATURES),
                             "training": verifier.meta.get("command"),
                             "validation": verifier.meta.get("validation")})

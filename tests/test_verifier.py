@@ -87,6 +87,28 @@ def test_verifier_json_round_trip_and_errors(tmp_path):
         PoseVerifier(np.zeros(f), np.ones(f), np.zeros((f - 1, 2)), np.zeros(2), np.zeros(2), 0)
 
 
+def test_an_ensemble_is_the_mean_of_its_networks(tmp_path):
+    rng = np.random.default_rng(3)
+    f, h = len(FEATURES), 4
+    nets = [(rng.normal(size=(f, h)), rng.normal(size=h), rng.normal(size=h), rng.normal())
+            for _ in range(3)]
+    mean, std = rng.normal(size=f), rng.uniform(0.5, 2.0, f)
+    singles = [PoseVerifier(mean, std, *n) for n in nets]
+    ens = PoseVerifier(mean, std, *(np.stack([n[i] for n in nets]) for i in range(4)))
+    assert ens.members == 3 and ens.hidden == h and singles[0].members == 1
+    x = rng.normal(size=(5, f))
+    np.testing.assert_allclose(ens(x), np.mean([v(x) for v in singles], 0), rtol=1e-12)
+    np.testing.assert_allclose(ens(x[2]), ens(x)[2], rtol=1e-12)  # one pose: a scalar
+    assert np.ndim(ens(x[2])) == 0
+    ens.save(tmp_path / "e.json")
+    np.testing.assert_allclose(PoseVerifier.load(tmp_path / "e.json")(x), ens(x))
+    singles[1].save(tmp_path / "s.json")  # a single network keeps the flat layout
+    assert np.ndim(json.loads((tmp_path / "s.json").read_text())["b2"]) == 0
+    w1, b1, w2, b2 = (np.stack([n[i] for n in nets]) for i in range(4))
+    with pytest.raises(ValueError, match="inconsistent shapes"):
+        PoseVerifier(mean, std, w1, b1, w2[:2], b2)  # two output layers for three networks
+
+
 def _toy(n_frames: int, seed: int) -> dict[str, np.ndarray]:
     """Two poses per frame; the right ones (only on ledge frames) have feature 0 > 0."""
     rng = np.random.default_rng(seed)
@@ -114,6 +136,15 @@ def test_fit_learns_and_the_threshold_keeps_false_poses_down():
     assert false <= 0.02 and success >= 0.9 * right
     # the raw score says nothing here: at the same false-pose rate it keeps nothing right
     assert rates_at(va["raw"], va, choose_threshold(va["raw"], va, 0.02))[0] == 0.0
+    # two networks: the first is the single one (same seed), the second another seed
+    v2 = fit_verifier(tr, hidden=8, epochs=300, members=2)
+    assert v2.members == 2
+    np.testing.assert_allclose(v2.w1[0], v.w1[0])
+    assert not np.allclose(v2.w1[1], v.w1[0])
+    s2 = v2(va["features"])
+    assert rates_at(s2, va, choose_threshold(s2, va, 0.02))[0] >= 0.9 * right
+    with pytest.raises(ValueError, match="members"):
+        fit_verifier(tr, members=0)
 
 
 def test_threshold_and_rates_by_hand():
@@ -196,7 +227,9 @@ def test_train_cli_fits_reports_and_ships(tmp_path, capsys, monkeypatch):
     assert "| <= 2 % |" in text and "verifier: success / false" in text
     v = PoseVerifier.load(out)
     assert v.meta["validation"]["frames"] == [10, 10] and 0.0 <= v.threshold <= 1.0
+    assert v.members == 5 and v.meta["members"] == 5  # the default: five networks
     assert cli(["--n", "3"]) == 2 and cli(["--max-false", "1.5"]) == 2
+    assert cli(["--members", "0"]) == 2
     assert cli(["--presets", "optris-pi450-o53,no-such-camera"]) == 2
     assert "no-such-camera" in capsys.readouterr().out
     # shipping lists it in the manifest; a damaged file then fails its sha256

@@ -97,27 +97,35 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
 
 def fit_verifier(data: dict[str, np.ndarray], hidden: int = 16, epochs: int = 1500,
                  lr: float = 1e-2, weight_decay: float = 1e-3, seed: int = 0,
-                 meta: dict[str, Any] | None = None) -> Any:
-    """A :class:`ledgepose.verifier.PoseVerifier` fitted to collected poses (full-batch
-    Adam on the logistic loss; the threshold stays 0.5 until :func:`choose_threshold`)."""
+                 meta: dict[str, Any] | None = None, members: int = 1) -> Any:
+    """A :class:`ledgepose.verifier.PoseVerifier` fitted to collected poses: ``members``
+    networks (seeds ``seed``, ``seed + 1``, ...), each by full-batch Adam on the logistic
+    loss; the threshold stays 0.5 until :func:`choose_threshold`."""
     from ledgepose.verifier import PoseVerifier
 
+    if not (isinstance(members, int) and members >= 1):
+        raise ValueError(f"members must be an integer >= 1, got {members!r}")
     x = data["features"].astype(np.float64)
     mean, std = x.mean(0), x.std(0) + 1e-9
     xt = torch.tensor((x - mean) / std)
     yt = torch.tensor(data["label"].astype(np.float64))
-    torch.manual_seed(seed)
-    net = torch.nn.Sequential(torch.nn.Linear(x.shape[1], hidden), torch.nn.ReLU(),
-                              torch.nn.Linear(hidden, 1)).double()
-    opt = torch.optim.Adam(net.parameters(), lr, weight_decay=weight_decay)
-    for _ in range(epochs):
-        opt.zero_grad()
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(net(xt)[:, 0], yt)
-        loss.backward()
-        opt.step()
-    return PoseVerifier(mean, std, net[0].weight.detach().numpy().T,
-                        net[0].bias.detach().numpy(), net[2].weight.detach().numpy()[0],
-                        float(net[2].bias.detach()[0]), meta=meta)
+    nets = []
+    for m in range(members):
+        torch.manual_seed(seed + m)
+        net = torch.nn.Sequential(torch.nn.Linear(x.shape[1], hidden), torch.nn.ReLU(),
+                                  torch.nn.Linear(hidden, 1)).double()
+        opt = torch.optim.Adam(net.parameters(), lr, weight_decay=weight_decay)
+        for _ in range(epochs):
+            opt.zero_grad()
+            loss = torch.nn.functional.binary_cross_entropy_with_logits(net(xt)[:, 0], yt)
+            loss.backward()
+            opt.step()
+        nets.append([t.detach().numpy() for t in (net[0].weight.T, net[0].bias,
+                                                  net[2].weight[0], net[2].bias[0])])
+    w1, b1, w2, b2 = (np.stack(a) for a in zip(*nets, strict=True))
+    if members == 1:
+        w1, b1, w2, b2 = w1[0], b1[0], w2[0], float(b2[0])
+    return PoseVerifier(mean, std, w1, b1, w2, b2, meta=meta)
 
 
 def frame_picks(score: np.ndarray, data: dict[str, np.ndarray]
@@ -168,6 +176,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--val-seed", type=int, default=820_000)
     p.add_argument("--hidden", type=int, default=16)
     p.add_argument("--epochs", type=int, default=1500)
+    p.add_argument("--members", type=int, default=5,
+                   help="networks averaged (training seeds 0, 1, ...); 1: a single network")
     p.add_argument("--presets", default=",".join(PRESETS),
                    help="camera presets the frames cycle through (default: all five)")
     p.add_argument("--max-false", type=float, default=0.02,
@@ -219,6 +229,9 @@ def cli(argv: list[str]) -> int:
         print(f"ledgepose train pose-verifier: unknown camera presets {unknown}; known: "
               f"{Camera.presets()}")
         return 2
+    if args.members < 1:
+        print(f"ledgepose train pose-verifier: --members must be at least 1, got {args.members}")
+        return 2
     if not 0.0 <= args.max_false < 1.0:
         print(f"ledgepose train pose-verifier: --max-false must lie in [0, 1), got "
               f"{args.max_false}")
@@ -229,8 +242,10 @@ def cli(argv: list[str]) -> int:
     cv2.setNumThreads(args.threads)
     tr, va = _collect_cached(args)
     meta = {"command": "ledgepose train pose-verifier " + " ".join(argv),
-            "train_poses": len(tr["label"]), "train_right": int(tr["label"].sum())}
-    ver = fit_verifier(tr, hidden=args.hidden, epochs=args.epochs, meta=meta)
+            "train_poses": len(tr["label"]), "train_right": int(tr["label"].sum()),
+            "members": args.members}
+    ver = fit_verifier(tr, hidden=args.hidden, epochs=args.epochs, meta=meta,
+                       members=args.members)
     v_score, v_raw = ver(va["features"]), va["raw"]
     ver.threshold = choose_threshold(v_score, va, args.max_false)
     rows = []
