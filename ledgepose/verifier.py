@@ -4,22 +4,23 @@ The pipeline's own score, detector score x geometry score, ranks the poses of on
 well but separates right poses from wrong ones poorly: on 500 + 2000 rendered validation
 frames (every camera preset in turn, seeds 820000..) a threshold on it that lets through at
 most 2 % of the frames without a ledge keeps a right pose in 20.8 % of the frames with one
-(31.6 % at <= 5 %); a threshold on the verifier's probability keeps 32.2 % (47.4 %). The
+(31.6 % at <= 5 %); a threshold on the verifier's probability keeps 36.4 % (46.2 %). The
 verifier is a small ensemble of perceptrons (five, from five training seeds; their mean
 probability) over everything the pipeline knows about the
 chosen pose (:data:`FEATURES`: both scores, every factor of the pair search, the detector's
 angle against the pose's, the width against the expected range, the metric width and the
 edge-fit uncertainties, how many candidates competed, the box's rank and size), trained
-on rendered frames (``ledgepose train pose-verifier``) to say whether the pose is right
-(orientation within 2 deg and width within 10 % of the truth; any pose on a frame without
-a ledge is wrong). Its probability becomes ``LedgePose.score`` and ``PipelineConfig.min_score``
-thresholds it. It re-scores; it does not choose: the pose the detector x geometry score
-ranks first is still the one returned (choosing by the verifier measured the same). The
-shipped threshold (0.594, the <= 2 % point on those frames) gave 38.3 % success and 3.0 %
-false poses on 300 + 300 Optris frames neither training nor the threshold saw (seed
-840000), and 33.3 % / 4 % on the pipeline bench's 300 + 100 (see the README for the other
-sensors). A single network (seed 0, shipped before the ensemble, threshold 0.641): 27.2 %
-(44.8 %) on validation, 33.0 % / 2.3 % on the Optris frames, 27.0 % / 4 % on the bench.
+on rendered frames (``ledgepose train pose-verifier``, 18,000 frames) to say whether the
+pose is right (orientation within 2 deg and width within 10 % of the truth; any pose on a
+frame without a ledge is wrong). Its probability becomes ``LedgePose.score`` and
+``PipelineConfig.min_score`` thresholds it. It re-scores; it does not choose: the pose the
+detector x geometry score ranks first is still the one returned (choosing by the verifier
+measured the same). The shipped threshold (0.496, the <= 2 % point on those frames) gave
+44.3 % success and 3.0 % false poses on 300 + 300 Optris frames neither training nor the
+threshold saw (seed 840000), and 39.0 % / 6 % on the pipeline bench's 300 + 100 (see the
+README for the other sensors and the earlier verifiers: a single network trained on 6,000
+frames, threshold 0.641, gave 27.2 % (44.8 %) on validation, 33.0 % / 2.3 % on the Optris
+frames, 27.0 % / 4 % on the bench).
 
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
 detector x geometry score. Shipped as ``models/weights/pose_verifier.json`` (plain JSON,

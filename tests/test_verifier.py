@@ -214,6 +214,18 @@ def test_pipeline_keeps_its_own_score_without_a_camera(scene):
         LedgePoseEstimator(_oracle(scene), verifier="not callable")
 
 
+def test_collect_with_two_workers_gives_what_one_process_gives():
+    from ledgepose.train.pose_verifier import collect
+
+    one = collect(5, 5, 830100, progress=False)
+    two = collect(5, 5, 830100, progress=False, workers=2)
+    assert set(one) == set(two) and len(one["label"]) > 0
+    for k in one:
+        np.testing.assert_array_equal(one[k], two[k], err_msg=k)
+    with pytest.raises(ValueError, match="estimator=None"):
+        collect(5, 5, 830100, estimator=object(), workers=2)
+
+
 def test_train_cli_fits_reports_and_ships(tmp_path, capsys, monkeypatch):
     import ledgepose.weights
     from ledgepose.train.pose_verifier import cli
@@ -229,7 +241,7 @@ def test_train_cli_fits_reports_and_ships(tmp_path, capsys, monkeypatch):
     assert v.meta["validation"]["frames"] == [10, 10] and 0.0 <= v.threshold <= 1.0
     assert v.members == 5 and v.meta["members"] == 5  # the default: five networks
     assert cli(["--n", "3"]) == 2 and cli(["--max-false", "1.5"]) == 2
-    assert cli(["--members", "0"]) == 2
+    assert cli(["--members", "0"]) == 2 and cli(["--workers", "0"]) == 2
     assert cli(["--presets", "optris-pi450-o53,no-such-camera"]) == 2
     assert "no-such-camera" in capsys.readouterr().out
     # shipping lists it in the manifest; a damaged file then fails its sha256

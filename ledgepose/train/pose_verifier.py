@@ -1,6 +1,7 @@
 """Training of the pose verifier (:mod:`ledgepose.verifier`).
 
-``ledgepose train pose-verifier [--n N --negatives M --seed S] [--val-n ...] [--out F.json]``:
+``ledgepose train pose-verifier [--n N --negatives M --seed S] [--val-n ...] [--members K]
+[--workers W] [--cache F.npz] [--out F.json]``:
 
 1. renders ``N`` frames with a ledge and ``M`` without (``render_scene(S + i)``, every
    camera preset in turn, ``--presets`` to choose) and the validation frames from
@@ -9,8 +10,10 @@
    with its true camera and altitude, and keeps the pose of each of the best three
    detections with its features (:func:`ledgepose.verifier.pose_features`) and whether it
    is right (orientation within 2 deg and width within 10 % of the truth; every pose on a
-   frame without a ledge is wrong);
-3. fits the perceptron (full-batch Adam on the logistic loss, fixed seed) and picks its
+   frame without a ledge is wrong; ``--workers`` processes share the frames, with the same
+   result);
+3. fits ``--members`` perceptrons (full-batch Adam on the logistic loss, seeds 0, 1, ...;
+   their mean probability is the verifier's) and picks its
    threshold on the validation frames: the lowest that lets through at most
    ``--max-false`` of the frames without a ledge;
 4. prints, on the validation frames, success (a right pose returned) against false poses
@@ -44,12 +47,54 @@ PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80", "flir-lep
 
 
 def collect(n: int, negatives: int, seed: int, estimator: Any = None,
-            presets: tuple[str, ...] = PRESETS, progress: bool = True
+            presets: tuple[str, ...] = PRESETS, progress: bool = True, workers: int = 1
             ) -> dict[str, np.ndarray]:
     """Poses of rendered frames (``render_scene(seed + i, preset=presets[i % len(presets)],
     negative=i >= n)``): ``features (R, F)``, ``label (R,)`` (right pose), ``frame (R,)``,
     ``rank (R,)``, ``raw (R,)`` (detector x geometry score), and per frame ``positive (n +
-    negatives,)``."""
+    negatives,)``.
+
+    ``workers > 1`` splits the frames between that many spawned processes (each with its own
+    shipped estimator on one thread; ``estimator`` must then be ``None``); the result is the
+    same as one process gives, in frame order.
+    """
+    total = n + negatives
+    if workers > 1:
+        if estimator is not None:
+            raise ValueError("collect: pass estimator=None with workers > 1 (each worker "
+                             "loads the shipped estimator)")
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        shards = [list(range(w, total, workers)) for w in range(workers)]
+        ctx = mp.get_context("spawn")  # fork after torch/onnxruntime threads start can hang
+        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+            parts = list(pool.map(_collect_shard, [(fs, n, seed, presets, progress and w == 0)
+                                                   for w, fs in enumerate(shards)]))
+        rows = sorted((r for part in parts for r in part), key=lambda r: (r[2], r[3]))
+    else:
+        rows = _collect_frames(range(total), n, seed, estimator, presets, progress)
+    if not rows:
+        raise ValueError("no poses were collected")
+    feats, labels, frames, ranks, raws = zip(*rows, strict=True)
+    return {"features": np.stack(feats), "label": np.array(labels), "frame": np.array(frames),
+            "rank": np.array(ranks), "raw": np.array(raws),
+            "positive": np.arange(total) < n}
+
+
+def _collect_shard(job: tuple[list[int], int, int, tuple[str, ...], bool]) -> list[tuple]:
+    """One worker of :func:`collect`: its frames with the shipped estimator on one thread."""
+    import cv2
+
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    frames, n, seed, presets, progress = job
+    return _collect_frames(frames, n, seed, None, presets, progress)
+
+
+def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
+                    presets: tuple[str, ...], progress: bool) -> list[tuple]:
+    """``(features, right, frame, rank, raw score)`` of each pose of the frames ``frames``."""
     from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
     from ledgepose.synth.thermal import render_scene
     from ledgepose.verifier import pose_features
@@ -59,9 +104,9 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
             runtime="onnx", config=PipelineConfig(min_score=0.0), verify_poses=False,
             threads=1)
     t0 = time.time()
-    total = n + negatives
-    feats, labels, frames, ranks, raws = [], [], [], [], []
-    for f in range(total):
+    rows: list[tuple] = []
+    frames = list(frames)
+    for done, f in enumerate(frames, 1):
         sc = render_scene(seed + f, preset=presets[f % len(presets)], negative=f >= n)
         _, dbg = estimator(sc.frame, camera=sc.camera, altitude_m=sc.altitude_m, all=True,
                            return_debug=True)
@@ -80,19 +125,11 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
                 o = abs((pose.orientation_deg - led.orientation_deg + 90) % 180 - 90)
                 w = abs(pose.width_m - led.width_m) / led.width_m
                 right = bool(o < _ORIENT_TOL_DEG and w < _WIDTH_TOL)
-            feats.append(x)
-            labels.append(right)
-            frames.append(f)
-            ranks.append(r)
-            raws.append(float(pose.score))
-        if progress and (f + 1) % 250 == 0:
-            print(f"  {f + 1}/{total} frames, {len(labels)} poses, {time.time() - t0:.0f} s",
+            rows.append((x, right, f, r, float(pose.score)))
+        if progress and done % 250 == 0:
+            print(f"  {done}/{len(frames)} frames, {len(rows)} poses, {time.time() - t0:.0f} s",
                   flush=True)
-    if not feats:
-        raise ValueError("no poses were collected")
-    return {"features": np.stack(feats), "label": np.array(labels), "frame": np.array(frames),
-            "rank": np.array(ranks), "raw": np.array(raws),
-            "positive": np.arange(total) < n}
+    return rows
 
 
 def fit_verifier(data: dict[str, np.ndarray], hidden: int = 16, epochs: int = 1500,
@@ -183,6 +220,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-false", type=float, default=0.02,
                    help="false poses (share of frames without a ledge) the threshold allows")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes rendering and running the pipeline (one thread each)")
     p.add_argument("--cache", default=None, metavar="F.npz",
                    help="keep the collected poses here (reused when present)")
     p.add_argument("--out", default=None, help="verifier JSON to write (default: the shipped "
@@ -191,24 +230,32 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _collect_cached(args: argparse.Namespace) -> tuple[dict[str, np.ndarray], ...]:
+    import hashlib
+
+    from ledgepose.verifier import FEATURES
+
+    names = hashlib.sha256(",".join(FEATURES).encode()).hexdigest()[:12]  # other features
     key = (f"{args.n}-{args.negatives}-{args.seed}-{args.val_n}-{args.val_negatives}-"
-           f"{args.val_seed}-{args.presets}")
+           f"{args.val_seed}-{args.presets}-{names}")
     cache = Path(args.cache) if args.cache else None
     if cache is not None and cache.is_file():
         with np.load(cache) as z:
             if str(z["key"]) == key:
                 return ({k[3:]: z[k] for k in z.files if k.startswith("tr_")},
                         {k[3:]: z[k] for k in z.files if k.startswith("va_")})
-    from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
+    est = None
+    if args.workers <= 1:
+        from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
 
-    est = LedgePoseEstimator.from_pretrained(runtime="onnx", config=PipelineConfig(
-        min_score=0.0), verify_poses=False, threads=args.threads)
+        est = LedgePoseEstimator.from_pretrained(runtime="onnx", config=PipelineConfig(
+            min_score=0.0), verify_poses=False, threads=args.threads)
     print(f"collecting poses of {args.n} + {args.negatives} training frames", flush=True)
     presets = tuple(args.presets.split(","))
-    tr = collect(args.n, args.negatives, args.seed, est, presets)
+    tr = collect(args.n, args.negatives, args.seed, est, presets, workers=args.workers)
     print(f"collecting poses of {args.val_n} + {args.val_negatives} validation frames",
           flush=True)
-    va = collect(args.val_n, args.val_negatives, args.val_seed, est, presets)
+    va = collect(args.val_n, args.val_negatives, args.val_seed, est, presets,
+                 workers=args.workers)
     if cache is not None:
         np.savez(cache, key=key, **{f"tr_{k}": v for k, v in tr.items()},
                  **{f"va_{k}": v for k, v in va.items()})
@@ -228,6 +275,9 @@ def cli(argv: list[str]) -> int:
     if unknown or not args.presets:
         print(f"ledgepose train pose-verifier: unknown camera presets {unknown}; known: "
               f"{Camera.presets()}")
+        return 2
+    if args.workers < 1:
+        print(f"ledgepose train pose-verifier: --workers must be at least 1, got {args.workers}")
         return 2
     if args.members < 1:
         print(f"ledgepose train pose-verifier: --members must be at least 1, got {args.members}")
