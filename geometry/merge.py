@@ -58,9 +58,38 @@ class MergeConfig:
     max_rounds: int = 8
 
 
-def _related_pairs(seg: np.ndarray, cfg: MergeConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Index pairs ``i < j`` of pieces that belong to one line."""
-    i, j = close_angle_pairs(segment_angles_deg(seg), cfg.angle_tol_deg)
+def _related_pairs(seg: np.ndarray, cfg: MergeConfig, fresh: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs ``i < j`` of pieces that belong to one line (only pairs with a ``fresh``
+    piece when that ``(N,)`` mask is given)."""
+    ang = segment_angles_deg(seg)
+    if fresh is None:
+        i, j = close_angle_pairs(ang, cfg.angle_tol_deg)
+    else:
+        i, j = _fresh_angle_pairs(ang, np.flatnonzero(fresh), cfg.angle_tol_deg)
+    return _qualifying(seg, *_near(seg, i, j, cfg), cfg)
+
+
+def _near(seg: np.ndarray, i: np.ndarray, j: np.ndarray, cfg: MergeConfig
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs that can qualify: a necessary condition, cheap on the many angle pairs of
+    a textured crop. Related pieces have midpoints within (La + Lb) / 2 + d_gap +
+    offset_tol, up to the small tilt between the pair's common direction and either
+    piece's (at most the angle tolerance)."""
+    if len(i) == 0:
+        return i, j
+    length = segment_lengths(seg)
+    mid = 0.5 * (seg[:, :2] + seg[:, 2:])
+    reach = (0.5 * (length[i] + length[j]) + cfg.d_gap_px + cfg.offset_tol_px) \
+        / (1.0 - np.sin(np.radians(min(cfg.angle_tol_deg, 60.0)))) + 1e-6
+    near = ((mid[i] - mid[j]) ** 2).sum(1) <= reach * reach
+    return i[near], j[near]
+
+
+def _qualifying(seg: np.ndarray, i: np.ndarray, j: np.ndarray, cfg: MergeConfig
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs ``(i, j)`` (angles already close) whose pieces lie on one line with a gap
+    below ``d_gap_px``."""
     if len(i) == 0:
         return i, j
     length = segment_lengths(seg)
@@ -85,6 +114,31 @@ def _related_pairs(seg: np.ndarray, cfg: MergeConfig) -> tuple[np.ndarray, np.nd
     return i[ok], j[ok]
 
 
+def _fresh_angle_pairs(ang: np.ndarray, fresh: np.ndarray, tol_deg: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """What :func:`close_angle_pairs` gives, restricted to the pairs with a piece of
+    ``fresh`` (indices), without forming the others: each fresh piece's window of the
+    sorted angles (``O(N log N + F x window)``)."""
+    n = len(ang)
+    if n < 2 or len(fresh) == 0:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    order = np.argsort(ang, kind="stable")
+    a = ang[order]
+    ext = np.concatenate([a - 180.0, a, a + 180.0])  # the wrap at 180, both ways
+    f_ang = ang[fresh]
+    lo = np.searchsorted(ext, f_ang - tol_deg, side="left")
+    hi = np.searchsorted(ext, f_ang + tol_deg, side="right")
+    cnt = hi - lo
+    src = np.repeat(fresh, cnt)
+    start = np.repeat(lo - (np.cumsum(cnt) - cnt), cnt)
+    dst = order[(start + np.arange(len(src))) % n]
+    i, j = np.minimum(src, dst), np.maximum(src, dst)
+    keep = i != j
+    key = np.sort(i[keep] * n + j[keep])  # a fresh-fresh pair is met from both sides
+    key = key[np.concatenate([[True], key[1:] != key[:-1]])] if len(key) else key
+    return key // n, key % n
+
+
 def _pair_relation(seg: np.ndarray, cfg: MergeConfig) -> np.ndarray:
     """Boolean ``(N, N)``: pieces ``i`` and ``j`` belong to one line (symmetric, no diagonal)."""
     n = len(seg)
@@ -105,8 +159,9 @@ def _components(n: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     return first[comp]
 
 
-def _fit_groups(seg: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """One segment per label: length-weighted (theta, rho) and the extreme projections."""
+def _fit_groups(seg: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One segment per label: length-weighted (theta, rho) and the extreme projections;
+    and which of them are new (groups of two or more; a lone piece is copied as it is)."""
     # labels are member indices in [0, N) (the smallest of each group): a bincount gives
     # what np.unique would, for a fraction of its cost
     present = np.bincount(labels, minlength=len(labels)) > 0
@@ -132,13 +187,15 @@ def _fit_groups(seg: np.ndarray, labels: np.ndarray) -> np.ndarray:
     out[:, 2:] = hi[:, None] * t + rho[:, None] * nrm
     single = np.bincount(inv, minlength=len(uniq)) == 1
     out[single] = seg[uniq[single]]  # a group's label is its first member
-    return out
+    return out, ~single
 
 
-def _sorted(seg: np.ndarray) -> np.ndarray:
-    """Canonical endpoint order and row order, so the result is independent of input order."""
+def _sorted(seg: np.ndarray, *carry: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
+    """Canonical endpoint order and row order, so the result is independent of input order
+    (``carry``: per-row arrays put in the same row order)."""
     seg = canonicalize(seg)
-    return seg[np.lexsort((seg[:, 3], seg[:, 2], seg[:, 1], seg[:, 0]))]
+    order = np.lexsort((seg[:, 3], seg[:, 2], seg[:, 1], seg[:, 0]))
+    return (seg[order], *(c[order] for c in carry)) if carry else seg[order]
 
 
 def merge_segments(segments: Any, config: MergeConfig | None = None) -> np.ndarray:
@@ -159,16 +216,18 @@ def merge_segments(segments: Any, config: MergeConfig | None = None) -> np.ndarr
     cfg = config or MergeConfig()
     seg = _sorted(as_segments(segments, "segments").astype(np.float32).astype(np.float64))
     seg = seg[segment_lengths(seg) > 1e-6]
+    fresh = None  # after a round, only pairs with a newly merged line can newly qualify
     for _ in range(cfg.max_rounds):
         if len(seg) < 2:
             break
-        i, j = _related_pairs(seg, cfg)
+        i, j = _related_pairs(seg, cfg, fresh)
         if len(i) == 0:
             break
         # float32-representable values throughout, so the final "no pair merges" check holds
-        # exactly for the float32 output (idempotence)
-        merged = _fit_groups(seg, _components(len(seg), i, j))
-        seg = _sorted(merged.astype(np.float32).astype(np.float64))
+        # exactly for the float32 output (idempotence); a lone piece is copied unchanged,
+        # so a pair of two of them that failed this round fails the next one too
+        merged, fresh = _fit_groups(seg, _components(len(seg), i, j))
+        seg, fresh = _sorted(merged.astype(np.float32).astype(np.float64), fresh)
     seg = seg[segment_lengths(seg) >= cfg.d_length_px]
     order = np.argsort(-segment_lengths(seg), kind="stable")
     return seg[order].astype(np.float32)

@@ -265,12 +265,31 @@ class _Pairs:
     overlap: np.ndarray
 
 
+def _reachable_pairs(lines: np.ndarray, length: np.ndarray, delta_max_deg: float,
+                     max_width_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """The angle pairs (difference ``< delta_max_deg``) whose midpoints are close enough
+    for the two lines to overlap along the axis at most ``max_width_px`` apart: a necessary
+    condition, cheap on the many pairs of a textured crop (along the axis the midpoints
+    lie within half the summed lengths; across it the offset at the overlap plus what the
+    tilt of up to ``delta_max_deg`` adds over that distance; the common axis is tilted from
+    either line by at most the angle difference)."""
+    i, j = close_angle_pairs(segment_angles_deg(lines), delta_max_deg, strict=True)
+    if len(i) == 0:
+        return i, j
+    a = np.radians(min(delta_max_deg, 60.0))
+    half = 0.5 * (length[i] + length[j])
+    reach = (half * (1.0 + np.tan(a)) + max_width_px + 1.0) / (1.0 - np.sin(a)) + 1e-6
+    mid = 0.5 * (lines[:, :2] + lines[:, 2:])
+    near = ((mid[i] - mid[j]) ** 2).sum(1) <= reach * reach
+    return i[near], j[near]
+
+
 def pair_geometry(lines: np.ndarray, delta_max_deg: float,
                   width_range_px: tuple[float, float], min_overlap_frac: float) -> _Pairs:
     """All pairs passing Algorithm 1 (angle, separation, overlap), vectorised."""
-    i, j = close_angle_pairs(segment_angles_deg(lines), delta_max_deg, strict=True)
     d = lines[:, 2:] - lines[:, :2]
     length = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
+    i, j = _reachable_pairs(lines, length, delta_max_deg, float(width_range_px[1]))
     u = d / length[:, None]
     sgn = np.where((u[i] * u[j]).sum(1) < 0, -1.0, 1.0)
     t = u[i] + sgn[:, None] * u[j]

@@ -112,3 +112,48 @@ def test_merge_is_idempotent(segs, lines, seed) -> None:
     once = merge_segments(_mixed(segs, lines, seed))
     twice = merge_segments(once)
     np.testing.assert_array_equal(twice, once)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 80), st.sampled_from([0.5, 3.0, 10.0, 100.0]), st.integers(0, 10_000))
+def test_fresh_angle_pairs_are_the_close_pairs_with_a_fresh_piece(n, tol, seed) -> None:
+    """Rounds after the first only form the pairs with a newly merged line."""
+    from ledgepose.geometry.lines import close_angle_pairs
+    from ledgepose.geometry.merge import _fresh_angle_pairs
+
+    rng = np.random.default_rng(seed)
+    ang = rng.uniform(0.0, 180.0, n)
+    ang[rng.random(n) < 0.2] = rng.choice([0.0, 179.9, 90.0])  # the wrap and ties
+    fresh = np.flatnonzero(rng.random(n) < 0.3)
+    i, j = close_angle_pairs(ang, tol)
+    keep = np.isin(i, fresh) | np.isin(j, fresh)
+    a, b = _fresh_angle_pairs(ang, fresh, tol)
+    np.testing.assert_array_equal(a, i[keep])
+    np.testing.assert_array_equal(b, j[keep])
+
+
+@settings(max_examples=40, deadline=None)
+@given(_segs, st.integers(0, 3), st.integers(0, 10_000),
+       st.sampled_from([MergeConfig(), MergeConfig(angle_tol_deg=10.0, offset_tol_px=4.0,
+                                                   d_gap_px=30.0)]))
+def test_shortcuts_change_no_result(segs, lines, seed, cfg) -> None:
+    """The midpoint test drops no qualifying pair, and skipping the pairs of two unchanged
+    pieces in later rounds merges exactly what recomputing every pair does."""
+    from ledgepose.geometry import merge as m
+    from ledgepose.geometry.lines import close_angle_pairs, segment_angles_deg
+
+    seg = m._sorted(_mixed(segs, lines, seed).astype(np.float32).astype(np.float64))
+    seg = seg[segment_lengths(seg) > 1e-6]
+    i, j = close_angle_pairs(segment_angles_deg(seg), cfg.angle_tol_deg)
+    full = m._qualifying(seg, i, j, cfg)
+    short = m._qualifying(seg, *m._near(seg, i, j, cfg), cfg)
+    np.testing.assert_array_equal(short[0], full[0])
+    np.testing.assert_array_equal(short[1], full[1])
+    every_pair = pytest.MonkeyPatch()
+    try:  # the plain loop: every round forms every pair
+        every_pair.setattr(m, "_fresh_angle_pairs",
+                           lambda ang, fresh, tol: close_angle_pairs(ang, tol))
+        plain = m.merge_segments(seg, cfg)
+    finally:
+        every_pair.undo()
+    np.testing.assert_array_equal(m.merge_segments(seg, cfg), plain)

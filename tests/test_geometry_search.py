@@ -133,3 +133,31 @@ def test_search_is_order_independent(specs, rnd, with_box) -> None:
             abs(out.score - ref.score) < 1e-9 * max(1.0, abs(ref.score))
         if {perm[i] for i in out.index} == set(ref.index):
             np.testing.assert_allclose(out.edges, ref.edges, atol=1e-6)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000), st.integers(2, 120), st.sampled_from([2.0, 4.0, 10.0]),
+       st.sampled_from([(3.0, 25.0), (1.0, 120.0)]), st.sampled_from([0.0, 0.3]))
+def test_midpoint_shortcut_drops_no_pair(seed, n, delta, rng_px, min_overlap) -> None:
+    """pair_geometry forms only the angle pairs whose midpoints are close enough: the pairs
+    it returns are exactly those of every angle pair."""
+    from ledgepose.geometry import search as s
+    from ledgepose.geometry.lines import close_angle_pairs, segment_angles_deg
+
+    rng = np.random.default_rng(seed)
+    # short and long lines, many near-parallel (a textured crop), some nearly collinear
+    ang = rng.choice([rng.uniform(0, 180), 0.0, 90.0, 179.5], n) + rng.normal(0, 1.5, n)
+    c = rng.uniform(0, 300, (n, 2))
+    half = rng.choice([3.0, 8.0, 40.0, 150.0], n)[:, None]
+    t = np.stack([np.cos(np.radians(ang)), np.sin(np.radians(ang))], 1)
+    lines = np.hstack([c - half * t, c + half * t])
+    got = s.pair_geometry(lines, delta, rng_px, min_overlap)
+    mp = pytest.MonkeyPatch()
+    try:
+        mp.setattr(s, "_reachable_pairs", lambda ln, length, d, w: close_angle_pairs(
+            segment_angles_deg(ln), d, strict=True))
+        every = s.pair_geometry(lines, delta, rng_px, min_overlap)
+    finally:
+        mp.undo()
+    for f in every.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(got, f), getattr(every, f), err_msg=f)
