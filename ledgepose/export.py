@@ -242,4 +242,7 @@ class OnnxRunner:
     def __call__(self, x: np.ndarray | torch.Tensor) -> list[np.ndarray]:
         """Run on a ``(B, C, H, W)`` float32 batch; returns the outputs as numpy arrays."""
         arr = x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
-        return self.session.run(self.output_names, {self.input_name: arr.astype(np.float32)})
+        # no copy when it is float32 already (astype always copies); onnxruntime reads any
+        # C-contiguous float32 array
+        arr = np.ascontiguousarray(arr, dtype=np.float32)
+        return self.session.run(self.output_names, {self.input_name: arr})

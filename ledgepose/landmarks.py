@@ -384,6 +384,11 @@ class LandmarkDetector:
         return self._prep(rgb, name)[0]
 
     def _prep(self, rgb: Any, name: str) -> tuple[np.ndarray, int, int]:
+        small, w, h = self._resized(rgb, name)
+        return np.ascontiguousarray(small.transpose(2, 0, 1), np.float32) * (1.0 / 255), w, h
+
+    def _resized(self, rgb: Any, name: str) -> tuple[np.ndarray, int, int]:
+        """The checked frame resized to ``(S, S, 3)`` uint8, with its width and height."""
         frame = as_numpy_frame(rgb, name)
         if frame.ndim != 3:
             raise ValueError(f"{name} must be an RGB image of shape (H, W, 3), got "
@@ -391,8 +396,7 @@ class LandmarkDetector:
         if frame.dtype != np.uint8:
             raise TypeError(f"{name} must be uint8 RGB, got {describe(frame)}")
         h, w = frame.shape[:2]
-        small = resize_square(np.ascontiguousarray(frame), self.input_px)
-        return np.ascontiguousarray(small.transpose(2, 0, 1), np.float32) * (1.0 / 255), w, h
+        return resize_square(np.ascontiguousarray(frame), self.input_px), w, h
 
     def raw(self, batch: np.ndarray) -> torch.Tensor:
         """Network output ``(B, 7, 7, 15)`` for a preprocessed ``(B, 3, S, S)`` float32 batch."""
@@ -406,8 +410,11 @@ class LandmarkDetector:
         """Detect in several frames (any sizes) in one network call."""
         if len(frames) == 0:
             return []
-        prepped = [self._prep(f, f"frames[{i}]") for i, f in enumerate(frames)]
-        x = np.stack([p[0] for p in prepped])
+        prepped = [self._resized(f, f"frames[{i}]") for i, f in enumerate(frames)]
+        # one float pass over the batch (what _prep does frame by frame)
+        x = np.ascontiguousarray(np.stack([p[0] for p in prepped]).transpose(0, 3, 1, 2),
+                                 np.float32)
+        x *= 1.0 / 255
         raw = self.raw(x)
         boxes, scores, class_scores = decode_landmarks(raw)
         if self.refiner is not None:

@@ -20,7 +20,7 @@ def test_scenes_cover_every_level_and_kind():
 def test_bench_landmarks_command(tmp_path, capsys):
     out = tmp_path / "bench.json"
     rc = main(["bench", "landmarks", "--n-per-level", "1", "--n-fake", "2", "--n-time", "3",
-               "--threads", "1", "--json", str(out)])
+               "--n-stream", "3", "--threads", "1", "--json", str(out)])
     assert rc == 0
     text = capsys.readouterr().out
     result = json.loads(out.read_text())
@@ -35,5 +35,9 @@ def test_bench_landmarks_command(tmp_path, capsys):
     assert sum(map(sum, refined["confusion"])) == len(LEVELS)
     for t in (refined["torch"], refined["onnxruntime"], refined["onnxruntime_fake_frame"]):
         assert t["ms_min"] <= t["ms_median"] <= t["ms_p99"] and t["fps"] > 0
+    for r in rows.values():
+        b = r["onnxruntime_batched"]
+        assert b["frames"] == 3 and b["batch"] == 32 and 0 < b["fps_median"] <= b["fps_best"]
     assert not rows["paper FC-4096"]["trained"]  # no checkpoint given: size and speed only
     assert "| model |" in text and "fake frame" in text and "not trained" in text
+    assert "batches of 32" in text

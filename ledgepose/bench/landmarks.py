@@ -8,7 +8,8 @@ mean IoU over landmark frames (``None`` counts 0), accuracy at each brightness 1
 how often the asymmetric fake is taken for the concentric circles, how often it is rejected,
 and milliseconds per frame (a 640 x 480 frame, resize included) for torch and onnxruntime;
 for the refined detector also on a fake frame (the path of a rejection, with the fallback
-proposals when they are on).
+proposals when they are on); and frames per second through ``batch()`` in batches of 32
+(``--n-stream`` frames of 640 x 480, onnxruntime), as a stream or a folder is processed.
 
 The scenes come from seeds the training never used (``--seed``, default 7); every landmark
 kind appears equally often at every brightness level.
@@ -107,6 +108,22 @@ def time_detector(det: LandmarkDetector, frame: np.ndarray, n: int = 200) -> dic
             "ms_p99": float(np.percentile(times, 99)), "fps": 1e3 / med}
 
 
+def time_batched(det: LandmarkDetector, frames: list[np.ndarray], batch: int = 32,
+                 rounds: int = 5) -> dict[str, float]:
+    """Frames per second through :meth:`LandmarkDetector.batch` in batches of ``batch``
+    (a stream or a folder of frames): the median and the best of ``rounds`` passes over
+    ``frames``."""
+    det.batch(frames[:batch])
+    rates = []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for i in range(0, len(frames), batch):
+            det.batch(frames[i:i + batch])
+        rates.append(len(frames) / (time.perf_counter() - t0))
+    return {"batch": batch, "frames": len(frames), "fps_median": float(np.median(rates)),
+            "fps_best": float(np.max(rates))}
+
+
 def _paper_model(checkpoint: str | None) -> tuple[LandmarkNet, bool, dict]:
     if checkpoint and Path(checkpoint).is_file():
         blob = torch.load(checkpoint, map_location="cpu", weights_only=True)
@@ -120,7 +137,7 @@ def _paper_model(checkpoint: str | None) -> tuple[LandmarkNet, bool, dict]:
 
 
 def _model_row(det_torch: LandmarkDetector, det_onnx: LandmarkDetector, frames, truths,
-               frame, trained: bool, n_time: int) -> dict[str, Any]:
+               frame, trained: bool, n_time: int, stream: list[np.ndarray]) -> dict[str, Any]:
     params = count_parameters(det_torch.model)
     if det_torch.refiner is not None:
         params += count_parameters(det_torch.refiner)
@@ -130,25 +147,30 @@ def _model_row(det_torch: LandmarkDetector, det_onnx: LandmarkDetector, frames, 
     row.update(score_detector(det_torch, frames, truths) if trained else {})
     row["torch"] = time_detector(det_torch, frame, n_time)
     row["onnxruntime"] = time_detector(det_onnx, frame, n_time)
+    row["onnxruntime_batched"] = time_batched(det_onnx, stream)
     return row
 
 
 def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int = 2,
-        paper_checkpoint: str | None = None, n_time: int = 200) -> dict[str, Any]:
+        paper_checkpoint: str | None = None, n_time: int = 200, n_stream: int = 64
+        ) -> dict[str, Any]:
     """The whole benchmark; returns the JSON-ready result."""
     torch.set_num_threads(threads)
     t0 = time.time()
     frames, truths = make_scenes(n_per_level, n_fake, seed)
     render_s = time.time() - t0
     frame, _ = render_scene(seed, LandmarkSceneConfig(image_sizes_px=((640, 480),)))
+    # frames of 640 x 480 (every kind in turn) for the batched throughput
+    stream = [render_scene(seed + 10 + k, LandmarkSceneConfig(image_sizes_px=((640, 480),)),
+                           kind=LANDMARK_CLASSES[k % 5])[0] for k in range(n_stream)]
     shipped_t = LandmarkDetector.from_pretrained(threads=threads, refine=False)
     shipped_o = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads, refine=False)
     rows = {f"shipped ({shipped_t.name})": _model_row(shipped_t, shipped_o, frames, truths,
-                                                       frame, True, n_time)}
+                                                       frame, True, n_time, stream)}
     refined_t = LandmarkDetector.from_pretrained(threads=threads)
     if refined_t.refiner is not None:
         refined_o = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads)
-        row = _model_row(refined_t, refined_o, frames, truths, frame, True, n_time)
+        row = _model_row(refined_t, refined_o, frames, truths, frame, True, n_time, stream)
         # the timing frame must reach the second stage, or its cost is not measured
         row["timing_frame_refined"] = bool(
             float(decode_landmarks(refined_o.raw(refined_o.preprocess(frame)[None]))[1][0])
@@ -166,7 +188,7 @@ def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int =
     paper, trained, info = _paper_model(paper_checkpoint)
     paper_o = LandmarkDetector(copy.deepcopy(paper), runtime="onnx", threads=threads)
     paper_t = LandmarkDetector(paper, threads=threads)
-    row = _model_row(paper_t, paper_o, frames, truths, frame, trained, n_time)
+    row = _model_row(paper_t, paper_o, frames, truths, frame, trained, n_time, stream)
     row["checkpoint"] = paper_checkpoint if trained else None
     row["training"] = info
     rows["paper FC-4096"] = row
@@ -184,15 +206,16 @@ def _fmt(v: Any, pct: bool = True) -> str:
 def table(result: dict[str, Any]) -> str:
     """Markdown table of a :func:`run` result."""
     head = ("| model | params | MB | accuracy | mean IoU | worst brightness | fake->circles | "
-            "fake rejected | torch ms | ORT ms | ORT fps |")
-    lines = [head, "|" + "---|" * 11]
+            "fake rejected | torch ms | ORT ms | ORT fps | ORT fps, batches of 32 |")
+    lines = [head, "|" + "---|" * 12]
     for name, r in result["models"].items():
         lines.append(
             f"| {name} | {r['parameters'] / 1e6:.2f} M | {r['size_mb_fp32']:.1f} | "
             f"{_fmt(r.get('accuracy'))} | {_fmt(r.get('mean_iou'), False)} | "
             f"{_fmt(r.get('worst_brightness_accuracy'))} | {_fmt(r.get('fake_as_circles_rate'))} | "
             f"{_fmt(r.get('fake_rejected_rate'))} | {r['torch']['ms_median']:.2f} | "
-            f"{r['onnxruntime']['ms_median']:.2f} | {r['onnxruntime']['fps']:.0f} |")
+            f"{r['onnxruntime']['ms_median']:.2f} | {r['onnxruntime']['fps']:.0f} | "
+            f"{r['onnxruntime_batched']['fps_median']:.0f} |")
     lines.append("")
     lines.append("| brightness | " + " | ".join(str(b) for b in LEVELS) + " |")
     lines.append("|" + "---|" * (len(LEVELS) + 1))
@@ -230,13 +253,17 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--n-time", type=int, default=200, help="timed calls per runtime")
+    p.add_argument("--n-stream", type=int, default=64,
+                   help="640 x 480 frames timed through batch() in batches of 32")
     p.add_argument("--paper-checkpoint", default=None,
                    help="checkpoint of an FC-4096 training run (best.pt); without it the paper "
                         "size is measured for size and speed only")
     p.add_argument("--json", default=None, help="write the result here")
     args = p.parse_args(argv)
+    if args.n_stream < 1:
+        p.error(f"--n-stream must be at least 1, got {args.n_stream}")
     result = run(args.n_per_level, args.n_fake, args.seed, args.threads, args.paper_checkpoint,
-                 args.n_time)
+                 args.n_time, args.n_stream)
     print(table(result))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
