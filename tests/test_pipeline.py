@@ -332,4 +332,13 @@ def test_bench_pipeline_command(tmp_path, monkeypatch, capsys):
         assert set(STAGES) <= set(r["stage_ms"])
     printed = capsys.readouterr().out
     assert "| onnx |" in printed and "| onnx-int8 |" in printed
+    # two processes sharing the frames: every frame once, in order, the same poses
+    assert cli(["--n", "2", "--negatives", "1", "--seed", "555", "--cache", str(cache),
+                "--warmup", "1", "--out", str(out), "--runtimes", "onnx", "--processes", "2",
+                "--estimator", "ledge_doubles:oracle_estimator"]) == 0
+    one, two = json.loads(out.read_text())["results"]
+    assert one["processes"] == 1 and two["processes"] == 2 and two["frames"] == 3
+    assert two["per_frame"] == one["per_frame"] and two["frames_per_s"] > 0
+    assert "| onnx, 2 processes |" in capsys.readouterr().out
     assert cli(["--runtimes", "onnx,int4", "--out", str(out)]) == 2
+    assert cli(["--processes", "0", "--out", str(out)]) == 2

@@ -81,11 +81,15 @@ def _cached_set(cache: str | None, n: int, negatives: int, seed: int) -> dict[st
 
 
 def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
-           factory: str | None) -> dict[str, Any]:
-    """Runs in a fresh process: load the estimator, time every frame, report."""
+           factory: str | None, shard: tuple[int, int] = (0, 1)) -> dict[str, Any]:
+    """Runs in a fresh process: load the estimator, time every frame of its shard (frames
+    ``k, k + P, ...`` of ``shard = (k, P)``, on cores ``k * threads ...``), report."""
     os.environ["LEDGEPOSE_THREADS"] = str(threads)
+    k, n_shards = shard
     if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) > threads:
-        os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[:threads])  # "2 cores"
+        cores = sorted(os.sched_getaffinity(0))
+        first = (k * threads) % len(cores)
+        os.sched_setaffinity(0, (cores + cores)[first:first + threads])  # "2 cores"
     import resource
 
     import cv2
@@ -106,19 +110,24 @@ def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
     for i in range(min(warmup, len(frames))):
         est(frames[i], camera=cams[i], altitude_m=info["altitude_m"][i])
     lat, cpu, stages, poses = [], [], [], []
-    for i, frame in enumerate(frames):
+    mine = list(range(k, len(frames), n_shards))
+    t_loop = time.perf_counter()
+    for i in mine:
+        frame = frames[i]
         c, t = time.process_time(), time.perf_counter()
         pose = est(frame, camera=cams[i], altitude_m=info["altitude_m"][i])
         lat.append(1e3 * (time.perf_counter() - t))
         cpu.append(1e3 * (time.process_time() - c))
         stages.append(dict(est.last_timings))
         poses.append(None if pose is None else [pose.orientation_deg, pose.width_m, pose.score])
+    loop_s = time.perf_counter() - t_loop
     rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    keys = sorted({k for s in stages for k in s})
+    keys = sorted({key for st in stages for key in st})
     return {"runtime": runtime, "latency_ms": lat, "cpu_ms": cpu, "poses": poses,
-            "load_s": load_s,
+            "load_s": load_s, "indices": mine, "loop_s": loop_s, "processes": n_shards,
             "peak_rss_mib": rss_kib / 1024.0,
-            "stage_ms": {k: float(np.mean([s.get(k, 0.0) for s in stages])) for k in keys}}
+            "stage_ms": {key: float(np.mean([st.get(key, 0.0) for st in stages]))
+                         for key in keys}}
 
 
 def _make_estimator(runtime: str, threads: int, factory: str | None) -> Any:
@@ -133,11 +142,31 @@ def _make_estimator(runtime: str, threads: int, factory: str | None) -> Any:
 
 
 def measure(runtime: str, npz: str, meta: str, threads: int = 2, warmup: int = 10,
-            factory: str | None = None) -> dict[str, Any]:
-    """:func:`_child` in a fresh (spawned) process, so that peak RSS is this runtime's own."""
+            factory: str | None = None, processes: int = 1) -> dict[str, Any]:
+    """:func:`_child` in fresh (spawned) processes, so that peak RSS is this runtime's own.
+
+    ``processes > 1`` shares the frames between that many at once (``threads`` cores each,
+    as ``ledgepose batch --workers`` does): the result then has every frame in order, the
+    largest peak RSS of one process, and ``loop_s`` the wall time of the slowest."""
     ctx = mp.get_context("spawn")
-    with ctx.Pool(1) as pool:
-        return pool.apply(_child, (runtime, npz, meta, threads, warmup, factory))
+    with ctx.Pool(processes) as pool:
+        parts = pool.starmap(_child, [(runtime, npz, meta, threads, warmup, factory,
+                                       (k, processes)) for k in range(processes)])
+    if processes == 1:
+        return parts[0]
+    order = np.argsort(np.concatenate([p["indices"] for p in parts]), kind="stable")
+    merged: dict[str, Any] = {"runtime": runtime, "processes": processes,
+                              "load_s": max(p["load_s"] for p in parts),
+                              "loop_s": max(p["loop_s"] for p in parts),
+                              "peak_rss_mib": max(p["peak_rss_mib"] for p in parts)}
+    for key in ("latency_ms", "cpu_ms", "poses", "indices"):
+        flat = [v for p in parts for v in p[key]]
+        merged[key] = [flat[i] for i in order]
+    n = [len(p["indices"]) for p in parts]
+    keys = sorted({key for p in parts for key in p["stage_ms"]})
+    merged["stage_ms"] = {key: float(np.average([p["stage_ms"].get(key, 0.0) for p in parts],
+                                                weights=n)) for key in keys}
+    return merged
 
 
 def summarize(raw: dict[str, Any], truth: dict[str, Any]) -> dict[str, Any]:
@@ -157,9 +186,12 @@ def summarize(raw: dict[str, Any], truth: dict[str, Any]) -> dict[str, Any]:
         per_frame.append({"positive": bool(pos[i]), "found": p is not None, "ok": good,
                           "score": None if p is None else float(p[2])})
     false = [raw["poses"][i] is not None for i in np.nonzero(~pos)[0]]
+    procs = int(raw.get("processes", 1))
     return {
-        "runtime": raw["runtime"], "frames": int(lat.size),
-        "frames_per_s": float(1e3 * lat.size / lat.sum()),
+        "runtime": raw["runtime"], "processes": procs, "frames": int(lat.size),
+        # one process: frames over the summed latency; several: over the slowest one's wall
+        "frames_per_s": float(1e3 * lat.size / lat.sum()) if procs == 1
+        else float(lat.size / raw["loop_s"]),
         "p50_ms": float(np.percentile(lat, 50)), "p99_ms": float(np.percentile(lat, 99)),
         "cpu_ms_per_frame": float(np.mean(raw["cpu_ms"])),
         "peak_rss_mib": float(raw["peak_rss_mib"]), "load_s": float(raw["load_s"]),
@@ -175,7 +207,9 @@ def format_table(rows: list[dict[str, Any]]) -> str:
             "| false poses |\n|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
-        lines.append(f"| {r['runtime']} | {r['frames_per_s']:.1f} | {r['p50_ms']:.1f} | "
+        procs = r.get("processes", 1)
+        name = r["runtime"] + (f", {procs} processes" if procs > 1 else "")
+        lines.append(f"| {name} | {r['frames_per_s']:.1f} | {r['p50_ms']:.1f} | "
                      f"{r['p99_ms']:.1f} | {r['cpu_ms_per_frame']:.1f} | "
                      f"{r['peak_rss_mib']:.0f} | "
                      f"{100 * r['success_rate']:.1f}% ({r['positives']}) | "
@@ -185,7 +219,9 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     lines += ["", "| ms per frame | " + " | ".join(stages) + " |",
               "|---|" + "---|" * len(stages)]
     for r in rows:
-        lines.append(f"| {r['runtime']} | "
+        procs = r.get("processes", 1)
+        name = r["runtime"] + (f", {procs} processes" if procs > 1 else "")
+        lines.append(f"| {name} | "
                      + " | ".join(f"{r['stage_ms'][k]:.2f}" for k in stages) + " |")
     return "\n".join(lines)
 
@@ -202,6 +238,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="bench_pipeline.json", help="JSON results file")
     p.add_argument("--cache", default=None, metavar="F.npz",
                    help="reuse / store the rendered frames here")
+    p.add_argument("--processes", type=int, default=1,
+                   help="also run each runtime as this many processes sharing the frames "
+                        "(--threads cores each; frames/s is then the throughput of all)")
     p.add_argument("--estimator", default=None, metavar="MODULE:FACTORY",
                    help="advanced: estimator factory (default: the shipped model)")
     return p
@@ -212,8 +251,8 @@ def cli(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
     runtimes = [r.strip() for r in args.runtimes.split(",") if r.strip()]
     if not runtimes or any(r not in RUNTIMES for r in runtimes) or args.n < 1 \
-            or args.negatives < 0 or args.threads < 1:
-        print("ledgepose bench pipeline: bad --runtimes/--n/--negatives/--threads",
+            or args.negatives < 0 or args.threads < 1 or args.processes < 1:
+        print("ledgepose bench pipeline: bad --runtimes/--n/--negatives/--threads/--processes",
               file=sys.stderr)
         return 2
     load_before = os.getloadavg()
@@ -227,6 +266,10 @@ def cli(argv: list[str]) -> int:
         for rt in runtimes:
             rows.append(summarize(measure(rt, npz, meta, args.threads, args.warmup,
                                           args.estimator), truth))
+        if args.processes > 1:
+            for rt in runtimes:
+                rows.append(summarize(measure(rt, npz, meta, args.threads, args.warmup,
+                                              args.estimator, args.processes), truth))
     print(format_table(rows))
     result = {"bench": "pipeline", "frame_size": [382, 288], "threads": args.threads,
               "seed": args.seed, "n": args.n, "negatives": args.negatives,
