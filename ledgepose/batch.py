@@ -320,6 +320,11 @@ def _init_worker(job: _Job) -> None:
     import cv2
     import torch
 
+    from ledgepose.workers import exit_with_parent
+
+    if mp.parent_process() is not None:  # a pool worker (not the in-process run)
+        exit_with_parent()
+
     torch.set_num_threads(job.threads)
     cv2.setNumThreads(job.threads)
     _WORKER["job"] = job

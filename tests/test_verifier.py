@@ -214,9 +214,12 @@ def test_pipeline_keeps_its_own_score_without_a_camera(scene):
         LedgePoseEstimator(_oracle(scene), verifier="not callable")
 
 
-def test_collect_with_two_workers_gives_what_one_process_gives():
+def test_collect_with_two_workers_gives_what_one_process_gives(monkeypatch):
+    import ledgepose.train.pose_verifier as tpv
     from ledgepose.train.pose_verifier import collect
 
+    # 10 frames in four tasks (the parent cuts the chunks; the workers get frame lists)
+    monkeypatch.setattr(tpv, "_CHUNK", 3)
     one = collect(5, 5, 830100, progress=False)
     two = collect(5, 5, 830100, progress=False, workers=2)
     assert set(one) == set(two) and len(one["label"]) > 0

@@ -41,6 +41,7 @@ from ledgepose.bench.pipeline import _ORIENT_TOL_DEG, _WIDTH_TOL
 __all__ = ["collect", "fit_verifier", "frame_picks", "rates_at", "choose_threshold", "cli"]
 
 _MAX_RANK = 3
+_CHUNK = 50  # frames per task of collect(workers > 1)
 #: Every camera preset, in turn (the verifier's inputs differ between sensors).
 PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80", "flir-lepton-3.5",
            "flir-boson-640")
@@ -66,12 +67,20 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        shards = [list(range(w, total, workers)) for w in range(workers)]
+        # chunks of frames, in order, so that progress comes back as they finish; a worker
+        # whose parent was killed ends itself (exit_with_parent)
+        chunks = [list(range(a, min(a + _CHUNK, total))) for a in range(0, total, _CHUNK)]
         ctx = mp.get_context("spawn")  # fork after torch/onnxruntime threads start can hang
-        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-            parts = list(pool.map(_collect_shard, [(fs, n, seed, presets, progress and w == 0)
-                                                   for w, fs in enumerate(shards)]))
-        rows = sorted((r for part in parts for r in part), key=lambda r: (r[2], r[3]))
+        rows, t0 = [], time.time()
+        from ledgepose.workers import exit_with_parent
+
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=exit_with_parent) as pool:
+            jobs = [(fs, n, seed, presets, False) for fs in chunks]
+            for k, part in enumerate(pool.map(_collect_shard, jobs), 1):
+                rows += part
+                if progress and (k % 5 == 0 or k == len(chunks)):
+                    print(f"  {chunks[k - 1][-1] + 1}/{total} frames, {len(rows)} poses, "
+                          f"{time.time() - t0:.0f} s", flush=True)
     else:
         rows = _collect_frames(range(total), n, seed, estimator, presets, progress)
     if not rows:
