@@ -148,8 +148,10 @@ def measure(runtime: str, npz: str, meta: str, threads: int = 2, warmup: int = 1
     ``processes > 1`` shares the frames between that many at once (``threads`` cores each,
     as ``ledgepose batch --workers`` does): the result then has every frame in order, the
     largest peak RSS of one process, and ``loop_s`` the wall time of the slowest."""
+    from ledgepose.workers import exit_with_parent
+
     ctx = mp.get_context("spawn")
-    with ctx.Pool(processes) as pool:
+    with ctx.Pool(processes, initializer=exit_with_parent) as pool:
         parts = pool.starmap(_child, [(runtime, npz, meta, threads, warmup, factory,
                                        (k, processes)) for k in range(processes)])
     if processes == 1:
