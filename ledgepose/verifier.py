@@ -170,6 +170,11 @@ class PoseVerifier:
         return np.einsum("k...h,kh->k...", hid, self.w2) + self.b2.reshape(
             (-1,) + (1,) * (z.ndim - 1))
 
+    def logits(self, x: np.ndarray) -> np.ndarray:
+        """The logit of :meth:`__call__`'s probability (for one network, its output)."""
+        p = np.clip(self(x), 1e-22, 1.0 - 1e-16)
+        return np.log(p) - np.log1p(-p)
+
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Probability that each pose is right, in [0, 1] (the mean over the networks):
         ``(N, F)`` -> ``(N,)``, ``(F,)`` -> scalar."""

@@ -99,6 +99,9 @@ def test_an_ensemble_is_the_mean_of_its_networks(tmp_path):
     x = rng.normal(size=(5, f))
     np.testing.assert_allclose(ens(x), np.mean([v(x) for v in singles], 0), rtol=1e-12)
     np.testing.assert_allclose(ens(x[2]), ens(x)[2], rtol=1e-12)  # one pose: a scalar
+    np.testing.assert_allclose(singles[0].logits(x), singles[0].member_logits(x)[0],
+                               rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(1 / (1 + np.exp(-ens.logits(x))), ens(x), rtol=1e-9)
     assert np.ndim(ens(x[2])) == 0
     ens.save(tmp_path / "e.json")
     np.testing.assert_allclose(PoseVerifier.load(tmp_path / "e.json")(x), ens(x))
