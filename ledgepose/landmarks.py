@@ -381,11 +381,7 @@ class LandmarkDetector:
     # ---------------------------------------------------------------- inference
     def preprocess(self, rgb: Any, name: str = "rgb") -> np.ndarray:
         """HxWx3 uint8 RGB -> ``(3, S, S)`` float32 in [0, 1] (:func:`resize_square`)."""
-        return self._prep(rgb, name)[0]
-
-    def _prep(self, rgb: Any, name: str) -> tuple[np.ndarray, int, int]:
-        small, w, h = self._resized(rgb, name)
-        return np.ascontiguousarray(small.transpose(2, 0, 1), np.float32) * (1.0 / 255), w, h
+        return _to_input(self._resized(rgb, name)[0])
 
     def _resized(self, rgb: Any, name: str) -> tuple[np.ndarray, int, int]:
         """The checked frame resized to ``(S, S, 3)`` uint8, with its width and height."""
@@ -411,11 +407,7 @@ class LandmarkDetector:
         if len(frames) == 0:
             return []
         prepped = [self._resized(f, f"frames[{i}]") for i, f in enumerate(frames)]
-        # one float pass over the batch (what _prep does frame by frame)
-        x = np.ascontiguousarray(np.stack([p[0] for p in prepped]).transpose(0, 3, 1, 2),
-                                 np.float32)
-        x *= 1.0 / 255
-        raw = self.raw(x)
+        raw = self.raw(_to_input(np.stack([p[0] for p in prepped])))  # one float pass
         boxes, scores, class_scores = decode_landmarks(raw)
         if self.refiner is not None:
             return self._refine(frames, raw, boxes, scores, [p[1:] for p in prepped])
@@ -534,6 +526,13 @@ class LandmarkDetector:
             return None
         return _make_landmark(int(class_scores.argmax()), box * torch.tensor([w, h, w, h]),
                               score, class_scores)
+
+
+def _to_input(small: np.ndarray) -> np.ndarray:
+    """``(..., S, S, 3)`` uint8 -> ``(..., 3, S, S)`` C-contiguous float32 in [0, 1]."""
+    x = np.ascontiguousarray(np.moveaxis(small, -1, -3), np.float32)
+    x *= 1.0 / 255
+    return x
 
 
 def _make_landmark(cls: int, box_px: Any, score: float, class_scores: Any) -> Landmark:

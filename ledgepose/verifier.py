@@ -135,8 +135,7 @@ class PoseVerifier:
         self.mean, self.std = np.asarray(mean, np.float64), np.asarray(std, np.float64)
         w1, b1 = np.asarray(w1, np.float64), np.asarray(b1, np.float64)
         w2, b2 = np.asarray(w2, np.float64), np.asarray(b2, np.float64)
-        self._single = w1.ndim == 2
-        if self._single:  # one network: add the member axis
+        if w1.ndim == 2:  # one network: add the member axis
             w1, b1, w2, b2 = w1[None], b1[None], w2[None], b2.reshape(1)
         self.w1, self.b1, self.w2, self.b2 = w1, b1, w2, b2
         f = len(FEATURES)
@@ -163,12 +162,11 @@ class PoseVerifier:
 
     def member_logits(self, x: np.ndarray) -> np.ndarray:
         """``(N, F)`` (or ``(F,)``) features -> ``(K, N)`` (or ``(K,)``) logits per network."""
-        z = (np.asarray(x, np.float64) - self.mean) / self.std
-        hid = np.maximum(np.einsum("...f,kfh->k...h", z, self.w1)
-                         + self.b1.reshape(self.b1.shape[:1] + (1,) * (z.ndim - 1) + (-1,)),
-                         0.0)
-        return np.einsum("k...h,kh->k...", hid, self.w2) + self.b2.reshape(
-            (-1,) + (1,) * (z.ndim - 1))
+        x = np.asarray(x, np.float64)
+        z = (np.atleast_2d(x) - self.mean) / self.std
+        hid = np.maximum(np.einsum("nf,kfh->knh", z, self.w1) + self.b1[:, None, :], 0.0)
+        out = np.einsum("knh,kh->kn", hid, self.w2) + self.b2[:, None]
+        return out[:, 0] if x.ndim == 1 else out
 
     def logits(self, x: np.ndarray) -> np.ndarray:
         """The logit of :meth:`__call__`'s probability (for one network, its output)."""
@@ -182,7 +180,7 @@ class PoseVerifier:
         return p.mean(0)
 
     def to_dict(self) -> dict[str, Any]:
-        if self._single:  # the one-network layout (files written before ensembles)
+        if self.members == 1:  # the one-network layout (files written before ensembles)
             w = {"w1": self.w1[0].tolist(), "b1": self.b1[0].tolist(),
                  "w2": self.w2[0].tolist(), "b2": float(self.b2[0])}
         else:

@@ -35,7 +35,7 @@ import numpy as np
 
 from ledgepose.types import RUNTIMES
 
-__all__ = ["cli", "render_bench_set", "measure", "summarize", "format_table"]
+__all__ = ["cli", "render_bench_set", "measure", "pose_is_right", "summarize", "format_table"]
 
 _PRESETS_382 = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80")
 _ORIENT_TOL_DEG = 2.0
@@ -171,6 +171,15 @@ def measure(runtime: str, npz: str, meta: str, threads: int = 2, warmup: int = 1
     return merged
 
 
+def pose_is_right(orientation_deg: float, width_m: float, true_orientation_deg: float,
+                  true_width_m: float) -> bool:
+    """The success criterion: orientation within 2 deg (mod 180) and width within 10 % of
+    the truth."""
+    d = abs(float(orientation_deg) - float(true_orientation_deg)) % 180.0
+    werr = abs(float(width_m) - float(true_width_m)) / float(true_width_m)
+    return bool(min(d, 180.0 - d) < _ORIENT_TOL_DEG and werr < _WIDTH_TOL)
+
+
 def summarize(raw: dict[str, Any], truth: dict[str, Any]) -> dict[str, Any]:
     """Speed and accuracy numbers of one runtime's raw measurement."""
     lat = np.asarray(raw["latency_ms"])
@@ -180,9 +189,7 @@ def summarize(raw: dict[str, Any], truth: dict[str, Any]) -> dict[str, Any]:
         p = raw["poses"][i]
         good = False
         if pos[i] and p is not None and p[1] is not None:
-            d = abs(p[0] - truth["orientation_deg"][i]) % 180.0
-            werr = abs(p[1] - truth["width_m"][i]) / truth["width_m"][i]
-            good = bool(min(d, 180.0 - d) < _ORIENT_TOL_DEG and werr < _WIDTH_TOL)
+            good = pose_is_right(p[0], p[1], truth["orientation_deg"][i], truth["width_m"][i])
         if pos[i]:
             ok.append(good)
         per_frame.append({"positive": bool(pos[i]), "found": p is not None, "ok": good,

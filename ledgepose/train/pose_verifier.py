@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 # a pose is right by the pipeline bench's criterion (orientation and width tolerances)
-from ledgepose.bench.pipeline import _ORIENT_TOL_DEG, _WIDTH_TOL
+from ledgepose.bench.pipeline import pose_is_right
 
 __all__ = ["collect", "fit_verifier", "frame_picks", "rates_at", "choose_threshold", "cli"]
 
@@ -67,15 +67,15 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
+        from ledgepose.workers import exit_with_parent
+
         # chunks of frames, in order, so that progress comes back as they finish; a worker
         # whose parent was killed ends itself (exit_with_parent)
         chunks = [list(range(a, min(a + _CHUNK, total))) for a in range(0, total, _CHUNK)]
         ctx = mp.get_context("spawn")  # fork after torch/onnxruntime threads start can hang
         rows, t0 = [], time.time()
-        from ledgepose.workers import exit_with_parent
-
         with ProcessPoolExecutor(workers, mp_context=ctx, initializer=exit_with_parent) as pool:
-            jobs = [(fs, n, seed, presets, False) for fs in chunks]
+            jobs = [(fs, n, seed, presets) for fs in chunks]
             for k, part in enumerate(pool.map(_collect_shard, jobs), 1):
                 rows += part
                 if progress and (k % 5 == 0 or k == len(chunks)):
@@ -91,14 +91,15 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
             "positive": np.arange(total) < n}
 
 
-def _collect_shard(job: tuple[list[int], int, int, tuple[str, ...], bool]) -> list[tuple]:
-    """One worker of :func:`collect`: its frames with the shipped estimator on one thread."""
+def _collect_shard(job: tuple[list[int], int, int, tuple[str, ...]]) -> list[tuple]:
+    """One task of :func:`collect`'s workers: its frames with the shipped estimator on one
+    thread (the parent reports progress)."""
     import cv2
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
-    frames, n, seed, presets, progress = job
-    return _collect_frames(frames, n, seed, None, presets, progress)
+    frames, n, seed, presets = job
+    return _collect_frames(frames, n, seed, None, presets, progress=False)
 
 
 def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
@@ -128,12 +129,8 @@ def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
                                                         sc.frame.shape)
             if x is None:
                 continue
-            right = False
-            if sc.ledge is not None:
-                led = sc.ledge
-                o = abs((pose.orientation_deg - led.orientation_deg + 90) % 180 - 90)
-                w = abs(pose.width_m - led.width_m) / led.width_m
-                right = bool(o < _ORIENT_TOL_DEG and w < _WIDTH_TOL)
+            right = sc.ledge is not None and pose_is_right(
+                pose.orientation_deg, pose.width_m, sc.ledge.orientation_deg, sc.ledge.width_m)
             rows.append((x, right, f, r, float(pose.score)))
         if progress and done % 250 == 0:
             print(f"  {done}/{len(frames)} frames, {len(rows)} poses, {time.time() - t0:.0f} s",
@@ -169,8 +166,6 @@ def fit_verifier(data: dict[str, np.ndarray], hidden: int = 16, epochs: int = 15
         nets.append([t.detach().numpy() for t in (net[0].weight.T, net[0].bias,
                                                   net[2].weight[0], net[2].bias[0])])
     w1, b1, w2, b2 = (np.stack(a) for a in zip(*nets, strict=True))
-    if members == 1:
-        w1, b1, w2, b2 = w1[0], b1[0], w2[0], float(b2[0])
     return PoseVerifier(mean, std, w1, b1, w2, b2, meta=meta)
 
 
