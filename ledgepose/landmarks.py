@@ -17,7 +17,10 @@ box from the original frame and passed to :class:`ledgepose.models.landmark_refi
 LandmarkRefiner`, whose class, box and probability are returned (``None`` when it rejects:
 the fake, or nothing). When it rejects the best box, the network's next distinct boxes get
 the same look (``fallback_proposals``): the network's localisation, not the refiner, causes
-most remaining misses. ``from_pretrained(refine=False)`` is the paper's single stage.
+most remaining misses. A frame still without a landmark gets a second look (``tile_fraction``):
+the network runs again on four overlapping corner tiles, where a small board fills more of its
+224 x 224 input, and the best of those boxes are refined. ``from_pretrained(refine=False)`` is
+the paper's single stage.
 
 Example:
     >>> import numpy as np, ledgepose as lp
@@ -33,7 +36,8 @@ import hashlib
 import json
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -79,6 +83,8 @@ DEFAULT_PROPOSAL_THRESHOLD = 0.05  # detector score above which the refiner look
 DEFAULT_REFINER_THRESHOLD = 0.5  # refiner class probability below it: no landmark
 DEFAULT_REFINER_PASSES = 2  # on lm_val the second pass gains 1.5 points of accuracy
 DEFAULT_FALLBACK_PROPOSALS = 1  # 1: no fallback; the manifest says what is shipped
+DEFAULT_TILE_CANDIDATES = 3  # boxes per tile in the second look
+DEFAULT_TILE_PROPOSALS = 2  # of them refined per frame
 
 
 def read_manifest(path: str | Path | None = None) -> dict[str, Any]:
@@ -233,6 +239,8 @@ class LandmarkDetector:
         score_threshold: a best class score below it gives ``None``.
         threads: CPU threads: onnxruntime's intra-op threads, or for torch the process-wide
             ``torch.set_num_threads``; ``None``: leave torch's setting, 2 for onnxruntime.
+            With more than one, :meth:`batch` also resizes the frames and cuts the refiner's
+            crops in that many Python threads (OpenCV releases the GIL; same results).
         onnx_path: an exported model to use for ``runtime="onnx"`` (default: export ``model``).
         refiner: an optional second stage (:class:`ledgepose.models.landmark_refiner.
             LandmarkRefiner`): every frame whose network score reaches ``proposal_threshold``
@@ -251,6 +259,18 @@ class LandmarkDetector:
         fallback_threshold: refiner class probability a fallback box needs in every pass
             (default ``refiner_threshold``; higher keeps the extra chances from turning
             fakes into landmarks).
+        tile_fraction: the second look at small boards (needs a refiner; 0: off). A frame
+            still without a landmark after the refiner is cut into four overlapping tiles
+            (``tile_fraction`` of its width and height each, one at every corner), the network
+            runs on the four (a board 40 px wide in a 320 x 240 frame fills 1/0.6 more of the
+            network's input), and the ``tile_proposals`` best of their boxes go through the
+            refiner's passes at ``tile_threshold``. It costs time only on frames that give no
+            landmark otherwise (about 4 network and 4 refiner runs).
+        tile_candidates: boxes taken from each tile (greedy NMS at IoU 0.3), of which
+            ``tile_proposals`` per frame (by network score, at least ``proposal_threshold``)
+            are refined.
+        tile_threshold: refiner class probability a tile's box needs (default
+            ``refiner_threshold``).
     """
 
     def __init__(self, model: LandmarkNet, runtime: str = "torch",
@@ -260,14 +280,18 @@ class LandmarkDetector:
                  refiner_threshold: float = DEFAULT_REFINER_THRESHOLD,
                  refiner_passes: int = DEFAULT_REFINER_PASSES,
                  fallback_proposals: int = DEFAULT_FALLBACK_PROPOSALS,
-                 fallback_threshold: float | None = None) -> None:
+                 fallback_threshold: float | None = None, tile_fraction: float = 0.0,
+                 tile_candidates: int = DEFAULT_TILE_CANDIDATES,
+                 tile_proposals: int = DEFAULT_TILE_PROPOSALS,
+                 tile_threshold: float | None = None) -> None:
         if runtime not in ("torch", "onnx"):
             raise ValueError(f"runtime must be 'torch' or 'onnx', got {runtime!r}")
         for arg, val in (("score_threshold", score_threshold),
                          ("proposal_threshold", proposal_threshold),
                          ("refiner_threshold", refiner_threshold),
                          ("fallback_threshold", 0 if fallback_threshold is None
-                          else fallback_threshold)):
+                          else fallback_threshold),
+                         ("tile_threshold", 0 if tile_threshold is None else tile_threshold)):
             if not 0 <= float(val) <= 1:
                 raise ValueError(f"{arg} must be in [0, 1], got {val}")
         if isinstance(refiner_passes, bool) or not isinstance(refiner_passes, int) \
@@ -277,6 +301,15 @@ class LandmarkDetector:
                 or fallback_proposals < 1:
             raise ValueError(f"fallback_proposals must be an int >= 1, got "
                              f"{fallback_proposals!r}")
+        for arg, val in (("tile_candidates", tile_candidates),
+                         ("tile_proposals", tile_proposals)):
+            if isinstance(val, bool) or not isinstance(val, int) or val < 1:
+                raise ValueError(f"{arg} must be an int >= 1, got {val!r}")
+        if not (tile_fraction == 0 or 0.5 <= float(tile_fraction) < 1):
+            raise ValueError(f"tile_fraction must be 0 (off) or in [0.5, 1) so that the four "
+                             f"tiles cover the frame, got {tile_fraction}")
+        if tile_fraction and refiner is None:
+            raise ValueError("tile_fraction needs a refiner (the tiles' boxes are refined)")
         if refiner is not None and not isinstance(refiner, LandmarkRefiner):
             raise TypeError(f"refiner must be a LandmarkRefiner or None, got "
                             f"{type(refiner).__name__}")
@@ -290,6 +323,11 @@ class LandmarkDetector:
         self._runner = None
         if threads is not None and runtime == "torch":
             torch.set_num_threads(int(threads))
+        n_io = int(threads) if threads is not None else (2 if runtime == "onnx"
+                                                         else torch.get_num_threads())
+        self._io_threads = n_io
+        self._pool = ThreadPoolExecutor(n_io, thread_name_prefix="ledgepose-lm") \
+            if n_io > 1 else None
         if runtime == "onnx":
             from ledgepose.export import OnnxRunner
 
@@ -301,6 +339,11 @@ class LandmarkDetector:
         self.fallback_proposals = int(fallback_proposals)
         self.fallback_threshold = float(refiner_threshold if fallback_threshold is None
                                         else fallback_threshold)
+        self.tile_fraction = float(tile_fraction)
+        self.tile_candidates = int(tile_candidates)
+        self.tile_proposals = int(tile_proposals)
+        self.tile_threshold = float(refiner_threshold if tile_threshold is None
+                                    else tile_threshold)
         self.refiner: LandmarkRefiner | None = None
         self.refiner_sha256: str | None = None
         self._refiner_runner = None
@@ -331,7 +374,9 @@ class LandmarkDetector:
             refine: load the entry's ``"refiner"`` sub-entry when it has one (its file is
                 looked up beside the manifest, then among the shipped weights; the sha256 is
                 checked like the network's; its ``proposal_threshold``, ``score_threshold``,
-                ``passes``, ``fallback_proposals`` and ``fallback_score_threshold``);
+                ``passes``, ``fallback_proposals``, ``fallback_score_threshold`` and its
+                ``tiles`` sub-entry: ``fraction``, ``candidates``, ``proposals``,
+                ``score_threshold``);
                 ``False``: the single-stage detector.
 
         Raises:
@@ -353,6 +398,12 @@ class LandmarkDetector:
             "fallback_proposals": int(sub.get("fallback_proposals",
                                               DEFAULT_FALLBACK_PROPOSALS)),
             "fallback_threshold": sub.get("fallback_score_threshold")}
+        tiles = (sub or {}).get("tiles")
+        if tiles:
+            extra.update(tile_fraction=float(tiles["fraction"]),
+                         tile_candidates=int(tiles.get("candidates", DEFAULT_TILE_CANDIDATES)),
+                         tile_proposals=int(tiles.get("proposals", DEFAULT_TILE_PROPOSALS)),
+                         tile_threshold=tiles.get("score_threshold"))
         det = cls(model, runtime=runtime, threads=threads, refiner=refiner,
                   score_threshold=thr if score_threshold is None else score_threshold, **extra)
         det.name, det.sha256 = name, entry["sha256"]
@@ -406,7 +457,7 @@ class LandmarkDetector:
         """Detect in several frames (any sizes) in one network call."""
         if len(frames) == 0:
             return []
-        prepped = [self._resized(f, f"frames[{i}]") for i, f in enumerate(frames)]
+        prepped = self._map(lambda i: self._resized(frames[i], f"frames[{i}]"), len(frames))
         raw = self.raw(_to_input(np.stack([p[0] for p in prepped])))  # one float pass
         boxes, scores, class_scores = decode_landmarks(raw)
         if self.refiner is not None:
@@ -437,14 +488,18 @@ class LandmarkDetector:
                 picks.append(i)
                 props.append(px)
         out: list[Landmark | None] = [None] * len(frames)
-        if not picks:
-            return out
         images = {i: np.ascontiguousarray(as_numpy_frame(frames[i])) for i in picks}
+        if not picks:
+            if self.tile_fraction:
+                self._tiles(out, frames, images)
+            return out
         self._cascade(out, picks, [images[i] for i in picks], props, self.refiner_passes,
                       self.refiner_threshold)
         missed = [i for i in picks if out[i] is None]
         if self.fallback_proposals > 1 and missed:
             self._fallback(out, missed, images, raw, sizes)
+        if self.tile_fraction:
+            self._tiles(out, frames, images)
         return out
 
     def _cascade(self, out: list[Landmark | None], picks: list[int], images: list[np.ndarray],
@@ -495,17 +550,73 @@ class LandmarkDetector:
             self._cascade(out, picks, [images[i] for i in picks], boxes, self.refiner_passes - 1,
                           self.fallback_threshold)
 
+    def _tiles(self, out: list[Landmark | None], frames: Sequence[Any],
+               images: dict[int, np.ndarray]) -> None:
+        """The second look (``tile_fraction``): frames still without a landmark get the network
+        on four corner tiles (one batch for all of them) and their best boxes refined."""
+        missed = [i for i, o in enumerate(out) if o is None]
+        if not missed:
+            return
+        small, owners, offsets = [], [], []
+        for i in missed:
+            img = images.get(i)
+            if img is None:
+                img = images[i] = np.ascontiguousarray(as_numpy_frame(frames[i]))
+            h, w = img.shape[:2]
+            tw, th = round(w * self.tile_fraction), round(h * self.tile_fraction)
+            for y in (0, h - th):
+                for x in (0, w - tw):
+                    small.append(resize_square(np.ascontiguousarray(img[y:y + th, x:x + tw]),
+                                               self.input_px))
+                    owners.append(i)
+                    offsets.append((x, y, tw, th))
+        cand, cand_scores, _ = landmark_candidates(self.raw(_to_input(np.stack(small))),
+                                                   self.tile_candidates)
+        per_frame: dict[int, list[tuple[float, np.ndarray]]] = {}
+        for j, i in enumerate(owners):
+            x, y, tw, th = offsets[j]
+            for box, score in zip(cand[j].tolist(), cand_scores[j].tolist(), strict=True):
+                px = np.array(box) * (tw, th, tw, th) + (x, y, x, y)
+                if score >= self.proposal_threshold and _valid_box(px):
+                    per_frame.setdefault(i, []).append((score, px))
+        slots, props = [], []
+        for i, found in per_frame.items():
+            found.sort(key=lambda sp: -sp[0])
+            for _, px in found[:self.tile_proposals]:
+                slots.append(i)
+                props.append(px)
+        if not slots:
+            return
+        looks: list[Landmark | None] = [None] * len(slots)
+        self._cascade(looks, list(range(len(slots))), [images[i] for i in slots], props,
+                      self.refiner_passes, self.tile_threshold)
+        for i, look in zip(slots, looks, strict=True):
+            if look is not None and (out[i] is None or look.score > out[i].score):
+                out[i] = look
+
     def _refine_once(self, images: list[np.ndarray], boxes_px: list[np.ndarray]
                      ) -> tuple[torch.Tensor, list[np.ndarray]]:
         """One refiner pass: class probabilities ``(N, 6)`` and boxes (frame px) ``N x (4,)``."""
         cfg = self.refiner.config
-        crops, affines = zip(*[crop_square(f, b, cfg) for f, b in zip(images, boxes_px,
-                                                                        strict=True)],
-                             strict=True)
+        if len(images) != len(boxes_px):
+            raise ValueError(f"{len(images)} images but {len(boxes_px)} boxes")
+        crops, affines = zip(*self._map(lambda j: crop_square(images[j], boxes_px[j], cfg),
+                                        len(images)), strict=True)
         x = np.ascontiguousarray(np.stack(crops).transpose(0, 3, 1, 2), np.float32) / 255
         probs, fracs = decode_refiner(self.refiner_raw(x).float())
         return probs, [crop_to_frame_boxes(f, a, cfg.input_px)
                        for f, a in zip(fracs.numpy(), affines, strict=True)]
+
+    def _map(self, fn: Callable[[int], Any], n: int) -> list[Any]:
+        """``[fn(0), ..., fn(n - 1)]``, split over the detector's threads for several items
+        (in order; the first error is raised as it is)."""
+        if self._pool is None or n < 4:
+            return [fn(i) for i in range(n)]
+        k = self._io_threads
+        bounds = [n * j // k for j in range(k + 1)]
+        parts = self._pool.map(lambda j: [fn(i) for i in range(bounds[j], bounds[j + 1])],
+                               range(k))
+        return [x for part in parts for x in part]
 
     def __call__(self, rgb: Any) -> Landmark | None:
         """Detect the landmark in one HxWx3 uint8 RGB frame of any size.

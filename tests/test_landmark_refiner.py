@@ -228,6 +228,20 @@ def test_make_crops_and_augment(folder):
     assert torch.allclose(sides(b), sides(d["boxes"][:8]), atol=1e-6)
 
 
+def test_crops_around_recorded_distractors_are_rejects(tmp_path):
+    folder = write_dataset(tmp_path / "neg", 1, seed=0)
+    row = json.loads((folder / "truth.jsonl").read_text())
+    ring = {"kind": "ring", "box": [20.0, 30.0, 60.0, 70.0]}
+    bar = {"kind": "line", "box": [100.0, 10.0, 160.0, 20.0]}
+    for extra, more in (([], 0), ([ring], 3), ([ring, bar], 4)):
+        row = {**row, "kind": "none", "label": -1, "box": None,
+               "extra": {"distractors": extra}}
+        (folder / "truth.jsonl").write_text(json.dumps(row) + "\n")
+        d = make_crops(folder, RefinerConfig(), RefinerTrainConfig(jitters=2,
+                       distractor_jitters=3), log=lambda *a: None)
+        assert len(d["crops"]) == 2 + more and (d["classes"] == REJECT).all()
+
+
 def test_train_cli_and_ship(folder, tmp_path):
     out = tmp_path / "run"
     rc = main(["train", "landmark-refiner", "--data", str(folder), "--val", str(folder),
@@ -260,6 +274,17 @@ def test_train_cli_and_ship(folder, tmp_path):
     det = LandmarkDetector.from_pretrained(manifest=man)
     assert det.model.config.fc_features == 16 and det.refiner_sha256 == sub["sha256"]
     assert main(["train", "landmark-refiner", "--data", str(tmp_path / "nope")]) == 1
+    # fine-tuning from a checkpoint, on two folders at once
+    rc = main(["train", "landmark-refiner", "--data", str(folder), str(folder), "--out",
+               str(tmp_path / "ft"), "--epochs", "1", "--batch-size", "8", "--jitters", "1",
+               "--init", str(out / "best.pt"), "--lr", "0"])
+    assert rc == 0
+    before = torch.load(out / "best.pt", weights_only=True)["model"]
+    after = torch.load(tmp_path / "ft" / "best.pt", weights_only=True)["model"]
+    # lr 0: the weights stay the checkpoint's (up to the weight average's rounding); only
+    # the BatchNorm running statistics move
+    assert all(torch.allclose(before[k], after[k], atol=1e-6) for k in before
+               if "running" not in k and "num_batches" not in k)
 
 
 # ----------------------------------------------------------------------------- detector
@@ -427,3 +452,61 @@ def test_shipped_fallback_settings_are_loaded():
     det = LandmarkDetector.from_pretrained()
     assert det.fallback_proposals == sub.get("fallback_proposals", 1)
     assert det.fallback_threshold == sub.get("fallback_score_threshold", sub["score_threshold"])
+
+
+def test_tiles_look_again_at_frames_without_a_landmark():
+    from ledgepose.models.landmark_net import landmark_candidates
+
+    from ledgepose.landmarks import _to_input, resize_square
+
+    rgb = render_scene(41)[0]
+    h, w = rgb.shape[:2]
+    det = _plain_detector(refiner=LandmarkRefiner(), proposal_threshold=0.0, tile_fraction=0.6,
+                          tile_candidates=3, tile_proposals=2, tile_threshold=0.9)
+    net_calls, real_raw = [], det.raw
+
+    def raw(batch):
+        net_calls.append(len(batch))
+        return real_raw(batch)
+    det.raw = raw
+    # what the tiles' network boxes are, in frame pixels, computed here independently
+    tw, th = round(0.6 * w), round(0.6 * h)
+    corners = [(x, y) for y in (0, h - th) for x in (0, w - tw)]
+    tiles = np.stack([resize_square(np.ascontiguousarray(rgb[y:y + th, x:x + tw]), 224)
+                      for x, y in corners])
+    cand, scores, _ = landmark_candidates(real_raw(_to_input(tiles)), 3)
+    found = sorted(((float(s), (np.array(b) * (tw, th, tw, th) + (x, y, x, y)))
+                    for (x, y), bs, ss in zip(corners, cand.tolist(), scores.tolist(),
+                                              strict=True)
+                    for b, s in zip(bs, ss, strict=True)), key=lambda sb: -sb[0])[:2]
+    reject = [_logits(REJECT, 0.99)]
+    # the most probable of the tiles' boxes above tile_threshold wins
+    for first, second, expect, k in ((0.92, 0.95, "h_shape", 1), (0.92, 0.85, "t_shape", 0),
+                                     (0.6, 0.85, None, None)):
+        calls = []
+
+        def refiner_raw(crops, first=first, second=second, calls=calls):
+            calls.append(len(crops))
+            if len(calls) <= 2:  # the frame's own box, two passes: rejected
+                return torch.tensor(reject * len(crops))
+            return torch.tensor([_logits(0, first), _logits(1, second)])
+        det.refiner_raw = refiner_raw
+        net_calls.clear()
+        lm = det(rgb)
+        assert net_calls == [1, 4] and calls == [1, 1, 2, 2]
+        assert (lm.label if lm else None) == expect
+        if lm:  # the refiner's centred box keeps the centre of the tile box it looked at
+            centre = (found[k][1][:2] + found[k][1][2:]) / 2
+            np.testing.assert_allclose(lm.center_px, centre, atol=0.01)
+    # a frame the refiner accepts never pays for the tiles
+    det.refiner_raw = lambda crops: torch.tensor([_logits(0, 0.99)] * len(crops))
+    net_calls.clear()
+    assert det(rgb).label == "t_shape" and net_calls == [1]
+    with pytest.raises(ValueError, match="tile_fraction"):
+        _plain_detector(refiner=LandmarkRefiner(), tile_fraction=0.3)
+    with pytest.raises(ValueError, match="needs a refiner"):
+        _plain_detector(tile_fraction=0.6)
+    with pytest.raises(ValueError, match="tile_proposals"):
+        _plain_detector(refiner=LandmarkRefiner(), tile_fraction=0.6, tile_proposals=0)
+    with pytest.raises(ValueError, match="tile_threshold"):
+        _plain_detector(refiner=LandmarkRefiner(), tile_fraction=0.6, tile_threshold=2.0)

@@ -115,3 +115,38 @@ def test_cli_usage_errors(tmp_path):
     assert main(["synth", "landmarks", "--n", "0", "--out", str(tmp_path)]) == 2
     assert main(["synth", "landmarks", "--n", "2", "--out", str(tmp_path),
                  "--brightness", "150"]) == 2
+    assert main(["synth", "landmarks", "--n", "2", "--out", str(tmp_path),
+                 "--p-fake", "0.8", "--p-none", "0.4"]) == 2
+
+
+def test_cli_fake_and_empty_mix(tmp_path):
+    assert main(["synth", "landmarks", "--n", "12", "--out", str(tmp_path), "--seed", "5",
+                 "--p-fake", "0.5", "--p-none", "0.5"]) == 0
+    kinds = [json.loads(line)["kind"] for line in
+             (tmp_path / "truth.jsonl").read_text().splitlines()]
+    assert set(kinds) == {"fake", "none"}
+
+
+def test_distractors_are_recorded_where_they_are_painted():
+    seen = 0
+    for seed in range(60):
+        rgb, t = render_scene(seed, LandmarkSceneConfig(brightness=50.0), kind="none")
+        for d in t.extra["distractors"]:
+            assert d["kind"] in ("line", "patch", "ring", "disc")
+            x1, y1, x2, y2 = d["box"]
+            assert x2 > x1 and y2 > y1
+            if d["kind"] != "disc" or x1 < 0 or y1 < 0 or x2 > t.width or y2 > t.height:
+                continue
+            # a filled disc differs from the picture around it: its centre pixel against the
+            # median of a ring of pixels just outside its box
+            cx, cy, r = int((x1 + x2) / 2), int((y1 + y2) / 2), (x2 - x1) / 2
+            if r < 6:
+                continue
+            inside = rgb[cy - 1:cy + 2, cx - 1:cx + 2].reshape(-1, 3).mean(0)
+            ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+            ox = np.clip((cx + 1.4 * r * np.cos(ang)).astype(int), 0, t.width - 1)
+            oy = np.clip((cy + 1.4 * r * np.sin(ang)).astype(int), 0, t.height - 1)
+            around = np.median(rgb[oy, ox].astype(float), 0)
+            seen += 1
+            assert np.abs(inside - around).max() > 3, (seed, d)
+    assert seen >= 3

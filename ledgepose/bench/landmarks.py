@@ -180,7 +180,10 @@ def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int =
         row["refiner_passes"] = refined_t.refiner_passes
         row["fallback_proposals"] = refined_t.fallback_proposals
         row["fallback_threshold"] = refined_t.fallback_threshold
-        # the slow path: a fake the refiner rejects, so its fallback boxes are refined too
+        row["tile_fraction"] = refined_t.tile_fraction
+        row["tile_threshold"] = refined_t.tile_threshold
+        # the slow path: a fake the refiner rejects, so its fallback boxes and tiles are
+        # looked at too
         fake, _ = render_scene(seed + 1, LandmarkSceneConfig(image_sizes_px=((640, 480),)),
                                kind="fake")
         row["onnxruntime_fake_frame"] = time_detector(refined_o, fake, n_time)
@@ -230,13 +233,19 @@ def table(result: dict[str, Any]) -> str:
             fallback = (f"{r['fallback_proposals']} proposals when the best is rejected "
                         f"(probability >= {r['fallback_threshold']:.2f})"
                         if r["fallback_proposals"] > 1 else "no fallback proposals")
+            tiles = r.get("tile_fraction") or 0
+            fallback += (f", a second look on four tiles of {tiles:.2f} x the frame when no "
+                         f"landmark is found (probability >= {r['tile_threshold']:.2f})"
+                         if tiles else ", no tiles")
+            slow = [w for w, on in (("the fallback", r["fallback_proposals"] > 1),
+                                    ("the tiles", tiles)) if on]
             lines.append(f"\n{name}: proposals from network score >= "
                          f"{r['proposal_threshold']:.2f}, refiner probability >= "
                          f"{r['refiner_threshold']:.2f}, {r['refiner_passes']} refiner "
                          f"pass(es), {fallback}; the timing frame "
                          f"{'reaches' if r['timing_frame_refined'] else 'does NOT reach'}"
                          " the refiner; on a fake frame (rejected"
-                         f"{', so the fallback runs' if r['fallback_proposals'] > 1 else ''}) "
+                         f"{', so ' + ' and '.join(slow) + ' run' if slow else ''}) "
                          f"onnxruntime takes {r['onnxruntime_fake_frame']['ms_median']:.2f} ms.")
         if not r.get("trained"):
             lines.append(f"\n{name}: not trained; size and speed only (random weights).")

@@ -277,23 +277,42 @@ def _photo(rng: np.random.Generator, w: int, h: int) -> tuple[np.ndarray, str]:
     return np.clip(np.ascontiguousarray(img), 0, 1).astype(np.float32), f"photo:{name}"
 
 
-def _distractors(rng: np.random.Generator, img: np.ndarray) -> None:
-    """Paint markings, patches, single rings and bars that are not landmarks (in place)."""
+def _distractors(rng: np.random.Generator, img: np.ndarray) -> list[dict[str, Any]]:
+    """Paint markings, patches, single rings and bars that are not landmarks (in place).
+
+    Returns:
+        one ``{"kind": "line" | "patch" | "ring" | "disc", "box": [x1, y1, x2, y2]}`` per
+        distractor (pixels, unclipped; the refiner's training cuts "reject" crops around
+        them). Recording them draws no random numbers: the images are as before.
+    """
     h, w = img.shape[:2]
+    out = []
     for _ in range(rng.integers(0, 4)):
         colour = tuple(float(c) for c in (rng.uniform(0.0, 1.0) * rng.uniform(0.8, 1.0, 3)))
         kind = rng.integers(4)
         p1 = (int(rng.integers(0, w)), int(rng.integers(0, h)))
         size = int(rng.uniform(0.03, 0.25) * w)
+        x, y = p1
         if kind == 0:
-            cv2.line(img, p1, (p1[0] + size, p1[1] + int(rng.integers(-size, size + 1))),
-                     colour, int(rng.integers(2, 12)), cv2.LINE_AA)
+            p2 = (x + size, y + int(rng.integers(-size, size + 1)))
+            t = int(rng.integers(2, 12))
+            cv2.line(img, p1, p2, colour, t, cv2.LINE_AA)
+            box = [x - t / 2, min(y, p2[1]) - t / 2, p2[0] + t / 2, max(y, p2[1]) + t / 2]
         elif kind == 1:
-            cv2.rectangle(img, p1, (p1[0] + size, p1[1] + size // 2), colour, -1, cv2.LINE_AA)
+            cv2.rectangle(img, p1, (x + size, y + size // 2), colour, -1, cv2.LINE_AA)
+            box = [x, y, x + size, y + size // 2]
         elif kind == 2:
-            cv2.circle(img, p1, size // 2, colour, int(rng.integers(2, 8)), cv2.LINE_AA)
+            t = int(rng.integers(2, 8))
+            cv2.circle(img, p1, size // 2, colour, t, cv2.LINE_AA)
+            r = size // 2 + t / 2
+            box = [x - r, y - r, x + r, y + r]
         else:
             cv2.circle(img, p1, size // 3, colour, -1, cv2.LINE_AA)
+            r = size // 3
+            box = [x - r, y - r, x + r, y + r]
+        out.append({"kind": ("line", "patch", "ring", "disc")[kind],
+                    "box": [float(v) for v in box]})
+    return out
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -497,8 +516,7 @@ def render_scene(seed: int | np.random.Generator, config: LandmarkSceneConfig | 
     K = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
     img, bg = _photo(rng, w, h) if rng.random() < cfg.p_photo else _procedural(rng, w, h)
     img = img.copy()
-    if rng.random() < 0.6:
-        _distractors(rng, img)
+    distractors = _distractors(rng, img) if rng.random() < 0.6 else []
     pose = _place_board(rng, cfg, K, w, h, placement)
     if kind != "none":
         _composite(img, kind, pose["corners"])
@@ -516,7 +534,8 @@ def render_scene(seed: int | np.random.Generator, config: LandmarkSceneConfig | 
         brightness=float(brightness), distance_m=pose["distance_m"], yaw_deg=pose["yaw_deg"],
         tilt_deg=pose["tilt_deg"], hfov_deg=float(hfov), width=w, height=h, background=bg,
         look="outdoor" if outdoor else "indoor",
-        extra={"center_cam_m": pose["center_cam_m"], "fx_px": float(f)})
+        extra={"center_cam_m": pose["center_cam_m"], "fx_px": float(f),
+               "distractors": distractors})
     return rgb, truth
 
 
@@ -554,7 +573,8 @@ def write_dataset(out_dir: str | Path, n: int, seed: int = 0,
 
 
 def cli(argv: list[str]) -> int:
-    """``ledgepose synth landmarks --n N --out DIR [--seed S] [--brightness B]``."""
+    """``ledgepose synth landmarks --n N --out DIR [--seed S] [--brightness B] [--p-fake P]
+    [--p-none P]``."""
     p = argparse.ArgumentParser(prog="ledgepose synth landmarks",
                                 description="Render synthetic landing-landmark scenes.")
     p.add_argument("--n", type=int, required=True, help="number of scenes")
@@ -562,12 +582,20 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--brightness", type=float, default=None,
                    help="fixed brightness 0-100 (default: the training mix)")
+    p.add_argument("--p-fake", type=float, default=LandmarkSceneConfig.p_fake,
+                   help="probability of a fake scene (default %(default)s)")
+    p.add_argument("--p-none", type=float, default=LandmarkSceneConfig.p_none,
+                   help="probability of an empty scene (default %(default)s)")
     args = p.parse_args(argv)
     if args.n < 1:
         p.error(f"--n must be >= 1, got {args.n}")
     if args.brightness is not None and not 0 <= args.brightness <= 100:
         p.error(f"--brightness must be in [0, 100], got {args.brightness}")
+    if not (0 <= args.p_fake and 0 <= args.p_none and args.p_fake + args.p_none <= 1):
+        p.error(f"--p-fake and --p-none must be >= 0 with a sum <= 1, got {args.p_fake} and "
+                f"{args.p_none}")
     out = write_dataset(args.out, args.n, args.seed,
-                        LandmarkSceneConfig(brightness=args.brightness))
+                        LandmarkSceneConfig(brightness=args.brightness, p_fake=args.p_fake,
+                                            p_none=args.p_none))
     print(f"wrote {args.n} scenes to {out}")
     return 0

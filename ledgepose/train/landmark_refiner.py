@@ -14,6 +14,10 @@ crop_square`, held in memory as uint8:
 * the same jitter around the fake's board, labelled ``reject``;
 * random boxes (15 px up to half the frame) on empty scenes, and one box beside the board of
   every landmark scene, labelled ``reject``;
+* ``distractor_jitters`` crops around every single ring and disc the renderer painted (one
+  around each bar and patch), jittered like the board's, labelled ``reject`` unless they hold
+  the board (scenes rendered since the renderer records them in ``extra["distractors"]``): a
+  lone ring is what the first refiner took for the concentric circles;
 * optionally (``--proposals``) one crop around the shipped detector's own box on every scene;
 * a crop that holds less than half of its board, or not the board's centre, is ``reject``.
 
@@ -68,6 +72,7 @@ class RefinerTrainConfig:
             :class:`ledgepose.train.landmarks.TrainConfig` (AdamW, warm-up + cosine, EMA).
         exposure, saturation, hue: the paper's (darknet's) colour jitter.
         jitters: crops per landmark / fake scene; shift_frac, scale_min, scale_max: jitter.
+        distractor_jitters: crops around each ring / disc distractor (bars, patches: one).
         proposal_threshold: detector score above which a validation frame is refined.
         score_threshold: refined class probability below it counts as "no landmark".
         seed: torch / numpy seed; bf16: bfloat16 autocast of the forward pass with
@@ -86,6 +91,7 @@ class RefinerTrainConfig:
     saturation: float = 1.5
     hue: float = 0.1
     jitters: int = 6
+    distractor_jitters: int = 2
     shift_frac: float = 0.35
     scale_min: float = 0.6
     scale_max: float = 1.9
@@ -152,6 +158,9 @@ def _scene_boxes(row: dict, w: int, h: int, rng: np.random.Generator, cfg: Refin
         boxes += [jitter_box(truth, rng, cfg) for _ in range(cfg.jitters)]
         if row["label"] >= 0:
             boxes.append(_random_box(w, h, rng, truth))
+    for d in row.get("extra", {}).get("distractors", []):
+        n = cfg.distractor_jitters if d["kind"] in ("ring", "disc") else 1
+        boxes += [jitter_box(np.asarray(d["box"], np.float64), rng, cfg) for _ in range(n)]
     return boxes
 
 
@@ -206,14 +215,20 @@ def make_crops(folder: str | Path, rcfg: RefinerConfig, cfg: RefinerTrainConfig,
 
 
 def detector_proposals(folder: str | Path, threshold: float, limit: int | None = None,
-                       threads: int = 1) -> dict[str, np.ndarray]:
-    """The shipped detector's box on every scene whose score is above ``threshold``."""
+                       threads: int = 1, log=print) -> dict[str, np.ndarray]:
+    """The shipped detector's box on every scene whose score is above ``threshold`` (``log``
+    gets a progress line every 1000 scenes)."""
     from ledgepose.landmarks import LandmarkDetector
 
     det = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads, score_threshold=0.0,
                                            refine=False)
     out = {}
-    for row in read_truth(folder, limit):
+    rows = read_truth(folder, limit)
+    t0 = time.time()
+    for i, row in enumerate(rows):
+        if i and i % 1000 == 0:
+            log(f"  detector proposals {folder}: {i}/{len(rows)} scenes, "
+                f"{time.time() - t0:.0f} s")
         bgr = cv2.imread(str(Path(folder) / row["file"]), cv2.IMREAD_COLOR)
         m = det(np.ascontiguousarray(bgr[..., ::-1]))
         if m is not None and m.score >= threshold and m.box[2] > m.box[0] \
@@ -307,8 +322,11 @@ def _step(model, opt, x, cls, b, cfg: RefinerTrainConfig) -> dict[str, torch.Ten
 
 def train(data: dict[str, torch.Tensor], val: dict[str, torch.Tensor] | None,
           n_scenes: dict[str, int], rcfg: RefinerConfig, cfg: RefinerTrainConfig,
-          out_dir: str | Path, log=print) -> tuple[LandmarkRefiner, dict]:
+          out_dir: str | Path, log=print, init: dict[str, torch.Tensor] | None = None
+          ) -> tuple[LandmarkRefiner, dict]:
     """Train; returns the EMA model and its best validation metrics.
+
+    ``init``: a state dict to start from (fine-tuning; its config must be ``rcfg``).
 
     Writes ``last.pt`` each epoch and ``best.pt`` on the best validation accuracy (ties: fake
     rejection, then mean IoU) to ``out_dir``: ``{"model", "config", "epoch", "metrics", "recipe"}``.
@@ -317,7 +335,10 @@ def train(data: dict[str, torch.Tensor], val: dict[str, torch.Tensor] | None,
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
-    model = LandmarkRefiner(rcfg).to(memory_format=torch.channels_last)
+    model = LandmarkRefiner(rcfg)
+    if init is not None:
+        model.load_state_dict(init)
+    model = model.to(memory_format=torch.channels_last)
     ema = _Ema(model, cfg.ema_decay)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     n = len(data["crops"])
@@ -402,16 +423,33 @@ def _counts(folder: str | Path, limit: int | None) -> dict[str, int]:
             "none": sum(r["kind"] == "none" for r in rows)}
 
 
+def _concat(parts: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
+    """:func:`make_crops` outputs of several folders as one (scene indices made distinct)."""
+    offset, scenes = 0, []
+    for part in parts:
+        scenes.append(part["scene"] + offset)
+        offset += int(part["scene"].max()) + 1 if len(part["scene"]) else 0
+    out = {k: torch.cat([part[k] for part in parts]) for k in parts[0] if k != "scene"}
+    out["scene"] = torch.cat(scenes)
+    return out
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ledgepose train landmark-refiner",
                                 description="Train the second-stage landmark refiner.")
-    p.add_argument("--data", required=True, help="a 'ledgepose synth landmarks' folder")
+    p.add_argument("--data", required=True, nargs="+",
+                   help="one or more 'ledgepose synth landmarks' folders")
     p.add_argument("--val", default=None, help="validation folder (detector proposals)")
     p.add_argument("--out", default="runs/landmark_refiner", help="checkpoint folder")
     p.add_argument("--epochs", type=int, default=200)
     p.add_argument("--batch-size", type=int, default=128)
     p.add_argument("--lr", type=float, default=3e-3)
     p.add_argument("--jitters", type=int, default=6, help="crops per landmark / fake scene")
+    p.add_argument("--distractor-jitters", type=int, default=2,
+                   help="crops around each ring / disc distractor the renderer recorded")
+    p.add_argument("--init", default=None,
+                   help="start from this refiner checkpoint or shipped file (fine-tuning; "
+                        "its input size, context and stride are used)")
     p.add_argument("--proposals", action="store_true",
                    help="add a crop around the shipped detector's box on every training scene")
     p.add_argument("--max-minutes", type=float, default=None)
@@ -438,17 +476,26 @@ def cli(argv: list[str]) -> int:
     rcfg = RefinerConfig(input_px=args.input_px, context=args.context,
                          conv_stride=args.conv_stride)
     cfg = RefinerTrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
-                             jitters=args.jitters, max_minutes=args.max_minutes,
-                             seed=args.seed, bf16=args.bf16)
+                             jitters=args.jitters, distractor_jitters=args.distractor_jitters,
+                             max_minutes=args.max_minutes, seed=args.seed, bf16=args.bf16)
     try:
         t0 = time.time()
-        props = detector_proposals(args.data, cfg.proposal_threshold, args.limit,
-                                   args.threads) if args.proposals else None
-        data = make_crops(args.data, rcfg, cfg, props, args.limit, log=log)
+        init = None
+        if args.init:
+            from ledgepose.landmarks import load_refiner
+
+            start = load_refiner(args.init)
+            rcfg, init = start.config, start.state_dict()
+        parts = []
+        for folder in args.data:
+            props = detector_proposals(folder, cfg.proposal_threshold, args.limit,
+                                       args.threads, log) if args.proposals else None
+            parts.append(make_crops(folder, rcfg, cfg, props, args.limit, log=log))
+        data = _concat(parts)
         val, counts = None, {}
         if args.val:
             vprops = detector_proposals(args.val, cfg.proposal_threshold, args.limit,
-                                        args.threads)
+                                        args.threads, log)
             val = make_crops(args.val, rcfg, cfg, vprops, args.limit, jitter=False, log=log)
             counts = _counts(args.val, args.limit)
     except ValueError as exc:
@@ -458,7 +505,7 @@ def cli(argv: list[str]) -> int:
     log(f"{len(data['crops'])} training crops (per class {hist}), "
           f"{0 if val is None else len(val['crops'])} validation proposals, "
           f"{time.time() - t0:.0f} s")
-    _, best = train(data, val, counts, rcfg, cfg, args.out, log=log)
+    _, best = train(data, val, counts, rcfg, cfg, args.out, log=log, init=init)
     print("best " + json.dumps(best))
     if args.weights_out:
         recipe = {**asdict(cfg), "command": "ledgepose train landmark-refiner " + " ".join(argv),
