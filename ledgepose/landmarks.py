@@ -36,8 +36,7 @@ import hashlib
 import json
 import os
 import tempfile
-from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -239,8 +238,6 @@ class LandmarkDetector:
         score_threshold: a best class score below it gives ``None``.
         threads: CPU threads: onnxruntime's intra-op threads, or for torch the process-wide
             ``torch.set_num_threads``; ``None``: leave torch's setting, 2 for onnxruntime.
-            With more than one, :meth:`batch` also resizes the frames and cuts the refiner's
-            crops in that many Python threads (OpenCV releases the GIL; same results).
         onnx_path: an exported model to use for ``runtime="onnx"`` (default: export ``model``).
         refiner: an optional second stage (:class:`ledgepose.models.landmark_refiner.
             LandmarkRefiner`): every frame whose network score reaches ``proposal_threshold``
@@ -323,11 +320,6 @@ class LandmarkDetector:
         self._runner = None
         if threads is not None and runtime == "torch":
             torch.set_num_threads(int(threads))
-        n_io = int(threads) if threads is not None else (2 if runtime == "onnx"
-                                                         else torch.get_num_threads())
-        self._io_threads = n_io
-        self._pool = ThreadPoolExecutor(n_io, thread_name_prefix="ledgepose-lm") \
-            if n_io > 1 else None
         if runtime == "onnx":
             from ledgepose.export import OnnxRunner
 
@@ -361,8 +353,9 @@ class LandmarkDetector:
     @classmethod
     def from_pretrained(cls, name: str | None = None, runtime: str = "torch",
                         score_threshold: float | None = None, threads: int | None = None,
-                        manifest: str | Path | None = None, refine: bool = True
-                        ) -> LandmarkDetector:
+                        manifest: str | Path | None = None, refine: bool = True,
+                        refiner_threshold: float | None = None,
+                        tile_threshold: float | None = None) -> LandmarkDetector:
         """The shipped detector (CPU, no network access).
 
         Args:
@@ -378,6 +371,10 @@ class LandmarkDetector:
                 ``tiles`` sub-entry: ``fraction``, ``candidates``, ``proposals``,
                 ``score_threshold``);
                 ``False``: the single-stage detector.
+            refiner_threshold, tile_threshold: override the manifest's refiner and tile
+                probabilities (the shipped 0.85 / 0.90 accepted none of 1564 empty or fake
+                validation frames; 0.60 / 0.80 find more boards and accepted 2 of them; see
+                the README).
 
         Raises:
             ValueError: unknown name, missing or corrupt weights (the path is named).
@@ -404,6 +401,10 @@ class LandmarkDetector:
                          tile_candidates=int(tiles.get("candidates", DEFAULT_TILE_CANDIDATES)),
                          tile_proposals=int(tiles.get("proposals", DEFAULT_TILE_PROPOSALS)),
                          tile_threshold=tiles.get("score_threshold"))
+        if sub and refiner_threshold is not None:
+            extra["refiner_threshold"] = refiner_threshold
+        if sub and tile_threshold is not None:
+            extra["tile_threshold"] = tile_threshold
         det = cls(model, runtime=runtime, threads=threads, refiner=refiner,
                   score_threshold=thr if score_threshold is None else score_threshold, **extra)
         det.name, det.sha256 = name, entry["sha256"]
@@ -457,7 +458,7 @@ class LandmarkDetector:
         """Detect in several frames (any sizes) in one network call."""
         if len(frames) == 0:
             return []
-        prepped = self._map(lambda i: self._resized(frames[i], f"frames[{i}]"), len(frames))
+        prepped = [self._resized(f, f"frames[{i}]") for i, f in enumerate(frames)]
         raw = self.raw(_to_input(np.stack([p[0] for p in prepped])))  # one float pass
         boxes, scores, class_scores = decode_landmarks(raw)
         if self.refiner is not None:
@@ -598,25 +599,13 @@ class LandmarkDetector:
                      ) -> tuple[torch.Tensor, list[np.ndarray]]:
         """One refiner pass: class probabilities ``(N, 6)`` and boxes (frame px) ``N x (4,)``."""
         cfg = self.refiner.config
-        if len(images) != len(boxes_px):
-            raise ValueError(f"{len(images)} images but {len(boxes_px)} boxes")
-        crops, affines = zip(*self._map(lambda j: crop_square(images[j], boxes_px[j], cfg),
-                                        len(images)), strict=True)
+        crops, affines = zip(*[crop_square(f, b, cfg) for f, b in zip(images, boxes_px,
+                                                                        strict=True)],
+                             strict=True)
         x = np.ascontiguousarray(np.stack(crops).transpose(0, 3, 1, 2), np.float32) / 255
         probs, fracs = decode_refiner(self.refiner_raw(x).float())
         return probs, [crop_to_frame_boxes(f, a, cfg.input_px)
                        for f, a in zip(fracs.numpy(), affines, strict=True)]
-
-    def _map(self, fn: Callable[[int], Any], n: int) -> list[Any]:
-        """``[fn(0), ..., fn(n - 1)]``, split over the detector's threads for several items
-        (in order; the first error is raised as it is)."""
-        if self._pool is None or n < 4:
-            return [fn(i) for i in range(n)]
-        k = self._io_threads
-        bounds = [n * j // k for j in range(k + 1)]
-        parts = self._pool.map(lambda j: [fn(i) for i in range(bounds[j], bounds[j + 1])],
-                               range(k))
-        return [x for part in parts for x in part]
 
     def __call__(self, rgb: Any) -> Landmark | None:
         """Detect the landmark in one HxWx3 uint8 RGB frame of any size.

@@ -255,13 +255,20 @@ def test_train_cli_and_ship(folder, tmp_path):
     shutil.copy(weights_dir() / entry["file"], tmp_path / entry["file"])
     man.write_text(json.dumps(data))
     ship_refiner(out / "best.pt", tmp_path / "ref.pt", manifest=man, score_threshold=0.3,
-                 fallback_proposals=3, fallback_score_threshold=0.8)
+                 fallback_proposals=3, fallback_score_threshold=0.8,
+                 tiles={"fraction": 0.6, "candidates": 2, "proposals": 1,
+                        "score_threshold": 0.85})
     sub = read_manifest(man)["models"][data["default"]]["refiner"]
     assert sub["file"] == "ref.pt" and sub["score_threshold"] == 0.3
     det = LandmarkDetector.from_pretrained(manifest=man)
     assert det.refiner is not None and det.refiner_threshold == 0.3
     assert det.refiner_sha256 == sub["sha256"]
     assert det.fallback_proposals == 3 and det.fallback_threshold == 0.8
+    assert (det.tile_fraction, det.tile_candidates, det.tile_proposals, det.tile_threshold) \
+        == (0.6, 2, 1, 0.85)
+    det = LandmarkDetector.from_pretrained(manifest=man, refiner_threshold=0.6,
+                                           tile_threshold=0.7)
+    assert (det.refiner_threshold, det.tile_threshold) == (0.6, 0.7)
     # re-shipping the network under the same name keeps the refiner sub-entry
     from ledgepose.landmarks import export_weights
 

@@ -85,20 +85,6 @@ def test_batch_equals_single(det):
     assert det.batch([]) == []
 
 
-def test_threaded_resizing_and_cropping_change_nothing():
-    det = LandmarkDetector.from_pretrained(runtime="onnx", threads=2)
-    assert det._pool is not None
-    frames = [render_scene(s)[0] for s in range(30, 42)]
-    frames[3] = render_scene(3, kind="fake")[0]  # a frame the refiner rejects: tiles too
-    threaded = det.batch(frames)
-    det._pool = None
-    assert det.batch(frames) == threaded
-    assert sum(lm is not None for lm in threaded) >= 8
-    with pytest.raises(TypeError, match=r"frames\[2\]"):  # errors still name the frame
-        LandmarkDetector.from_pretrained(runtime="onnx", threads=2).batch(
-            frames[:2] + [np.zeros((9, 9, 3), np.float32)] + frames[2:6])
-
-
 def test_onnx_parity(det):
     onnx = LandmarkDetector.from_pretrained(runtime="onnx")
     frames = [render_scene(s)[0] for s in range(30, 34)]

@@ -385,10 +385,12 @@ def ship_refiner(checkpoint: str | Path, out_path: str | Path, manifest: str | P
                  model_name: str | None = None, score_threshold: float = 0.5,
                  proposal_threshold: float = 0.05, passes: int = 2, recipe: dict | None = None,
                  metrics: dict | None = None, fallback_proposals: int = 1,
-                 fallback_score_threshold: float | None = None) -> Path:
+                 fallback_score_threshold: float | None = None, tiles: dict | None = None
+                 ) -> Path:
     """Write a shipped refiner file (``{"model", "config"}``, float32) and record it as the
     ``"refiner"`` sub-entry of a landmark manifest entry (default: the manifest's default),
-    with the thresholds, passes and fallback settings :class:`ledgepose.LandmarkDetector`
+    with the thresholds, passes, fallback and ``tiles`` settings (``{"fraction", "candidates",
+    "proposals", "score_threshold"}``, the second look) :class:`ledgepose.LandmarkDetector`
     uses (choose them on validation scenes, never on the benchmark's).
 
     Returns:
@@ -408,6 +410,7 @@ def ship_refiner(checkpoint: str | Path, out_path: str | Path, manifest: str | P
         "fallback_proposals": int(fallback_proposals),
         **({} if fallback_score_threshold is None
            else {"fallback_score_threshold": float(fallback_score_threshold)}),
+        **({} if not tiles else {"tiles": dict(tiles)}),
         "recipe": recipe if recipe is not None else ck.get("recipe", {}),
         "metrics": metrics if metrics is not None else ck.get("metrics"), "epoch": ck.get("epoch"),
     }
