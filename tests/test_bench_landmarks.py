@@ -2,6 +2,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from ledgepose.bench.landmarks import LEVELS, make_scenes
 from ledgepose.cli import main
 
@@ -41,3 +43,4 @@ def test_bench_landmarks_command(tmp_path, capsys):
     assert not rows["paper FC-4096"]["trained"]  # no checkpoint given: size and speed only
     assert "| model |" in text and "fake frame" in text and "not trained" in text
     assert "batches of 32" in text
+    assert refined["tile_fraction"] == pytest.approx(0.6) and "four tiles" in text
