@@ -490,15 +490,12 @@ class LandmarkDetector:
                 props.append(px)
         out: list[Landmark | None] = [None] * len(frames)
         images = {i: np.ascontiguousarray(as_numpy_frame(frames[i])) for i in picks}
-        if not picks:
-            if self.tile_fraction:
-                self._tiles(out, frames, images)
-            return out
-        self._cascade(out, picks, [images[i] for i in picks], props, self.refiner_passes,
-                      self.refiner_threshold)
-        missed = [i for i in picks if out[i] is None]
-        if self.fallback_proposals > 1 and missed:
-            self._fallback(out, missed, images, raw, sizes)
+        if picks:
+            self._cascade(out, picks, [images[i] for i in picks], props, self.refiner_passes,
+                          self.refiner_threshold)
+            missed = [i for i in picks if out[i] is None]
+            if self.fallback_proposals > 1 and missed:
+                self._fallback(out, missed, images, raw, sizes)
         if self.tile_fraction:
             self._tiles(out, frames, images)
         return out

@@ -210,15 +210,19 @@ def summarize(raw: dict[str, Any], truth: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def _row_name(row: dict[str, Any]) -> str:
+    """A table row's label: the runtime, and the process count when there are several."""
+    procs = row.get("processes", 1)
+    return row["runtime"] + (f", {procs} processes" if procs > 1 else "")
+
+
 def format_table(rows: list[dict[str, Any]]) -> str:
     """Markdown table: one row per runtime, then the per-stage breakdown."""
     head = ("| runtime | frames/s | p50 ms | p99 ms | CPU ms/frame | peak RSS MiB | success "
             "| false poses |\n|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
-        procs = r.get("processes", 1)
-        name = r["runtime"] + (f", {procs} processes" if procs > 1 else "")
-        lines.append(f"| {name} | {r['frames_per_s']:.1f} | {r['p50_ms']:.1f} | "
+        lines.append(f"| {_row_name(r)} | {r['frames_per_s']:.1f} | {r['p50_ms']:.1f} | "
                      f"{r['p99_ms']:.1f} | {r['cpu_ms_per_frame']:.1f} | "
                      f"{r['peak_rss_mib']:.0f} | "
                      f"{100 * r['success_rate']:.1f}% ({r['positives']}) | "
@@ -228,9 +232,7 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     lines += ["", "| ms per frame | " + " | ".join(stages) + " |",
               "|---|" + "---|" * len(stages)]
     for r in rows:
-        procs = r.get("processes", 1)
-        name = r["runtime"] + (f", {procs} processes" if procs > 1 else "")
-        lines.append(f"| {name} | "
+        lines.append(f"| {_row_name(r)} | "
                      + " | ".join(f"{r['stage_ms'][k]:.2f}" for k in stages) + " |")
     return "\n".join(lines)
 
