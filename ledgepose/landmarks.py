@@ -555,28 +555,11 @@ class LandmarkDetector:
         missed = [i for i, o in enumerate(out) if o is None]
         if not missed:
             return
-        small, owners, offsets = [], [], []
         for i in missed:
-            img = images.get(i)
-            if img is None:
-                img = images[i] = np.ascontiguousarray(as_numpy_frame(frames[i]))
-            h, w = img.shape[:2]
-            tw, th = round(w * self.tile_fraction), round(h * self.tile_fraction)
-            for y in (0, h - th):
-                for x in (0, w - tw):
-                    small.append(resize_square(np.ascontiguousarray(img[y:y + th, x:x + tw]),
-                                               self.input_px))
-                    owners.append(i)
-                    offsets.append((x, y, tw, th))
-        cand, cand_scores, _ = landmark_candidates(self.raw(_to_input(np.stack(small))),
-                                                   self.tile_candidates)
-        per_frame: dict[int, list[tuple[float, np.ndarray]]] = {}
-        for j, i in enumerate(owners):
-            x, y, tw, th = offsets[j]
-            for box, score in zip(cand[j].tolist(), cand_scores[j].tolist(), strict=True):
-                px = np.array(box) * (tw, th, tw, th) + (x, y, x, y)
-                if score >= self.proposal_threshold and _valid_box(px):
-                    per_frame.setdefault(i, []).append((score, px))
+            if images.get(i) is None:
+                images[i] = np.ascontiguousarray(as_numpy_frame(frames[i]))
+        found_all = self._tile_candidates([images[i] for i in missed])
+        per_frame = {i: found for i, found in zip(missed, found_all, strict=True) if found}
         slots, props = [], []
         for i, found in per_frame.items():
             found.sort(key=lambda sp: -sp[0])
@@ -591,6 +574,57 @@ class LandmarkDetector:
         for i, look in zip(slots, looks, strict=True):
             if look is not None and (out[i] is None or look.score > out[i].score):
                 out[i] = look
+
+    def _tile_candidates(self, images: list[np.ndarray]) -> list[list[tuple[float, np.ndarray]]]:
+        """Per image: ``(network score, box in frame px)`` of the ``tile_candidates`` best boxes
+        of each of its four corner tiles (``tile_fraction``), those with a valid box and a
+        score >= ``proposal_threshold``; one network batch for all tiles."""
+        small, owners, offsets = [], [], []
+        for i, img in enumerate(images):
+            h, w = img.shape[:2]
+            tw, th = round(w * self.tile_fraction), round(h * self.tile_fraction)
+            for y in (0, h - th):
+                for x in (0, w - tw):
+                    small.append(resize_square(np.ascontiguousarray(img[y:y + th, x:x + tw]),
+                                               self.input_px))
+                    owners.append(i)
+                    offsets.append((x, y, tw, th))
+        out: list[list[tuple[float, np.ndarray]]] = [[] for _ in images]
+        if not small:
+            return out
+        cand, cand_scores, _ = landmark_candidates(self.raw(_to_input(np.stack(small))),
+                                                   self.tile_candidates)
+        for j, i in enumerate(owners):
+            x, y, tw, th = offsets[j]
+            for box, score in zip(cand[j].tolist(), cand_scores[j].tolist(), strict=True):
+                px = np.array(box) * (tw, th, tw, th) + (x, y, x, y)
+                if score >= self.proposal_threshold and _valid_box(px):
+                    out[i].append((score, px))
+        return out
+
+    def proposals(self, frames: Sequence[Any], k: int = 3, tiles: bool = True
+                  ) -> list[list[np.ndarray]]:
+        """Every box the refiner could be shown, per frame (frame px xyxy): the network's
+        ``k`` best distinct boxes on the whole frame and, with ``tiles`` and a
+        ``tile_fraction``, the ``tile_candidates`` best of each corner tile; boxes with a
+        network score >= ``proposal_threshold``. For mining hard examples
+        (:func:`ledgepose.train.landmark_refiner.mine_hard_boxes`)."""
+        prepped = [self._resized(f, f"frames[{i}]") for i, f in enumerate(frames)]
+        if not prepped:
+            return []
+        raw = self.raw(_to_input(np.stack([p[0] for p in prepped])))
+        cand, scores, _ = landmark_candidates(raw, k)
+        out = []
+        for j, (_, w, h) in enumerate(prepped):
+            boxes = [np.array(b) * (w, h, w, h) for b, sc in zip(cand[j].tolist(),
+                                                                 scores[j].tolist(), strict=True)
+                     if sc >= self.proposal_threshold]
+            out.append([b for b in boxes if _valid_box(b)])
+        if tiles and self.tile_fraction:
+            images = [np.ascontiguousarray(as_numpy_frame(f)) for f in frames]
+            for j, found in enumerate(self._tile_candidates(images)):
+                out[j] += [px for _, px in found]
+        return out
 
     def _refine_once(self, images: list[np.ndarray], boxes_px: list[np.ndarray]
                      ) -> tuple[torch.Tensor, list[np.ndarray]]:

@@ -517,3 +517,82 @@ def test_tiles_look_again_at_frames_without_a_landmark():
         _plain_detector(refiner=LandmarkRefiner(), tile_fraction=0.6, tile_proposals=0)
     with pytest.raises(ValueError, match="tile_threshold"):
         _plain_detector(refiner=LandmarkRefiner(), tile_fraction=0.6, tile_threshold=2.0)
+
+
+def test_proposals_are_the_frame_and_tile_boxes():
+    from ledgepose.models.landmark_net import landmark_candidates
+
+    from ledgepose.landmarks import _to_input, resize_square
+
+    rgb = render_scene(41)[0]
+    h, w = rgb.shape[:2]
+    det = _plain_detector(refiner=LandmarkRefiner(), proposal_threshold=0.0, tile_fraction=0.6,
+                          tile_candidates=2)
+    whole, _, _ = landmark_candidates(det.raw(_to_input(resize_square(rgb, 224)[None])), 3)
+    expect = [np.array(b) * (w, h, w, h) for b in whole[0].tolist()]
+    tw, th = round(0.6 * w), round(0.6 * h)
+    for y in (0, h - th):
+        for x in (0, w - tw):
+            tile = resize_square(np.ascontiguousarray(rgb[y:y + th, x:x + tw]), 224)
+            cand, _, _ = landmark_candidates(det.raw(_to_input(tile[None])), 2)
+            expect += [np.array(b) * (tw, th, tw, th) + (x, y, x, y) for b in cand[0].tolist()]
+    got = det.proposals([rgb], k=3)
+    assert len(got) == 1 and len(got[0]) == 3 + 4 * 2
+    np.testing.assert_allclose(np.stack(got[0]), np.stack(expect), atol=1e-3)
+    assert len(det.proposals([rgb], k=3, tiles=False)[0]) == 3
+    assert det.proposals([]) == []
+
+
+def test_mining_keeps_the_wrong_confident_boxes(folder):
+    from ledgepose.train.landmark_refiner import mine_hard_boxes, read_truth
+
+    rows = read_truth(folder)
+    assert any(r["label"] >= 0 for r in rows) and any(r["label"] < 0 for r in rows)
+    det = _plain_detector(refiner=LandmarkRefiner())
+    corner = [4.0, 4.0, 40.0, 40.0]
+    script, boxes, expect = [], {}, {}
+    for row in rows:
+        if row["label"] >= 0:
+            truth = row["box"]
+            far = corner if truth[0] > 60 or truth[1] > 60 else [truth[2] + 50, truth[3] + 50,
+                                                               truth[2] + 90, truth[3] + 90]
+            boxes[row["file"]] = [truth, far, truth]
+            # right and sure / right class, wrong place / wrong class below the threshold
+            script += [_logits(row["label"], 0.9), _logits(row["label"], 0.9),
+                       _logits((row["label"] + 1) % 5, 0.2)]
+            expect[row["file"]] = [far]
+        else:
+            boxes[row["file"]] = [corner]
+            script.append(_logits(0, 0.9))
+            expect[row["file"]] = [corner]
+    order = iter(read_truth(folder))
+    det.proposals = lambda frames: [[np.array(b) for b in boxes[next(order)["file"]]]
+                                    for _ in frames]
+    calls = []
+
+    def refiner_raw(crops):
+        calls.append(len(crops))
+        return torch.tensor(script)
+    det.refiner_raw = refiner_raw
+    mined = mine_hard_boxes(folder, detector=det, batch_size=len(rows), log=lambda *a: None)
+    assert calls == [len(script)] * 2  # both passes, one batch each
+    assert mined.keys() == expect.keys()
+    for f, want in expect.items():
+        np.testing.assert_allclose(mined[f], want, atol=1e-6)
+    with pytest.raises(ValueError, match="refiner"):
+        mine_hard_boxes(folder, detector=_plain_detector())
+
+
+def test_make_crops_adds_the_hard_boxes(folder):
+    rows = [json.loads(x) for x in (folder / "truth.jsonl").read_text().splitlines()]
+    row = next(r for r in rows if r["label"] >= 0)
+    cfg = RefinerTrainConfig(jitters=1, distractor_jitters=0, hard_jitters=2, seed=5)
+    rcfg = RefinerConfig()
+    base = make_crops(folder, rcfg, cfg, log=lambda *a: None)
+    far = [2.0, 2.0, 20.0, 20.0]
+    hard = make_crops(folder, rcfg, cfg, hard={row["file"]: [row["box"], far]},
+                      log=lambda *a: None)
+    i = rows.index(row)
+    assert len(hard["crops"]) == len(base["crops"]) + 2 * 3
+    cls = hard["classes"][hard["scene"] == i]
+    assert cls[0] == row["label"] and cls[3] == REJECT  # the boxes themselves, then jitters

@@ -19,6 +19,14 @@ crop_square`, held in memory as uint8:
   the board (scenes rendered since the renderer records them in ``extra["distractors"]``): a
   lone ring is what the first refiner took for the concentric circles;
 * optionally (``--proposals``) one crop around the shipped detector's own box on every scene;
+* optionally (``--mine``) hard examples: the boxes on which the shipped refiner answers
+  wrongly at a low threshold, among everything the detector could show it (network and tile
+  proposals, both passes; :func:`mine_hard_boxes`: any class on a fake or empty scene, a
+  wrong class or IoU < 0.5 on a landmark scene), the box itself plus
+  ``hard_jitters`` jittered crops around each, labelled by the truth like every other crop
+  (mostly ``reject``). The false accepts left after distractor training were such boxes from
+  the fallback and tile looks (a logo, a dark patch taken for the T), which random and
+  proposal crops rarely hit;
 * a crop that holds less than half of its board, or not the board's centre, is ``reject``.
 
 Augmentation per batch: flips and transposition carrying the boxes (every design is
@@ -60,7 +68,11 @@ from ledgepose.models.landmark_refiner import (
 from ledgepose.train.landmarks import _colour_jitter, _Ema, _flip_turn, _lr_factor
 
 __all__ = ["RefinerTrainConfig", "read_truth", "make_crops", "crop_label", "jitter_box",
-           "augment_crops", "evaluate", "train", "ship_refiner", "cli"]
+           "augment_crops", "evaluate", "train", "ship_refiner", "mine_hard_boxes",
+           "MINING_THRESHOLD", "cli"]
+
+# refiner class probability from which a wrong answer is mined (shipped: 0.85 / 0.90)
+MINING_THRESHOLD = 0.3
 
 
 @dataclass(frozen=True)
@@ -73,6 +85,7 @@ class RefinerTrainConfig:
         exposure, saturation, hue: the paper's (darknet's) colour jitter.
         jitters: crops per landmark / fake scene; shift_frac, scale_min, scale_max: jitter.
         distractor_jitters: crops around each ring / disc distractor (bars, patches: one).
+        hard_jitters: jittered crops around each mined hard box (besides the box itself).
         proposal_threshold: detector score above which a validation frame is refined.
         score_threshold: refined class probability below it counts as "no landmark".
         seed: torch / numpy seed; bf16: bfloat16 autocast of the forward pass with
@@ -92,6 +105,7 @@ class RefinerTrainConfig:
     hue: float = 0.1
     jitters: int = 6
     distractor_jitters: int = 2
+    hard_jitters: int = 8
     shift_frac: float = 0.35
     scale_min: float = 0.6
     scale_max: float = 1.9
@@ -149,9 +163,12 @@ def _random_box(w: int, h: int, rng: np.random.Generator, avoid: np.ndarray | No
 
 
 def _scene_boxes(row: dict, w: int, h: int, rng: np.random.Generator, cfg: RefinerTrainConfig,
-                 proposal: np.ndarray | None) -> list[np.ndarray]:
+                 proposal: np.ndarray | None, hard: list[np.ndarray] = ()) -> list[np.ndarray]:
     truth = np.asarray(row["box"], np.float64) if row.get("box") else None
     boxes = [] if proposal is None else [proposal]
+    for b in hard:
+        b = np.asarray(b, np.float64)
+        boxes += [b] + [jitter_box(b, rng, cfg) for _ in range(cfg.hard_jitters)]
     if truth is None:
         boxes += [_random_box(w, h, rng, None) for _ in range(cfg.jitters)]
     else:
@@ -166,7 +183,8 @@ def _scene_boxes(row: dict, w: int, h: int, rng: np.random.Generator, cfg: Refin
 
 def make_crops(folder: str | Path, rcfg: RefinerConfig, cfg: RefinerTrainConfig,
                proposals: dict[str, np.ndarray] | None = None, limit: int | None = None,
-               jitter: bool = True, log=print) -> dict[str, torch.Tensor]:
+               jitter: bool = True, log=print, hard: dict[str, list] | None = None
+               ) -> dict[str, torch.Tensor]:
     """Read every scene once and cut its crops.
 
     Args:
@@ -174,6 +192,8 @@ def make_crops(folder: str | Path, rcfg: RefinerConfig, cfg: RefinerTrainConfig,
         proposals: ``file -> detector box`` (frame px): one crop around each (validation uses
             these alone, ``jitter=False``).
         jitter: add the jittered and random crops.
+        hard: ``file -> boxes`` (frame px, :func:`mine_hard_boxes`): each box and
+            ``cfg.hard_jitters`` jittered copies (with ``jitter`` only).
 
     Returns:
         ``crops (N, 3, S, S)`` uint8, ``classes (N,)`` int64 (5: reject), ``boxes (N, 4)``
@@ -191,7 +211,8 @@ def make_crops(folder: str | Path, rcfg: RefinerConfig, cfg: RefinerTrainConfig,
         rgb = np.ascontiguousarray(bgr[..., ::-1])
         h, w = rgb.shape[:2]
         prop = None if proposals is None else proposals.get(row["file"])
-        cands = _scene_boxes(row, w, h, rng, cfg, prop) if jitter else \
+        cands = _scene_boxes(row, w, h, rng, cfg, prop, (hard or {}).get(row["file"], ())) \
+            if jitter else \
             ([] if prop is None else [prop])
         truth = np.asarray(row["box"], np.float64) if row.get("box") else None
         for cand in cands:
@@ -235,6 +256,82 @@ def detector_proposals(folder: str | Path, threshold: float, limit: int | None =
                 and m.box[3] > m.box[1]:
             out[row["file"]] = np.array(m.box, np.float64)
     return out
+
+
+def _iou(a: Any, b: Any) -> float:
+    """IoU of two xyxy boxes."""
+    return float(giou(torch.tensor([list(a)], dtype=torch.float64),
+                      torch.tensor([list(b)], dtype=torch.float64))[0][0])
+
+
+def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
+                    limit: int | None = None, threads: int = 1, batch_size: int = 32,
+                    detector: Any = None, log=print) -> dict[str, list[list[float]]]:
+    """The boxes the shipped refiner answers wrongly on a folder's scenes.
+
+    Every box the detector could show the refiner (:meth:`ledgepose.LandmarkDetector.
+    proposals`: the network's three best on the frame and on each corner tile) goes through
+    the refiner's two passes as the detector runs them (the second crops around the first's
+    box); a pass whose class is not ``reject``, with a probability >= ``threshold`` (lower than
+    the shipped thresholds, so near misses count too), and that is wrong (any class on a fake
+    or empty scene; a wrong class or IoU < 0.5 with the truth on a landmark scene) gives the
+    box that pass was shown.
+
+    Args:
+        folder: a ``ledgepose synth landmarks`` folder.
+        detector: a :class:`ledgepose.LandmarkDetector` with a refiner (default: the shipped
+            one on onnxruntime).
+
+    Returns:
+        ``file -> [box, ...]`` (frame px xyxy; boxes of IoU >= 0.7 with one already kept are
+        dropped) for the scenes with a wrong answer.
+    """
+    if detector is None:
+        from ledgepose.landmarks import LandmarkDetector
+
+        detector = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads)
+    if detector.refiner is None:
+        raise ValueError("mining needs a detector with a refiner")
+    rows = read_truth(folder, limit)
+    out: dict[str, list[list[float]]] = {}
+    t0 = time.time()
+    for start in range(0, len(rows), batch_size):
+        chunk = rows[start:start + batch_size]
+        frames = []
+        for row in chunk:
+            bgr = cv2.imread(str(Path(folder) / row["file"]), cv2.IMREAD_COLOR)
+            if bgr is None:
+                raise ValueError(f"could not read image {Path(folder) / row['file']}")
+            frames.append(np.ascontiguousarray(bgr[..., ::-1]))
+        owners, images, shown = [], [], []
+        for j, boxes in enumerate(detector.proposals(frames)):
+            owners += [j] * len(boxes)
+            images += [frames[j]] * len(boxes)
+            shown += boxes
+        for _ in range(detector.refiner_passes if shown else 0):
+            probs, refined = detector._refine_once(images, shown)
+            p, c = probs.max(-1)
+            for k, j in enumerate(owners):
+                row = chunk[j]
+                if int(c[k]) == REJECT or float(p[k]) < threshold:
+                    continue
+                if row["label"] >= 0 and row.get("box") and int(c[k]) == row["label"] \
+                        and _iou(refined[k], row["box"]) >= 0.5:
+                    continue
+                kept = out.setdefault(row["file"], [])
+                box = [float(v) for v in shown[k]]
+                if all(_iou(box, b) < 0.7 for b in kept):
+                    kept.append(box)
+            shown = [r if _valid(r) else s for r, s in zip(refined, shown, strict=True)]
+        done = start + len(chunk)
+        if done % (batch_size * 40) < batch_size or done == len(rows):
+            log(f"  mining {folder}: {done}/{len(rows)} scenes, {len(out)} with a wrong "
+                f"answer, {time.time() - t0:.0f} s")
+    return out
+
+
+def _valid(box: np.ndarray) -> bool:
+    return bool(np.isfinite(box).all() and box[2] > box[0] and box[3] > box[1])
 
 
 # ----------------------------------------------------------------------------- augmentation
@@ -437,6 +534,29 @@ def _concat(parts: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
     return out
 
 
+def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log
+           ) -> dict[str, list[list[float]]]:
+    """:func:`mine_hard_boxes` on ``folder``, cached in ``out`` (the cache names the folder,
+    the limit and the shipped weights' sha256, and is redone when any differs)."""
+    from ledgepose.landmarks import read_manifest
+
+    entry = read_manifest()["models"][read_manifest()["default"]]
+    key = {"folder": str(Path(folder).resolve()), "limit": limit,
+           "threshold": MINING_THRESHOLD, "network": entry["sha256"],
+           "refiner": entry.get("refiner", {}).get("sha256")}
+    cache = out / f"hard_boxes_{Path(folder).resolve().name}.json"
+    if cache.is_file():
+        data = json.loads(cache.read_text())
+        if data.get("key") == key:
+            log(f"  mined boxes of {folder} from {cache}")
+            return data["boxes"]
+    boxes = mine_hard_boxes(folder, limit=limit, threads=threads, log=log)
+    out.mkdir(parents=True, exist_ok=True)
+    cache.write_text(json.dumps({"key": key, "boxes": boxes}))
+    log(f"  {sum(map(len, boxes.values()))} hard boxes on {len(boxes)} scenes of {folder}")
+    return boxes
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ledgepose train landmark-refiner",
                                 description="Train the second-stage landmark refiner.")
@@ -455,6 +575,11 @@ def _parser() -> argparse.ArgumentParser:
                         "its input size, context and stride are used)")
     p.add_argument("--proposals", action="store_true",
                    help="add a crop around the shipped detector's box on every training scene")
+    p.add_argument("--mine", nargs="+", default=(), metavar="DIR",
+                   help="mine hard boxes with the shipped detector on these --data folders "
+                        "(cached as hard_boxes_<folder>.json in --out)")
+    p.add_argument("--hard-jitters", type=int, default=8,
+                   help="jittered crops around each mined box (besides the box itself)")
     p.add_argument("--max-minutes", type=float, default=None)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--limit", type=int, default=None, help="use the first N scenes of each folder")
@@ -480,6 +605,7 @@ def cli(argv: list[str]) -> int:
                          conv_stride=args.conv_stride)
     cfg = RefinerTrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                              jitters=args.jitters, distractor_jitters=args.distractor_jitters,
+                             hard_jitters=args.hard_jitters,
                              max_minutes=args.max_minutes, seed=args.seed, bf16=args.bf16)
     try:
         t0 = time.time()
@@ -489,11 +615,18 @@ def cli(argv: list[str]) -> int:
 
             start = load_refiner(args.init)
             rcfg, init = start.config, start.state_dict()
+        unknown = [m for m in args.mine if Path(m).resolve() not in
+                   {Path(d).resolve() for d in args.data}]
+        if unknown:
+            raise ValueError(f"--mine folders must be among --data: {unknown}")
+        mined = {Path(m).resolve() for m in args.mine}
         parts = []
         for folder in args.data:
             props = detector_proposals(folder, cfg.proposal_threshold, args.limit,
                                        args.threads, log) if args.proposals else None
-            parts.append(make_crops(folder, rcfg, cfg, props, args.limit, log=log))
+            hard = _mined(folder, Path(args.out), args.limit, args.threads, log) \
+                if Path(folder).resolve() in mined else None
+            parts.append(make_crops(folder, rcfg, cfg, props, args.limit, log=log, hard=hard))
         data = _concat(parts)
         val, counts = None, {}
         if args.val:
