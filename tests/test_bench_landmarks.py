@@ -9,10 +9,11 @@ from ledgepose.cli import main
 
 
 def test_scenes_cover_every_level_and_kind():
-    frames, truths = make_scenes(5, 3, seed=7)
-    assert len(frames) == len(truths) == 5 * len(LEVELS) + 3
+    frames, truths = make_scenes(5, 3, seed=7, n_empty=2)
+    assert len(frames) == len(truths) == 5 * len(LEVELS) + 3 + 2
     kinds = [t.kind for t in truths]
-    assert kinds[-3:] == ["fake"] * 3
+    assert kinds[-5:] == ["fake"] * 3 + ["none"] * 2
+    assert all(t.box is None for t in truths[-2:])
     for i, level in enumerate(LEVELS):
         block = truths[5 * i:5 * i + 5]
         assert {round(t.brightness) for t in block} == {level}
@@ -22,7 +23,7 @@ def test_scenes_cover_every_level_and_kind():
 def test_bench_landmarks_command(tmp_path, capsys):
     out = tmp_path / "bench.json"
     rc = main(["bench", "landmarks", "--n-per-level", "1", "--n-fake", "2", "--n-time", "3",
-               "--n-stream", "3", "--threads", "1", "--json", str(out)])
+               "--n-stream", "3", "--n-empty", "2", "--threads", "1", "--json", str(out)])
     assert rc == 0
     text = capsys.readouterr().out
     result = json.loads(out.read_text())
@@ -30,8 +31,9 @@ def test_bench_landmarks_command(tmp_path, capsys):
     assert len(rows) == 3 and "paper FC-4096" in rows
     refined = next(r for r in rows.values() if r.get("refiner"))
     for key in ("accuracy", "mean_iou", "worst_brightness_accuracy", "fake_as_circles_rate",
-                "fake_rejected_rate", "confusion"):
+                "fake_rejected_rate", "empty_accepted_rate", "confusion"):
         assert key in refined
+    assert refined["empty_frames"] == 2 and refined["empty_accepted_rate"] in (0, 0.5, 1)
     assert refined["frames"] == len(LEVELS)
     assert 0 <= refined["accuracy"] <= 1
     assert sum(map(sum, refined["confusion"])) == len(LEVELS)
@@ -42,5 +44,6 @@ def test_bench_landmarks_command(tmp_path, capsys):
         assert b["frames"] == 3 and b["batch"] == 32 and 0 < b["fps_median"] <= b["fps_best"]
     assert not rows["paper FC-4096"]["trained"]  # no checkpoint given: size and speed only
     assert "| model |" in text and "fake frame" in text and "not trained" in text
-    assert "batches of 32" in text
+    assert "batches of 32" in text and "empty accepted" in text
+    assert main(["bench", "landmarks", "--n-empty", "-1"]) == 2  # a usage error
     assert refined["tile_fraction"] == pytest.approx(0.6) and "four tiles" in text

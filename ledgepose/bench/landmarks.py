@@ -6,7 +6,8 @@ the paper's FC-4096 size in the same run:
 accuracy (label right and IoU >= 0.5 with the true board box; a ``None`` counts as wrong),
 mean IoU over landmark frames (``None`` counts 0), accuracy at each brightness 10, 20 .. 90,
 how often the asymmetric fake is taken for the concentric circles, how often it is rejected,
-and milliseconds per frame (a 640 x 480 frame, resize included) for torch and onnxruntime;
+how often an empty scene (no board; the renderer's backgrounds and distractors) gets a
+landmark, and milliseconds per frame (a 640 x 480 frame, resize included) for torch and onnxruntime;
 for the refined detector also on a fake frame (the path of a rejection, with the fallback
 proposals when they are on); and frames per second through ``batch()`` in batches of 32
 (``--n-stream`` frames of 640 x 480, onnxruntime), as a stream or a folder is processed.
@@ -44,9 +45,10 @@ __all__ = ["make_scenes", "score_detector", "time_detector", "run", "table", "cl
 LEVELS = tuple(range(10, 100, 10))
 
 
-def make_scenes(n_per_level: int, n_fake: int, seed: int = 7
+def make_scenes(n_per_level: int, n_fake: int, seed: int = 7, n_empty: int = 0
                 ) -> tuple[list[np.ndarray], list[Any]]:
-    """Landmark scenes at each brightness of :data:`LEVELS` (kinds cycled) plus fakes."""
+    """Landmark scenes at each brightness of :data:`LEVELS` (kinds cycled), then fakes, then
+    empty scenes (brightness levels cycled for both)."""
     frames, truths = [], []
     i = 0
     for level in LEVELS:
@@ -62,22 +64,34 @@ def make_scenes(n_per_level: int, n_fake: int, seed: int = 7
         frames.append(rgb)
         truths.append(t)
         i += 1
+    for j in range(n_empty):
+        cfg = LandmarkSceneConfig(brightness=float(LEVELS[j % len(LEVELS)]))
+        rgb, t = render_scene(seed * 1_000_003 + i, cfg, kind="none")
+        frames.append(rgb)
+        truths.append(t)
+        i += 1
     return frames, truths
 
 
 def score_detector(det: LandmarkDetector, frames: list[np.ndarray], truths: list[Any],
                    batch_size: int = 64) -> dict[str, Any]:
-    """Accuracy, mean IoU, per-brightness accuracy and fake statistics of one detector."""
+    """Accuracy, mean IoU, per-brightness accuracy, fake and empty-scene statistics of one
+    detector."""
     preds = []
     for i in range(0, len(frames), batch_size):
         preds += det.batch(frames[i:i + batch_size])
     ok, ious, per_level, fake_circles, fake_rejected, n_fake = [], [], {}, 0, 0, 0
+    n_empty = empty_accepted = 0
     confusion = np.zeros((5, 6), np.int64)  # truth x (prediction, or 5: none)
     for p, t in zip(preds, truths, strict=True):
         if t.kind == "fake":
             n_fake += 1
             fake_circles += int(p is not None and p.label == "concentric_circles")
             fake_rejected += int(p is None)
+            continue
+        if t.kind == "none":
+            n_empty += 1
+            empty_accepted += int(p is not None)
             continue
         iou = 0.0 if p is None else float(box_iou(torch.tensor(p.box), torch.tensor(t.box)))
         good = p is not None and p.label == t.kind and iou >= 0.5
@@ -90,7 +104,9 @@ def score_detector(det: LandmarkDetector, frames: list[np.ndarray], truths: list
         "frames": len(ok), "accuracy": float(np.mean(ok)), "mean_iou": float(np.mean(ious)),
         "accuracy_by_brightness": acc_level, "worst_brightness_accuracy": min(acc_level.values()),
         "fake_frames": n_fake, "fake_as_circles_rate": fake_circles / max(1, n_fake),
-        "fake_rejected_rate": fake_rejected / max(1, n_fake), "confusion": confusion.tolist(),
+        "fake_rejected_rate": fake_rejected / max(1, n_fake), "empty_frames": n_empty,
+        "empty_accepted_rate": empty_accepted / n_empty if n_empty else None,
+        "confusion": confusion.tolist(),
     }
 
 
@@ -152,12 +168,12 @@ def _model_row(det_torch: LandmarkDetector, det_onnx: LandmarkDetector, frames, 
 
 
 def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int = 2,
-        paper_checkpoint: str | None = None, n_time: int = 200, n_stream: int = 64
-        ) -> dict[str, Any]:
+        paper_checkpoint: str | None = None, n_time: int = 200, n_stream: int = 64,
+        n_empty: int = 0) -> dict[str, Any]:
     """The whole benchmark; returns the JSON-ready result."""
     torch.set_num_threads(threads)
     t0 = time.time()
-    frames, truths = make_scenes(n_per_level, n_fake, seed)
+    frames, truths = make_scenes(n_per_level, n_fake, seed, n_empty)
     render_s = time.time() - t0
     frame, _ = render_scene(seed, LandmarkSceneConfig(image_sizes_px=((640, 480),)))
     # frames of 640 x 480 (every kind in turn) for the batched throughput
@@ -195,7 +211,8 @@ def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int =
     row["checkpoint"] = paper_checkpoint if trained else None
     row["training"] = info
     rows["paper FC-4096"] = row
-    return {"seed": seed, "n_per_level": n_per_level, "n_fake": n_fake, "threads": threads,
+    return {"seed": seed, "n_per_level": n_per_level, "n_fake": n_fake, "n_empty": n_empty,
+            "threads": threads,
             "cpu_count": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
             "render_s": render_s, "models": rows}
 
@@ -209,14 +226,16 @@ def _fmt(v: Any, pct: bool = True) -> str:
 def table(result: dict[str, Any]) -> str:
     """Markdown table of a :func:`run` result."""
     head = ("| model | params | MB | accuracy | mean IoU | worst brightness | fake->circles | "
-            "fake rejected | torch ms | ORT ms | ORT fps | ORT fps, batches of 32 |")
-    lines = [head, "|" + "---|" * 12]
+            "fake rejected | empty accepted | torch ms | ORT ms | ORT fps | "
+            "ORT fps, batches of 32 |")
+    lines = [head, "|" + "---|" * 13]
     for name, r in result["models"].items():
         lines.append(
             f"| {name} | {r['parameters'] / 1e6:.2f} M | {r['size_mb_fp32']:.1f} | "
             f"{_fmt(r.get('accuracy'))} | {_fmt(r.get('mean_iou'), False)} | "
             f"{_fmt(r.get('worst_brightness_accuracy'))} | {_fmt(r.get('fake_as_circles_rate'))} | "
-            f"{_fmt(r.get('fake_rejected_rate'))} | {r['torch']['ms_median']:.2f} | "
+            f"{_fmt(r.get('fake_rejected_rate'))} | {_fmt(r.get('empty_accepted_rate'))} | "
+            f"{r['torch']['ms_median']:.2f} | "
             f"{r['onnxruntime']['ms_median']:.2f} | {r['onnxruntime']['fps']:.0f} | "
             f"{r['onnxruntime_batched']['fps_median']:.0f} |")
     lines.append("")
@@ -259,6 +278,8 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--n-per-level", type=int, default=100,
                    help="landmark frames per brightness level 10..90")
     p.add_argument("--n-fake", type=int, default=200, help="fake-landmark frames")
+    p.add_argument("--n-empty", type=int, default=100,
+                   help="empty frames (no board), counted when they get a landmark")
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--n-time", type=int, default=200, help="timed calls per runtime")
@@ -271,8 +292,11 @@ def cli(argv: list[str]) -> int:
     args = p.parse_args(argv)
     if args.n_stream < 1:
         p.error(f"--n-stream must be at least 1, got {args.n_stream}")
+    for name in ("n_per_level", "n_fake", "n_empty"):
+        if getattr(args, name) < 0:
+            p.error(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
     result = run(args.n_per_level, args.n_fake, args.seed, args.threads, args.paper_checkpoint,
-                 args.n_time, args.n_stream)
+                 args.n_time, args.n_stream, args.n_empty)
     print(table(result))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
