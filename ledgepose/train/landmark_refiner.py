@@ -65,6 +65,7 @@ from ledgepose.models.landmark_refiner import (
     giou,
     refiner_loss,
 )
+from ledgepose.train.autocast import BF16_MODES, choose_bf16
 from ledgepose.train.landmarks import _colour_jitter, _Ema, _flip_turn, _lr_factor
 
 __all__ = ["RefinerTrainConfig", "read_truth", "make_crops", "crop_label", "jitter_box",
@@ -89,8 +90,10 @@ class RefinerTrainConfig:
         proposal_threshold: detector score above which a validation frame is refined.
         score_threshold: refined class probability below it counts as "no landmark".
         seed: torch / numpy seed; bf16: bfloat16 autocast of the forward pass with
-            channels-last tensors (one training step of 128 crops on one thread: 0.62 s
-            float32, 0.22 s bf16 + channels-last on this CPU).
+            channels-last tensors: ``"auto"`` (measured at the start,
+            :func:`ledgepose.train.autocast.choose_bf16`; one step of 128 crops on one
+            thread took 0.62 s float32, 0.22 s bf16 on a CPU with AMX; on an AVX2-only CPU
+            bf16 ran ~6x slower than float32), ``"on"`` or ``"off"``.
     """
 
     epochs: int = 200
@@ -112,7 +115,7 @@ class RefinerTrainConfig:
     proposal_threshold: float = 0.05
     score_threshold: float = 0.5
     seed: int = 0
-    bf16: bool = True
+    bf16: str = "auto"
 
 
 # ----------------------------------------------------------------------------- crops
@@ -407,8 +410,8 @@ def _save(path: Path, model: torch.nn.Module, rcfg: RefinerConfig, epoch: int, m
     tmp.replace(path)
 
 
-def _step(model, opt, x, cls, b, cfg: RefinerTrainConfig) -> dict[str, torch.Tensor]:
-    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+def _step(model, opt, x, cls, b, use_bf16: bool) -> dict[str, torch.Tensor]:
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
         out = model(x.contiguous(memory_format=torch.channels_last))
     parts = refiner_loss(out.float(), cls, b)
     opt.zero_grad(set_to_none=True)
@@ -436,6 +439,8 @@ def train(data: dict[str, torch.Tensor], val: dict[str, torch.Tensor] | None,
     if init is not None:
         model.load_state_dict(init)
     model = model.to(memory_format=torch.channels_last)
+    px = rcfg.input_px
+    use_bf16, _ = choose_bf16(cfg.bf16, model, (min(cfg.batch_size, 64), 3, px, px), log)
     ema = _Ema(model, cfg.ema_decay)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     n = len(data["crops"])
@@ -452,7 +457,7 @@ def train(data: dict[str, torch.Tensor], val: dict[str, torch.Tensor] | None,
             progress = max(step / total, (time.time() - t0) / budget_s)
             for g in opt.param_groups:
                 g["lr"] = cfg.lr * _lr_factor(progress, step, cfg.warmup_steps)
-            parts = _step(model, opt, x, data["classes"][idx], b, cfg)
+            parts = _step(model, opt, x, data["classes"][idx], b, use_bf16)
             ema.update(model)
             step += 1
             if step % 100 == 0:
@@ -587,8 +592,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--context", type=float, default=1.6)
     p.add_argument("--conv-stride", type=int, default=1, choices=(1, 2),
                    help="2: stride-2 convolutions instead of conv + max-pool (4x cheaper)")
-    p.add_argument("--no-bf16", dest="bf16", action="store_false",
-                   help="float32 forward pass (bf16 autocast is the default: 2.8x faster here)")
+    p.add_argument("--bf16", choices=BF16_MODES, default="auto",
+                   help="bfloat16 autocast: auto (measured at the start; 2.8x faster with "
+                        "AMX, ~6x slower on an AVX2-only CPU), on, off")
+    p.add_argument("--no-bf16", dest="bf16", action="store_const", const="off",
+                   help="the same as --bf16 off")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--weights-out", default=None,
                    help="also write the best checkpoint as shipped weights and a manifest entry")

@@ -46,6 +46,7 @@ from ledgepose.models.landmark_net import (
     decode_landmarks,
     landmark_loss,
 )
+from ledgepose.train.autocast import BF16_MODES, choose_bf16
 from ledgepose.types import LANDMARK_CLASSES
 
 __all__ = ["TrainConfig", "load_folder", "augment_batch", "evaluate", "train", "train_head",
@@ -69,8 +70,10 @@ class TrainConfig:
         hue: hue shift range in turns (darknet: 0.1).
         score_threshold: below it a prediction counts as "no landmark" in validation.
         seed: torch / numpy seed.
-        bf16: bfloat16 autocast for the forward pass (AMX on this CPU) with channels-last
-            tensors; weights, loss and optimiser stay float32. 2-3x faster here.
+        bf16: bfloat16 autocast for the forward pass with channels-last tensors (weights,
+            loss and optimiser stay float32): ``"auto"`` (measured on the model at the start,
+            :func:`ledgepose.train.autocast.choose_bf16`: 2-3x faster with AMX, many times
+            slower without AVX-512 BF16), ``"on"`` or ``"off"``.
     """
 
     epochs: int = 30
@@ -85,7 +88,7 @@ class TrainConfig:
     hue: float = 0.1
     score_threshold: float = 0.25
     seed: int = 0
-    bf16: bool = True
+    bf16: str = "auto"
 
 
 # ----------------------------------------------------------------------------- data
@@ -292,6 +295,8 @@ def train(train_data: tuple, val_data: tuple, net_cfg: LandmarkNetConfig, cfg: T
         model.load_state_dict({k: v for k, v in state.items() if k != "n_averaged"})
         log(f"initialised from {init}")
     model = model.to(memory_format=torch.channels_last)
+    px = net_cfg.input_px
+    use_bf16, _ = choose_bf16(cfg.bf16, model, (min(cfg.batch_size, 16), 3, px, px), log)
     ema = _Ema(model, cfg.ema_decay)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = len(images) // cfg.batch_size
@@ -307,7 +312,7 @@ def train(train_data: tuple, val_data: tuple, net_cfg: LandmarkNetConfig, cfg: T
             progress = max(step / total, (time.time() - t0) / budget_s)
             for g in opt.param_groups:
                 g["lr"] = cfg.lr * _lr_factor(progress, step, cfg.warmup_steps)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
                 raw = model(x.contiguous(memory_format=torch.channels_last))
             parts = landmark_loss(raw.float(), b, classes[idx])
             opt.zero_grad(set_to_none=True)
@@ -387,6 +392,8 @@ def train_head(backbone: str | Path, train_data: tuple, val_data: tuple,
     log(f"features of {len(feats)} training and {len(vfeats)} validation images in "
         f"{time.time() - t0:.0f} s")
     params = list(model.fc1.parameters()) + list(model.d1.parameters())
+    px = net_cfg.input_px
+    use_bf16, _ = choose_bf16(cfg.bf16, model, (min(cfg.batch_size, 16), 3, px, px), log)
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps = len(feats) // cfg.batch_size
     total, budget_s = steps * cfg.epochs, (cfg.max_minutes or 1e9) * 60
@@ -399,7 +406,7 @@ def train_head(backbone: str | Path, train_data: tuple, val_data: tuple,
             progress = max(step / total, (time.time() - t0) / budget_s)
             for g in opt.param_groups:
                 g["lr"] = cfg.lr * _lr_factor(progress, step, cfg.warmup_steps)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
                 raw = _head(model, feats[idx].float())
             loss = landmark_loss(raw.float(), fboxes[idx], fclasses[idx])["loss"]
             opt.zero_grad(set_to_none=True)
@@ -439,7 +446,10 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--limit", type=int, default=None, help="use only the first N images")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--fp32", action="store_true", help="no bfloat16 autocast")
+    p.add_argument("--bf16", choices=BF16_MODES, default="auto",
+                   help="bfloat16 autocast: auto (measured at the start), on, off")
+    p.add_argument("--fp32", dest="bf16", action="store_const", const="off",
+                   help="the same as --bf16 off")
     p.add_argument("--head-only-from", default=None,
                    help="train only FC1 + D1 on the frozen conv layers of this checkpoint")
     p.add_argument("--weights-out", default=None,
@@ -450,7 +460,7 @@ def cli(argv: list[str]) -> int:
     torch.set_num_threads(args.threads)
     net_cfg = PAPER_CONFIG if args.paper else LandmarkNetConfig(fc_features=args.fc)
     cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
-                      max_minutes=args.max_minutes, seed=args.seed, bf16=not args.fp32)
+                      max_minutes=args.max_minutes, seed=args.seed, bf16=args.bf16)
     t0 = time.time()
     train_data = load_folder(args.data, net_cfg.input_px, args.limit)
     val_data = load_folder(args.val, net_cfg.input_px)

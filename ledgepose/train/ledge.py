@@ -36,6 +36,8 @@ from ledgepose.models.yolov2 import (
     yolo_loss,
 )
 from ledgepose.preprocess import PreprocessConfig
+from ledgepose.train.autocast import choose_bf16
+from ledgepose.train.autocast import measure_autocast as _measure_autocast
 from ledgepose.train.det_metrics import detection_metrics
 from ledgepose.train.ledge_data import DetectionSet, load_folder, render_set, split_set
 
@@ -110,23 +112,9 @@ def _dist() -> tuple[int, int]:
 
 def measure_autocast(model: torch.nn.Module, hw: tuple[int, int], batch: int = 8,
                      steps: int = 3) -> dict[str, float]:
-    """Seconds per training step (forward + backward) in fp32 and bf16 autocast, best of
-    ``steps`` after one warm-up, on random data; the model's weights are restored."""
-    state = {k: v.clone() for k, v in model.state_dict().items()}
-    x = torch.rand(batch, 1, *hw).contiguous(memory_format=torch.channels_last)
-    out: dict[str, float] = {}
-    for mode in ("fp32", "bf16"):
-        times = []
-        for _ in range(steps + 1):
-            t0 = time.perf_counter()
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=mode == "bf16"):
-                y = model(x)
-            y.float().square().mean().backward()
-            times.append(time.perf_counter() - t0)
-        out[mode] = min(times[1:])
-    model.load_state_dict(state)
-    model.zero_grad(set_to_none=True)
-    return out
+    """:func:`ledgepose.train.autocast.measure_autocast` on one-channel ``batch x hw``
+    frames."""
+    return _measure_autocast(model, (batch, 1, *hw), steps)
 
 
 @torch.inference_mode()
@@ -237,13 +225,7 @@ def _ema_model(ctx: dict[str, Any]) -> YOLOv2:
 
 
 def _choose_bf16(cfg: TrainConfig, model: YOLOv2, log: Callable[[str], None]) -> tuple[bool, dict]:
-    if cfg.bf16 in ("on", "off"):
-        return cfg.bf16 == "on", {}
-    t = measure_autocast(model, cfg.input_hw, batch=min(8, cfg.batch_size))
-    use = t["bf16"] < 0.95 * t["fp32"]
-    log(f"autocast check: fp32 {t['fp32']:.3f} s/step, bf16 {t['bf16']:.3f} s/step "
-        f"(batch {min(8, cfg.batch_size)} at {cfg.input_hw}) -> {'bf16' if use else 'fp32'}")
-    return use, t
+    return choose_bf16(cfg.bf16, model, (min(8, cfg.batch_size), 1, *cfg.input_hw), log)
 
 
 def _sync_elapsed(elapsed: float, world: int) -> float:
