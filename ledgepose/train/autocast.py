@@ -1,9 +1,9 @@
 """Whether bfloat16 autocast pays on this CPU, measured rather than assumed.
 
 bf16 autocast halves a training step on CPUs with AMX or AVX-512 BF16 and is many times
-slower where the CPU lacks them (emulated: a refiner step of 128 crops ran at ~40 crops/s
-on an AVX2-only AMD EPYC against ~250 in float32). Every trainer's default is ``"auto"``:
-time a few steps both ways on the model being trained and keep the faster.
+slower where the CPU lacks them (emulated: refiner steps of 128 crops ran at 40 crops/s on
+an AVX2-only AMD EPYC against 320 in float32, two threads). Every trainer's default is
+``"auto"``: time a few steps both ways on the model being trained and keep the faster.
 """
 
 from __future__ import annotations

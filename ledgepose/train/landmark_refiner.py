@@ -93,7 +93,7 @@ class RefinerTrainConfig:
             channels-last tensors: ``"auto"`` (measured at the start,
             :func:`ledgepose.train.autocast.choose_bf16`; one step of 128 crops on one
             thread took 0.62 s float32, 0.22 s bf16 on a CPU with AMX; on an AVX2-only CPU
-            bf16 ran ~6x slower than float32), ``"on"`` or ``"off"``.
+            bf16 ran 8x slower than float32: 40 against 320 crops/s), ``"on"`` or ``"off"``.
     """
 
     epochs: int = 200
@@ -594,7 +594,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="2: stride-2 convolutions instead of conv + max-pool (4x cheaper)")
     p.add_argument("--bf16", choices=BF16_MODES, default="auto",
                    help="bfloat16 autocast: auto (measured at the start; 2.8x faster with "
-                        "AMX, ~6x slower on an AVX2-only CPU), on, off")
+                        "AMX, 8x slower on an AVX2-only CPU), on, off")
     p.add_argument("--no-bf16", dest="bf16", action="store_const", const="off",
                    help="the same as --bf16 off")
     p.add_argument("--seed", type=int, default=0)
