@@ -372,8 +372,8 @@ class LandmarkDetector:
                 ``score_threshold``);
                 ``False``: the single-stage detector.
             refiner_threshold, tile_threshold: override the manifest's refiner and tile
-                probabilities (the shipped 0.85 / 0.90 accepted none of 1564 empty or fake
-                validation frames; 0.60 / 0.80 find more boards and accepted 2 of them; see
+                probabilities (the shipped 0.65 / 0.75 accepted none of 1764 empty or fake
+                validation frames; 0.50 / 0.50 find more boards and accepted 1 of them; see
                 the README).
 
         Raises:

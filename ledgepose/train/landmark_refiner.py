@@ -72,7 +72,8 @@ __all__ = ["RefinerTrainConfig", "read_truth", "make_crops", "crop_label", "jitt
            "augment_crops", "evaluate", "train", "ship_refiner", "mine_hard_boxes",
            "MINING_THRESHOLD", "cli"]
 
-# refiner class probability from which a wrong answer is mined (shipped: 0.85 / 0.90)
+# refiner class probability from which a wrong answer is mined (the refiner mined for
+# the shipped one ran at 0.85 / 0.90)
 MINING_THRESHOLD = 0.3
 
 
