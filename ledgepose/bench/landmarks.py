@@ -58,18 +58,13 @@ def make_scenes(n_per_level: int, n_fake: int, seed: int = 7, n_empty: int = 0
             frames.append(rgb)
             truths.append(t)
             i += 1
-    for j in range(n_fake):
-        cfg = LandmarkSceneConfig(brightness=float(LEVELS[j % len(LEVELS)]))
-        rgb, t = render_scene(seed * 1_000_003 + i, cfg, kind="fake")
-        frames.append(rgb)
-        truths.append(t)
-        i += 1
-    for j in range(n_empty):
-        cfg = LandmarkSceneConfig(brightness=float(LEVELS[j % len(LEVELS)]))
-        rgb, t = render_scene(seed * 1_000_003 + i, cfg, kind="none")
-        frames.append(rgb)
-        truths.append(t)
-        i += 1
+    for kind, n in (("fake", n_fake), ("none", n_empty)):
+        for j in range(n):
+            cfg = LandmarkSceneConfig(brightness=float(LEVELS[j % len(LEVELS)]))
+            rgb, t = render_scene(seed * 1_000_003 + i, cfg, kind=kind)
+            frames.append(rgb)
+            truths.append(t)
+            i += 1
     return frames, truths
 
 
