@@ -281,6 +281,15 @@ def test_train_cli_and_ship(folder, tmp_path):
     det = LandmarkDetector.from_pretrained(manifest=man)
     assert det.model.config.fc_features == 16 and det.refiner_sha256 == sub["sha256"]
     assert main(["train", "landmark-refiner", "--data", str(tmp_path / "nope")]) == 1
+    # --mine names folders of --data; the mined boxes are cached in --out
+    assert main(["train", "landmark-refiner", "--data", str(folder), "--mine",
+                 str(tmp_path)]) == 1
+    rc = main(["train", "landmark-refiner", "--data", str(folder), "--mine", str(folder),
+               "--out", str(tmp_path / "mined"), "--epochs", "1", "--batch-size", "8",
+               "--jitters", "1", "--limit", "4", "--bf16", "off"])
+    cache = json.loads((tmp_path / "mined" / f"hard_boxes_{folder.name}.json").read_text())
+    assert rc == 0 and cache["key"]["limit"] == 4 and set(cache["boxes"]) <= {
+        r["file"] for r in map(json.loads, (folder / "truth.jsonl").read_text().splitlines())}
     # fine-tuning from a checkpoint, on two folders at once
     rc = main(["train", "landmark-refiner", "--data", str(folder), str(folder), "--out",
                str(tmp_path / "ft"), "--epochs", "1", "--batch-size", "8", "--jitters", "1",

@@ -24,9 +24,9 @@ crop_square`, held in memory as uint8:
   proposals, both passes; :func:`mine_hard_boxes`: any class on a fake or empty scene, a
   wrong class or IoU < 0.5 on a landmark scene), the box itself plus
   ``hard_jitters`` jittered crops around each, labelled by the truth like every other crop
-  (mostly ``reject``). The false accepts left after distractor training were such boxes from
-  the fallback and tile looks (a logo, a dark patch taken for the T), which random and
-  proposal crops rarely hit;
+  (mostly ``reject``). The false accepts left after distractor training were such boxes (a
+  dark bar, a blob in a texture, letters taken for the T or the circles, in the first look
+  and in the tiles), which random and proposal crops rarely hit;
 * a crop that holds less than half of its board, or not the board's centre, is ``reject``.
 
 Augmentation per batch: flips and transposition carrying the boxes (every design is
@@ -290,9 +290,9 @@ def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
         ``file -> [box, ...]`` (frame px xyxy; boxes of IoU >= 0.7 with one already kept are
         dropped) for the scenes with a wrong answer.
     """
-    if detector is None:
-        from ledgepose.landmarks import LandmarkDetector
+    from ledgepose.landmarks import LandmarkDetector, _valid_box
 
+    if detector is None:
         detector = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads)
     if detector.refiner is None:
         raise ValueError("mining needs a detector with a refiner")
@@ -326,16 +326,12 @@ def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
                 box = [float(v) for v in shown[k]]
                 if all(_iou(box, b) < 0.7 for b in kept):
                     kept.append(box)
-            shown = [r if _valid(r) else s for r, s in zip(refined, shown, strict=True)]
+            shown = [r if _valid_box(r) else s for r, s in zip(refined, shown, strict=True)]
         done = start + len(chunk)
         if done % (batch_size * 40) < batch_size or done == len(rows):
             log(f"  mining {folder}: {done}/{len(rows)} scenes, {len(out)} with a wrong "
                 f"answer, {time.time() - t0:.0f} s")
     return out
-
-
-def _valid(box: np.ndarray) -> bool:
-    return bool(np.isfinite(box).all() and box[2] > box[0] and box[3] > box[1])
 
 
 # ----------------------------------------------------------------------------- augmentation
@@ -546,7 +542,8 @@ def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log
     the limit and the shipped weights' sha256, and is redone when any differs)."""
     from ledgepose.landmarks import read_manifest
 
-    entry = read_manifest()["models"][read_manifest()["default"]]
+    manifest = read_manifest()
+    entry = manifest["models"][manifest["default"]]
     key = {"folder": str(Path(folder).resolve()), "limit": limit,
            "threshold": MINING_THRESHOLD, "network": entry["sha256"],
            "refiner": entry.get("refiner", {}).get("sha256")}
