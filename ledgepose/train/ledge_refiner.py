@@ -32,6 +32,7 @@ from ledgepose.models.ledge_refiner import (
     ledge_refiner_loss,
     to_crop,
 )
+from ledgepose.train.autocast import BF16_MODES, choose_bf16
 from ledgepose.train.ledge_data import list_images
 
 __all__ = ["jitter_boxes", "random_boxes", "build_samples", "train_ledge_refiner", "box_iou"]
@@ -226,11 +227,13 @@ def train_ledge_refiner(train: dict[str, np.ndarray], val: dict[str, np.ndarray]
                         cfg: LedgeRefinerConfig | None = None, epochs: int = 30,
                         batch: int = 256, lr: float = 2e-3, max_minutes: float = 30.0,
                         threads: int = 1, seed: int = 0, recipe: dict[str, Any] | None = None,
-                        progress: bool = True) -> dict[str, Any]:
+                        progress: bool = True, bf16: str = "auto") -> dict[str, Any]:
     """Train on cut samples; writes ``best.pt`` / ``last.pt`` and ``history.json`` to ``out``.
 
     The schedule is a cosine over ``epochs`` or ``max_minutes``, whichever ends first (the
-    time budget is projected from the first epoch)."""
+    time budget is projected from the first epoch). ``bf16``: bfloat16 autocast of the forward
+    pass, ``"auto"`` (measured, :func:`ledgepose.train.autocast.choose_bf16`), ``"on"``,
+    ``"off"``."""
     cfg = cfg or LedgeRefinerConfig()
     torch.set_num_threads(threads)
     torch.manual_seed(seed)
@@ -240,6 +243,8 @@ def train_ledge_refiner(train: dict[str, np.ndarray], val: dict[str, np.ndarray]
     model = LedgeRefiner(cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
     x = torch.from_numpy(train["x"])
+    use_bf16, _ = choose_bf16(bf16, model, (min(batch, 64), *x.shape[1:]),
+                              print if progress else (lambda *a: None))
     fin, ftrue = torch.from_numpy(train["in_frac"]), torch.from_numpy(train["true_frac"])
     lab = torch.from_numpy(train["is_ledge"])
     n = len(x)
@@ -256,7 +261,7 @@ def train_ledge_refiner(train: dict[str, np.ndarray], val: dict[str, np.ndarray]
             frac_done = max(step / total, (time.time() - t0) / (60 * max_minutes))
             for grp in opt.param_groups:
                 grp["lr"] = lr * (0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * min(frac_done, 1))))
-            with torch.autocast("cpu", dtype=torch.bfloat16):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
                 pred = model(xb)
             parts = ledge_refiner_loss(pred.float(), fi, ft, lab[idx])
             opt.zero_grad(set_to_none=True)
@@ -337,6 +342,8 @@ def _parser() -> Any:
     p.add_argument("--max-minutes", type=float, default=30.0)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--bf16", choices=BF16_MODES, default="auto",
+                   help="bfloat16 autocast: auto (measured at the start), on, off")
     p.add_argument("--extra-data", action="append", default=[],
                    help="more labelled folders (repeatable): jittered samples, and the shipped "
                         "detector's boxes with --detector-boxes")
@@ -379,7 +386,7 @@ def cli(argv: list[str]) -> int:
               "train_samples": len(train["x"]), "val_samples": len(val["x"])}
     res = train_ledge_refiner(train, val, args.out, cfg, epochs=args.epochs, batch=args.batch,
                               lr=args.lr, max_minutes=args.max_minutes, threads=args.threads,
-                              seed=args.seed, recipe=recipe)
+                              seed=args.seed, recipe=recipe, bf16=args.bf16)
     best = max(res["history"], key=lambda r: r["score"])
     print("best " + json.dumps(best))
     if args.ship:
