@@ -344,14 +344,15 @@ def train(train_data: tuple, val_data: tuple, net_cfg: LandmarkNetConfig, cfg: T
 
 @torch.inference_mode()
 def _features(model: LandmarkNet, images_u8: torch.Tensor, flip: bool = False,
-              batch_size: int = 64) -> torch.Tensor:
-    """C4 features ``(N, 6272)`` (bfloat16) of uint8 images, optionally mirrored."""
+              batch_size: int = 64, use_bf16: bool = True) -> torch.Tensor:
+    """C4 features ``(N, 6272)`` of uint8 images, optionally mirrored, stored as bfloat16
+    (half the memory) whether or not they are computed under bf16 autocast."""
     model.eval()
     out = []
     for i in range(0, len(images_u8), batch_size):
         x = images_u8[i:i + batch_size].float() / 255
         x = (x.flip(-1) if flip else x).contiguous(memory_format=torch.channels_last)
-        with torch.autocast("cpu", dtype=torch.bfloat16):
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
             f = model.c4(model.c3(model.c2(model.c1(x))))
         out.append(f.flatten(1).to(torch.bfloat16))
     return torch.cat(out)
@@ -383,17 +384,18 @@ def train_head(backbone: str | Path, train_data: tuple, val_data: tuple,
     if not convs or any(not k.startswith(("fc1", "d1")) for k in missing):
         raise ValueError(f"{backbone} does not hold the conv layers C1-C4 of a LandmarkNet")
     images, boxes, classes = train_data
+    px = net_cfg.input_px
+    use_bf16, _ = choose_bf16(cfg.bf16, model, (min(cfg.batch_size, 16), 3, px, px), log)
     t0 = time.time()
-    feats = torch.cat([_features(model, images), _features(model, images, flip=True)])
+    feats = torch.cat([_features(model, images, use_bf16=use_bf16),
+                       _features(model, images, flip=True, use_bf16=use_bf16)])
     fboxes = torch.cat([boxes, torch.stack([1 - boxes[:, 2], boxes[:, 1], 1 - boxes[:, 0],
                                             boxes[:, 3]], -1)])
     fclasses = torch.cat([classes, classes])
-    vfeats = _features(model, val_data[0])
+    vfeats = _features(model, val_data[0], use_bf16=use_bf16)
     log(f"features of {len(feats)} training and {len(vfeats)} validation images in "
         f"{time.time() - t0:.0f} s")
     params = list(model.fc1.parameters()) + list(model.d1.parameters())
-    px = net_cfg.input_px
-    use_bf16, _ = choose_bf16(cfg.bf16, model, (min(cfg.batch_size, 16), 3, px, px), log)
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps = len(feats) // cfg.batch_size
     total, budget_s = steps * cfg.epochs, (cfg.max_minutes or 1e9) * 60
