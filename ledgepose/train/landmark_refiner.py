@@ -55,6 +55,7 @@ import cv2
 import numpy as np
 import torch
 
+from ledgepose.models.landmark_net import box_iou
 from ledgepose.models.landmark_refiner import (
     REJECT,
     LandmarkRefiner,
@@ -127,6 +128,16 @@ def read_truth(folder: str | Path, limit: int | None = None) -> list[dict[str, A
         raise ValueError(f"{path} not found: not a folder written by 'ledgepose synth landmarks'")
     rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     return rows[:limit]
+
+
+def _read_rgb(folder: str | Path, row: dict[str, Any]) -> np.ndarray:
+    """The scene image of a truth row as HxWx3 uint8 RGB (``ValueError`` naming the file
+    when it cannot be read)."""
+    path = Path(folder) / row["file"]
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ValueError(f"could not read image {path}")
+    return np.ascontiguousarray(bgr[..., ::-1])
 
 
 def jitter_box(box: np.ndarray, rng: np.random.Generator, cfg: RefinerTrainConfig
@@ -209,10 +220,7 @@ def make_crops(folder: str | Path, rcfg: RefinerConfig, cfg: RefinerTrainConfig,
     crops, classes, boxes, scene, kind = [], [], [], [], []
     t0 = time.time()
     for i, row in enumerate(rows):
-        bgr = cv2.imread(str(Path(folder) / row["file"]), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise ValueError(f"could not read image {Path(folder) / row['file']}")
-        rgb = np.ascontiguousarray(bgr[..., ::-1])
+        rgb = _read_rgb(folder, row)
         h, w = rgb.shape[:2]
         prop = None if proposals is None else proposals.get(row["file"])
         cands = _scene_boxes(row, w, h, rng, cfg, prop, (hard or {}).get(row["file"], ())) \
@@ -254,8 +262,7 @@ def detector_proposals(folder: str | Path, threshold: float, limit: int | None =
         if i and i % 1000 == 0:
             log(f"  detector proposals {folder}: {i}/{len(rows)} scenes, "
                 f"{time.time() - t0:.0f} s")
-        bgr = cv2.imread(str(Path(folder) / row["file"]), cv2.IMREAD_COLOR)
-        m = det(np.ascontiguousarray(bgr[..., ::-1]))
+        m = det(_read_rgb(folder, row))
         if m is not None and m.score >= threshold and m.box[2] > m.box[0] \
                 and m.box[3] > m.box[1]:
             out[row["file"]] = np.array(m.box, np.float64)
@@ -263,9 +270,9 @@ def detector_proposals(folder: str | Path, threshold: float, limit: int | None =
 
 
 def _iou(a: Any, b: Any) -> float:
-    """IoU of two xyxy boxes."""
-    return float(giou(torch.tensor([list(a)], dtype=torch.float64),
-                      torch.tensor([list(b)], dtype=torch.float64))[0][0])
+    """IoU of two xyxy boxes (:func:`ledgepose.models.landmark_net.box_iou` on sequences)."""
+    return float(box_iou(torch.tensor(list(a), dtype=torch.float64),
+                         torch.tensor(list(b), dtype=torch.float64)))
 
 
 def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
@@ -301,12 +308,7 @@ def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
     t0 = time.time()
     for start in range(0, len(rows), batch_size):
         chunk = rows[start:start + batch_size]
-        frames = []
-        for row in chunk:
-            bgr = cv2.imread(str(Path(folder) / row["file"]), cv2.IMREAD_COLOR)
-            if bgr is None:
-                raise ValueError(f"could not read image {Path(folder) / row['file']}")
-            frames.append(np.ascontiguousarray(bgr[..., ::-1]))
+        frames = [_read_rgb(folder, row) for row in chunk]
         owners, images, shown = [], [], []
         for j, boxes in enumerate(detector.proposals(frames)):
             owners += [j] * len(boxes)
