@@ -583,13 +583,53 @@ def test_mining_keeps_the_wrong_confident_boxes(folder):
         calls.append(len(crops))
         return torch.tensor(script)
     det.refiner_raw = refiner_raw
-    mined = mine_hard_boxes(folder, detector=det, batch_size=len(rows), log=lambda *a: None)
+    mined = mine_hard_boxes(folder, detector=det, batch_size=len(rows), log=lambda *a: None,
+                            miss_threshold=None)
     assert calls == [len(script)] * 2  # both passes, one batch each
     assert mined.keys() == expect.keys()
     for f, want in expect.items():
         np.testing.assert_allclose(mined[f], want, atol=1e-6)
     with pytest.raises(ValueError, match="refiner"):
         mine_hard_boxes(folder, detector=_plain_detector())
+
+
+def test_mining_keeps_the_missed_boards(folder):
+    from ledgepose.train.landmark_refiner import MISS_THRESHOLD, mine_hard_boxes, read_truth
+
+    rows = read_truth(folder)
+    det = _plain_detector(refiner=LandmarkRefiner(), refiner_passes=1)
+    script, boxes, expect = [], {}, {}
+    n_board = 0
+    for row in rows:
+        if row["label"] >= 0:
+            t = np.asarray(row["box"], np.float64)
+            shifted = t + 0.25 * (t[2] - t[0]) * np.array([1, 0, 1, 0])  # IoU 0.6 with the truth
+            far = np.array([t[2] + 50, t[3] + 50, t[2] + 90, t[3] + 90])
+            boxes[row["file"]] = [shifted, far]
+            # the shifted box: rejected, or its class below MISS_THRESHOLD (both missed);
+            # the far box rightly rejected; the true box itself (mining adds it) sure and right
+            first = _logits(REJECT, 0.9) if n_board % 2 else \
+                _logits(row["label"], MISS_THRESHOLD - 0.1)
+            script += [first, _logits(REJECT, 0.9), _logits(row["label"], 0.95)]
+            expect[row["file"]] = [shifted]
+            n_board += 1
+        else:
+            boxes[row["file"]] = [np.array([4.0, 4.0, 40.0, 40.0])]
+            script.append(_logits(REJECT, 0.9))
+    assert n_board >= 2
+    order = iter(rows)
+    det.proposals = lambda frames: [list(boxes[next(order)["file"]]) for _ in frames]
+    shown = []
+
+    def refiner_raw(crops):
+        shown.append(len(crops))
+        return torch.tensor(script)
+    det.refiner_raw = refiner_raw
+    mined = mine_hard_boxes(folder, detector=det, batch_size=len(rows), log=lambda *a: None)
+    assert shown == [len(script)]  # the true box went through with the proposals
+    assert mined.keys() == expect.keys()
+    for f, want in expect.items():
+        np.testing.assert_allclose(mined[f], want, atol=1e-6)
 
 
 def test_make_crops_adds_the_hard_boxes(folder):

@@ -108,3 +108,26 @@ def test_train_init_fine_tunes_given_weights(folder, tmp_path):
     assert main([*args[:-4], "--fc", "32", "--out", str(tmp_path / "x"), "--init",
                  str(out / "best.pt")]) == 2
     assert main([*args, "--out", str(tmp_path / "y"), "--init", str(tmp_path / "no.pt")]) == 2
+
+
+def test_head_only_training_keeps_the_backbone(folder, tmp_path):
+    base = ["train", "landmarks", "--data", str(folder), "--val", str(folder), "--epochs", "1",
+            "--batch-size", "4"]
+    assert main([*base, "--fc", "16", "--out", str(tmp_path / "bb")]) == 0
+    backbone = tmp_path / "bb" / "best.pt"
+    assert main([*base, "--fc", "32", "--lr", "0.01", "--out", str(tmp_path / "head"),
+                 "--head-only-from", str(backbone)]) == 0
+    a = torch.load(backbone, weights_only=True)
+    b = torch.load(tmp_path / "head" / "best.pt", weights_only=True)
+    assert b["config"]["fc_features"] == 32
+    assert b["metrics"]["head_only_from"] == str(backbone)
+    convs = [k for k in a["model"] if k.split(".")[0] in ("c1", "c2", "c3", "c4")]
+    assert convs and {k for k in b["model"] if k.split(".")[0] in ("c1", "c2", "c3", "c4")} \
+        == set(convs)
+    for k in convs:  # the frozen convolutions come back exactly
+        torch.testing.assert_close(a["model"][k], b["model"][k], msg=k)
+    # a file that holds no LandmarkNet, or no file: exit status 2 with the reason
+    torch.save({"model": {"w": torch.zeros(1)}}, tmp_path / "other.pt")
+    for bad in (tmp_path / "other.pt", tmp_path / "missing.pt"):
+        assert main([*base, "--fc", "32", "--out", str(tmp_path / "z"),
+                     "--head-only-from", str(bad)]) == 2

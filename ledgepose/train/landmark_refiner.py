@@ -71,11 +71,14 @@ from ledgepose.train.landmarks import _colour_jitter, _Ema, _flip_turn, _lr_fact
 
 __all__ = ["RefinerTrainConfig", "read_truth", "make_crops", "crop_label", "jitter_box",
            "augment_crops", "evaluate", "train", "ship_refiner", "mine_hard_boxes",
-           "MINING_THRESHOLD", "cli"]
+           "MINING_THRESHOLD", "MISS_THRESHOLD", "cli"]
 
 # refiner class probability from which a wrong answer is mined (the refiner mined for
 # the shipped one ran at 0.85 / 0.90)
 MINING_THRESHOLD = 0.3
+# a board shown well (IoU >= 0.5) whose true class gets less than this is mined as missed
+# (above the shipped thresholds, 0.65 / 0.75, so near misses count too)
+MISS_THRESHOLD = 0.8
 
 
 @dataclass(frozen=True)
@@ -277,16 +280,24 @@ def _iou(a: Any, b: Any) -> float:
 
 def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
                     limit: int | None = None, threads: int = 1, batch_size: int = 32,
-                    detector: Any = None, log=print) -> dict[str, list[list[float]]]:
+                    detector: Any = None, log=print,
+                    miss_threshold: float | None = MISS_THRESHOLD
+                    ) -> dict[str, list[list[float]]]:
     """The boxes the shipped refiner answers wrongly on a folder's scenes.
 
     Every box the detector could show the refiner (:meth:`ledgepose.LandmarkDetector.
     proposals`: the network's three best on the frame and on each corner tile) goes through
     the refiner's two passes as the detector runs them (the second crops around the first's
-    box); a pass whose class is not ``reject``, with a probability >= ``threshold`` (lower than
-    the shipped thresholds, so near misses count too), and that is wrong (any class on a fake
-    or empty scene; a wrong class or IoU < 0.5 with the truth on a landmark scene) gives the
-    box that pass was shown.
+    box). Two kinds of wrong answer give the box that pass was shown:
+
+    - a false accept: a class other than ``reject`` with a probability >= ``threshold``
+      (lower than the shipped thresholds, so near misses count too) that is wrong (any class
+      on a fake or empty scene; a wrong class or IoU < 0.5 with the truth on a landmark
+      scene);
+    - a missed board (``miss_threshold``; ``None``: off): on a landmark scene, a box of IoU
+      >= 0.5 with the truth (the true box itself is shown too) whose true class gets a
+      probability below ``miss_threshold``: small, dark or washed-out boards the refiner
+      rejects even when the network found them.
 
     Args:
         folder: a ``ledgepose synth landmarks`` folder.
@@ -306,11 +317,15 @@ def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
     rows = read_truth(folder, limit)
     out: dict[str, list[list[float]]] = {}
     t0 = time.time()
+    n_missed = 0
     for start in range(0, len(rows), batch_size):
         chunk = rows[start:start + batch_size]
         frames = [_read_rgb(folder, row) for row in chunk]
         owners, images, shown = [], [], []
         for j, boxes in enumerate(detector.proposals(frames)):
+            row = chunk[j]
+            if miss_threshold is not None and row["label"] >= 0 and row.get("box"):
+                boxes = [*boxes, np.asarray(row["box"], np.float64)]
             owners += [j] * len(boxes)
             images += [frames[j]] * len(boxes)
             shown += boxes
@@ -319,20 +334,24 @@ def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
             p, c = probs.max(-1)
             for k, j in enumerate(owners):
                 row = chunk[j]
-                if int(c[k]) == REJECT or float(p[k]) < threshold:
-                    continue
-                if row["label"] >= 0 and row.get("box") and int(c[k]) == row["label"] \
-                        and _iou(refined[k], row["box"]) >= 0.5:
+                board = row["label"] >= 0 and bool(row.get("box"))
+                wrong = int(c[k]) != REJECT and float(p[k]) >= threshold and not (
+                    board and int(c[k]) == row["label"] and _iou(refined[k], row["box"]) >= 0.5)
+                missed = (miss_threshold is not None and board and not wrong
+                          and float(probs[k, row["label"]]) < miss_threshold
+                          and _iou(shown[k], row["box"]) >= 0.5)
+                if not (wrong or missed):
                     continue
                 kept = out.setdefault(row["file"], [])
                 box = [float(v) for v in shown[k]]
                 if all(_iou(box, b) < 0.7 for b in kept):
                     kept.append(box)
+                    n_missed += missed
             shown = [r if _valid_box(r) else s for r, s in zip(refined, shown, strict=True)]
         done = start + len(chunk)
         if done % (batch_size * 40) < batch_size or done == len(rows):
             log(f"  mining {folder}: {done}/{len(rows)} scenes, {len(out)} with a wrong "
-                f"answer, {time.time() - t0:.0f} s")
+                f"answer ({n_missed} missed-board boxes), {time.time() - t0:.0f} s")
     return out
 
 
@@ -547,7 +566,8 @@ def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log
     manifest = read_manifest()
     entry = manifest["models"][manifest["default"]]
     key = {"folder": str(Path(folder).resolve()), "limit": limit,
-           "threshold": MINING_THRESHOLD, "network": entry["sha256"],
+           "threshold": MINING_THRESHOLD, "miss_threshold": MISS_THRESHOLD,
+           "network": entry["sha256"],
            "refiner": entry.get("refiner", {}).get("sha256")}
     cache = out / f"hard_boxes_{Path(folder).resolve().name}.json"
     if cache.is_file():

@@ -377,9 +377,12 @@ def train_head(backbone: str | Path, train_data: tuple, val_data: tuple,
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
+    if not Path(backbone).is_file():
+        raise ValueError(f"--head-only-from: no such checkpoint {backbone}")
     ck = torch.load(backbone, map_location="cpu", weights_only=True)
     model = LandmarkNet(net_cfg).to(memory_format=torch.channels_last)
-    convs = {k: v for k, v in ck["model"].items() if k.split(".")[0] in ("c1", "c2", "c3", "c4")}
+    state = ck.get("model", {}) if isinstance(ck, dict) else {}
+    convs = {k: v for k, v in state.items() if k.split(".")[0] in ("c1", "c2", "c3", "c4")}
     missing = model.load_state_dict(convs, strict=False).missing_keys
     if not convs or any(not k.startswith(("fc1", "d1")) for k in missing):
         raise ValueError(f"{backbone} does not hold the conv layers C1-C4 of a LandmarkNet")
@@ -470,16 +473,16 @@ def cli(argv: list[str]) -> int:
           f"in {time.time() - t0:.0f} s; config {asdict(net_cfg)}; recipe {asdict(cfg)}",
           flush=True)
     log = lambda s: print(s, flush=True)  # noqa: E731
-    if args.head_only_from:
-        _, best = train_head(args.head_only_from, train_data, val_data, net_cfg, cfg, args.out,
-                             log=log)
-    else:
-        try:
+    try:
+        if args.head_only_from:
+            _, best = train_head(args.head_only_from, train_data, val_data, net_cfg, cfg,
+                                 args.out, log=log)
+        else:
             _, best = train(train_data, val_data, net_cfg, cfg, args.out, log=log,
                             init=args.init)
-        except ValueError as exc:
-            print(f"ledgepose train landmarks: {exc}", flush=True)
-            return 2
+    except ValueError as exc:
+        print(f"ledgepose train landmarks: {exc}", flush=True)
+        return 2
     print("best " + json.dumps(best), flush=True)
     if args.weights_out:
         from ledgepose.landmarks import export_weights
