@@ -290,6 +290,15 @@ def test_train_cli_and_ship(folder, tmp_path):
     cache = json.loads((tmp_path / "mined" / f"hard_boxes_{folder.name}.json").read_text())
     assert rc == 0 and cache["key"]["limit"] == 4 and set(cache["boxes"]) <= {
         r["file"] for r in map(json.loads, (folder / "truth.jsonl").read_text().splitlines())}
+    assert cache["key"]["miss_threshold"] == 0.8
+    # --miss-threshold 0: false accepts only, a cache of its own; out of range: exit 1
+    rc = main(["train", "landmark-refiner", "--data", str(folder), "--mine", str(folder),
+               "--out", str(tmp_path / "mined0"), "--epochs", "1", "--batch-size", "8",
+               "--jitters", "1", "--limit", "4", "--bf16", "off", "--miss-threshold", "0"])
+    cache = json.loads((tmp_path / "mined0" / f"hard_boxes_{folder.name}.json").read_text())
+    assert rc == 0 and cache["key"]["miss_threshold"] is None
+    assert main(["train", "landmark-refiner", "--data", str(folder), "--mine", str(folder),
+                 "--miss-threshold", "1.5"]) == 1
     # fine-tuning from a checkpoint, on two folders at once
     rc = main(["train", "landmark-refiner", "--data", str(folder), str(folder), "--out",
                str(tmp_path / "ft"), "--epochs", "1", "--batch-size", "8", "--jitters", "1",

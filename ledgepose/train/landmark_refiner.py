@@ -22,11 +22,14 @@ crop_square`, held in memory as uint8:
 * optionally (``--mine``) hard examples: the boxes on which the shipped refiner answers
   wrongly at a low threshold, among everything the detector could show it (network and tile
   proposals, both passes; :func:`mine_hard_boxes`: any class on a fake or empty scene, a
-  wrong class or IoU < 0.5 on a landmark scene), the box itself plus
-  ``hard_jitters`` jittered crops around each, labelled by the truth like every other crop
-  (mostly ``reject``). The false accepts left after distractor training were such boxes (a
+  wrong class or IoU < 0.5 on a landmark scene; and missed boards: a box of IoU >= 0.5 with
+  the truth, the true box included, whose true class gets less than ``MISS_THRESHOLD``), the
+  box itself plus ``hard_jitters`` jittered crops around each, labelled by the truth like
+  every other crop. The false accepts left after distractor training were such boxes (a
   dark bar, a blob in a texture, letters taken for the T or the circles, in the first look
-  and in the tiles), which random and proposal crops rarely hit;
+  and in the tiles), which random and proposal crops rarely hit. The missed boards are small,
+  dark or washed-out ones (a refiner fine-tuned with them, in the tenth session, accepted more
+  boards and more negatives and was not shipped; see the README);
 * a crop that holds less than half of its board, or not the board's centre, is ``reject``.
 
 Augmentation per batch: flips and transposition carrying the boxes (every design is
@@ -557,16 +560,17 @@ def _concat(parts: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
     return out
 
 
-def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log
-           ) -> dict[str, list[list[float]]]:
+def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
+           miss_threshold: float | None = MISS_THRESHOLD) -> dict[str, list[list[float]]]:
     """:func:`mine_hard_boxes` on ``folder``, cached in ``out`` (the cache names the folder,
-    the limit and the shipped weights' sha256, and is redone when any differs)."""
+    the limit, the thresholds and the shipped weights' sha256, and is redone when any
+    differs)."""
     from ledgepose.landmarks import read_manifest
 
     manifest = read_manifest()
     entry = manifest["models"][manifest["default"]]
     key = {"folder": str(Path(folder).resolve()), "limit": limit,
-           "threshold": MINING_THRESHOLD, "miss_threshold": MISS_THRESHOLD,
+           "threshold": MINING_THRESHOLD, "miss_threshold": miss_threshold,
            "network": entry["sha256"],
            "refiner": entry.get("refiner", {}).get("sha256")}
     cache = out / f"hard_boxes_{Path(folder).resolve().name}.json"
@@ -575,7 +579,8 @@ def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log
         if data.get("key") == key:
             log(f"  mined boxes of {folder} from {cache}")
             return data["boxes"]
-    boxes = mine_hard_boxes(folder, limit=limit, threads=threads, log=log)
+    boxes = mine_hard_boxes(folder, limit=limit, threads=threads, log=log,
+                            miss_threshold=miss_threshold)
     out.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps({"key": key, "boxes": boxes}))
     log(f"  {sum(map(len, boxes.values()))} hard boxes on {len(boxes)} scenes of {folder}")
@@ -603,6 +608,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--mine", nargs="+", default=(), metavar="DIR",
                    help="mine hard boxes with the shipped detector on these --data folders "
                         "(cached as hard_boxes_<folder>.json in --out)")
+    p.add_argument("--miss-threshold", type=float, default=MISS_THRESHOLD,
+                   help="also mine boards shown well (IoU >= 0.5) whose true class gets less "
+                        "than this; 0: false accepts only (how the shipped refiner was mined)")
     p.add_argument("--hard-jitters", type=int, default=8,
                    help="jittered crops around each mined box (besides the box itself)")
     p.add_argument("--max-minutes", type=float, default=None)
@@ -643,6 +651,8 @@ def cli(argv: list[str]) -> int:
 
             start = load_refiner(args.init)
             rcfg, init = start.config, start.state_dict()
+        if not 0 <= args.miss_threshold <= 1:
+            raise ValueError(f"--miss-threshold must be in [0, 1], got {args.miss_threshold}")
         unknown = [m for m in args.mine if Path(m).resolve() not in
                    {Path(d).resolve() for d in args.data}]
         if unknown:
@@ -652,7 +662,8 @@ def cli(argv: list[str]) -> int:
         for folder in args.data:
             props = detector_proposals(folder, cfg.proposal_threshold, args.limit,
                                        args.threads, log) if args.proposals else None
-            hard = _mined(folder, Path(args.out), args.limit, args.threads, log) \
+            hard = _mined(folder, Path(args.out), args.limit, args.threads, log,
+                          args.miss_threshold or None) \
                 if Path(folder).resolve() in mined else None
             parts.append(make_crops(folder, rcfg, cfg, props, args.limit, log=log, hard=hard))
         data = _concat(parts)
