@@ -19,6 +19,7 @@ COMMANDS: dict[tuple[str, str | None], str] = {
     ("train", "ledge"): "ledgepose.train.ledge:cli",
     ("train", "landmarks"): "ledgepose.train.landmarks:cli",
     ("train", "landmark-refiner"): "ledgepose.train.landmark_refiner:cli",
+    ("train", "landmark-thresholds"): "ledgepose.train.landmark_thresholds:cli",
     ("train", "ledge-refiner"): "ledgepose.train.ledge_refiner:cli",
     ("train", "pair-ranker"): "ledgepose.train.pair_ranker:cli",
     ("train", "pose-verifier"): "ledgepose.train.pose_verifier:cli",
