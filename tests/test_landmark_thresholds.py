@@ -76,6 +76,22 @@ def test_offline_grid_matches_the_detector(folder):
         assert (grid[r, t]["right"], grid[r, t]["neg_accepted"]) == (right, accepted), (r, t)
 
 
+def test_detectors_the_grid_cannot_score(folder):
+    def fallback(r, t):
+        det = LandmarkDetector.from_pretrained(refiner_threshold=r, tile_threshold=t)
+        det.fallback_proposals = 3
+        return det
+
+    def no_tiles(r, t):
+        det = LandmarkDetector.from_pretrained(refiner_threshold=r, tile_threshold=t)
+        det.tile_fraction = 0.0
+        return det
+    with pytest.raises(ValueError, match="fallback_proposals"):
+        refiner_outcomes(fallback, [folder])
+    with pytest.raises(ValueError, match="tile look"):
+        refiner_outcomes(no_tiles, [folder])
+
+
 def test_levels_source_and_cli_errors(tmp_path, capsys):
     rows, frames = load_scenes("levels:71")
     assert len(rows) == len(frames) == 740

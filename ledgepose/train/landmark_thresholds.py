@@ -77,6 +77,9 @@ def refiner_outcomes(make_detector: Callable[[float, float], Any],
     tiles = make_detector(1.0, 0.0)  # the first look never accepted: the tiles always run
     if not tiles.tile_fraction:
         raise ValueError("the detector has no tile look (tile_fraction 0)")
+    if first.fallback_proposals > 1:  # its extra chances depend on the threshold itself
+        raise ValueError(f"fallback_proposals {first.fallback_proposals} cannot be scored "
+                         f"offline; the grid needs fallback_proposals = 1 (the shipped one)")
     out = []
     t0 = time.time()
     for source in sources:
