@@ -64,6 +64,7 @@ def test_offline_grid_matches_the_detector(folder):
     grid = {(g["refiner"], g["tile"]): g for g in threshold_grid(res)}
     assert len(grid) == len(GRID) ** 2
     _, frames = load_scenes(folder)
+    assert len(frames) == len(rows) and load_scenes(folder, frames=False)[1] is None
     for r, t in ((0.5, 0.5), (0.65, 0.75), (0.9, 0.6), (0.95, 0.95)):
         det = make(r, t)
         right = accepted = 0

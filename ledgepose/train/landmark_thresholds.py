@@ -33,11 +33,13 @@ __all__ = ["GRID", "load_scenes", "refiner_outcomes", "threshold_grid", "select_
 GRID = tuple(round(0.5 + 0.05 * i, 2) for i in range(10))  # 0.50 .. 0.95
 
 
-def load_scenes(source: str | Path) -> tuple[list[dict[str, Any]], list[np.ndarray]]:
+def load_scenes(source: str | Path, frames: bool = True
+                ) -> tuple[list[dict[str, Any]], list[np.ndarray] | None]:
     """Rows (``file``, ``label``, ``box``) and RGB frames of one validation source: a
     ``ledgepose synth landmarks`` folder, or ``levels:SEED``, the landmark bench's scene mix
     (:func:`ledgepose.bench.landmarks.make_scenes`: 60 boards per brightness 10..90, 100 fakes,
-    100 empty scenes) at another seed than the bench's."""
+    100 empty scenes) at another seed than the bench's. ``frames=False``: a folder's frames
+    are not read (``None``; rendered sources always come with theirs)."""
     from ledgepose.train.landmark_refiner import _read_rgb, read_truth
 
     text = str(source)
@@ -52,7 +54,7 @@ def load_scenes(source: str | Path) -> tuple[list[dict[str, Any]], list[np.ndarr
                 for i, t in enumerate(truths)]
         return rows, frames
     rows = read_truth(source)
-    return rows, [_read_rgb(source, row) for row in rows]
+    return rows, [_read_rgb(source, row) for row in rows] if frames else None
 
 
 def refiner_outcomes(make_detector: Callable[[float, float], Any],
@@ -70,7 +72,7 @@ def refiner_outcomes(make_detector: Callable[[float, float], Any],
         dicts with ``set``, ``file``, ``label`` (-1: no board), ``first``, ``tile``; "right"
         is the label and IoU >= 0.5 with the truth.
     """
-    from ledgepose.train.landmark_refiner import _iou
+    from ledgepose.train.landmark_refiner import _iou, _read_rgb
 
     first = make_detector(0.0, 0.0)
     first.tile_fraction = 0.0  # the first look alone
@@ -83,9 +85,12 @@ def refiner_outcomes(make_detector: Callable[[float, float], Any],
     out = []
     t0 = time.time()
     for source in sources:
-        rows, frames = load_scenes(source)
+        rows, frames = load_scenes(source, frames=False)
         for s in range(0, len(rows), batch_size):
-            chunk, fr = rows[s:s + batch_size], frames[s:s + batch_size]
+            chunk = rows[s:s + batch_size]
+            # a folder is read a batch at a time
+            fr = frames[s:s + batch_size] if frames is not None else \
+                [_read_rgb(source, row) for row in chunk]
             for row, a, b in zip(chunk, first.batch(fr), tiles.batch(fr), strict=True):
                 def answer(found, row=row):
                     if found is None:
