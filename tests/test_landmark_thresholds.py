@@ -57,7 +57,12 @@ def folder(tmp_path_factory):
 def test_offline_grid_matches_the_detector(folder):
     def make(r, t):
         return LandmarkDetector.from_pretrained(refiner_threshold=r, tile_threshold=t)
-    res = refiner_outcomes(make, [folder], batch_size=8, log=lambda *a: None)
+    det = make(0.65, 0.75)
+    fraction = det.tile_fraction
+    res = refiner_outcomes(det, [folder], batch_size=8, log=lambda *a: None)
+    # the caller's detector is left as it was
+    assert (det.refiner_threshold, det.tile_threshold, det.tile_fraction) == (0.65, 0.75,
+                                                                               fraction)
     rows = read_truth(folder)
     assert [r["file"] for r in res] == [r["file"] for r in rows]
     assert any(r["label"] < 0 for r in rows) and any(r["first"] for r in res)
@@ -78,27 +83,25 @@ def test_offline_grid_matches_the_detector(folder):
 
 
 def test_detectors_the_grid_cannot_score(folder):
-    def fallback(r, t):
-        det = LandmarkDetector.from_pretrained(refiner_threshold=r, tile_threshold=t)
-        det.fallback_proposals = 3
-        return det
-
-    def no_tiles(r, t):
-        det = LandmarkDetector.from_pretrained(refiner_threshold=r, tile_threshold=t)
-        det.tile_fraction = 0.0
-        return det
+    fallback = LandmarkDetector.from_pretrained()
+    fallback.fallback_proposals = 3
+    no_tiles = LandmarkDetector.from_pretrained()
+    no_tiles.tile_fraction = 0.0
     with pytest.raises(ValueError, match="fallback_proposals"):
         refiner_outcomes(fallback, [folder])
     with pytest.raises(ValueError, match="tile look"):
         refiner_outcomes(no_tiles, [folder])
+    with pytest.raises(ValueError, match="tile look"):
+        refiner_outcomes(LandmarkDetector.from_pretrained(refine=False), [folder])
 
 
 def test_levels_source_and_cli_errors(tmp_path, capsys):
     rows, frames = load_scenes("levels:71")
     assert len(rows) == len(frames) == 740
     assert sum(r["label"] >= 0 for r in rows) == 540 and rows[-1]["box"] is None
-    assert main(["train", "landmark-thresholds", "--val", "levels:7"]) == 1
-    assert "bench's own seed" in capsys.readouterr().out
+    for seven in ("levels:7", "levels:07"):
+        assert main(["train", "landmark-thresholds", "--val", seven]) == 1
+        assert "bench's own seed" in capsys.readouterr().out
     assert main(["train", "landmark-thresholds", "--val", str(tmp_path / "none")]) == 1
 
 

@@ -15,11 +15,12 @@ negative's probability. Validation only: never the bench's seed.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -57,15 +58,14 @@ def load_scenes(source: str | Path, frames: bool = True
     return rows, [_read_rgb(source, row) for row in rows] if frames else None
 
 
-def refiner_outcomes(make_detector: Callable[[float, float], Any],
-                     sources: Sequence[str | Path], batch_size: int = 32,
+def refiner_outcomes(detector: Any, sources: Sequence[str | Path], batch_size: int = 32,
                      log=print) -> list[dict[str, Any]]:
     """Per frame: the first look's answer and the tile look's answer, each
     ``[probability, right, label]`` or ``None``.
 
     Args:
-        make_detector: ``(refiner_threshold, tile_threshold) -> LandmarkDetector`` with a
-            refiner and tiles, built the same way both times.
+        detector: a :class:`ledgepose.LandmarkDetector` with a refiner and tiles (its own
+            thresholds are not used: both looks are recorded at 0, on shallow copies).
         sources: see :func:`load_scenes`.
 
     Returns:
@@ -74,14 +74,15 @@ def refiner_outcomes(make_detector: Callable[[float, float], Any],
     """
     from ledgepose.train.landmark_refiner import _iou, _read_rgb
 
-    first = make_detector(0.0, 0.0)
-    first.tile_fraction = 0.0  # the first look alone
-    tiles = make_detector(1.0, 0.0)  # the first look never accepted: the tiles always run
-    if not tiles.tile_fraction:
-        raise ValueError("the detector has no tile look (tile_fraction 0)")
-    if first.fallback_proposals > 1:  # its extra chances depend on the threshold itself
-        raise ValueError(f"fallback_proposals {first.fallback_proposals} cannot be scored "
+    if detector.refiner is None or not detector.tile_fraction:
+        raise ValueError("the detector has no tile look (no refiner, or tile_fraction 0)")
+    if detector.fallback_proposals > 1:  # its extra chances depend on the threshold itself
+        raise ValueError(f"fallback_proposals {detector.fallback_proposals} cannot be scored "
                          f"offline; the grid needs fallback_proposals = 1 (the shipped one)")
+    tiles = copy.copy(detector)  # the sessions and networks are shared, not rebuilt
+    tiles.refiner_threshold = tiles.tile_threshold = 0.0
+    first = copy.copy(tiles)
+    first.tile_fraction = 0.0  # the first look alone
     out = []
     t0 = time.time()
     for source in sources:
@@ -91,7 +92,9 @@ def refiner_outcomes(make_detector: Callable[[float, float], Any],
             # a folder is read a batch at a time
             fr = frames[s:s + batch_size] if frames is not None else \
                 [_read_rgb(source, row) for row in chunk]
-            for row, a, b in zip(chunk, first.batch(fr), tiles.batch(fr), strict=True):
+            looks: list[Any] = [None] * len(fr)
+            tiles._tiles(looks, fr, {})  # the tile look alone, as if the first found nothing
+            for row, a, b in zip(chunk, first.batch(fr), looks, strict=True):
                 def answer(found, row=row):
                     if found is None:
                         return None
@@ -177,15 +180,12 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--json", default=None, help="write the grid and every outcome here")
     args = p.parse_args(argv)
     try:
-        if "levels:7" in args.val:
+        if any(v.startswith("levels:") and int(v[7:]) == 7 for v in args.val):
             raise ValueError("levels:7 is the bench's own seed; choose on another")
         manifest = _candidate_manifest(args.refiner) if args.refiner else None
-
-        def make(r: float, t: float) -> LandmarkDetector:
-            return LandmarkDetector.from_pretrained(runtime="onnx", threads=args.threads,
-                                                    manifest=manifest, refiner_threshold=r,
-                                                    tile_threshold=t)
-        res = refiner_outcomes(make, args.val, log=lambda s: print(s, flush=True))
+        det = LandmarkDetector.from_pretrained(runtime="onnx", threads=args.threads,
+                                               manifest=manifest)
+        res = refiner_outcomes(det, args.val, log=lambda s: print(s, flush=True))
     except (ValueError, FileNotFoundError) as exc:
         print(f"ledgepose train landmark-thresholds: {exc}")
         return 1
