@@ -183,8 +183,12 @@ def cli(argv: list[str]) -> int:
         if any(v.startswith("levels:") and int(v[7:]) == 7 for v in args.val):
             raise ValueError("levels:7 is the bench's own seed; choose on another")
         manifest = _candidate_manifest(args.refiner) if args.refiner else None
-        det = LandmarkDetector.from_pretrained(runtime="onnx", threads=args.threads,
-                                               manifest=manifest)
+        try:
+            det = LandmarkDetector.from_pretrained(runtime="onnx", threads=args.threads,
+                                                   manifest=manifest)
+        finally:  # the weights are in memory now: drop the temporary copy
+            if manifest is not None:
+                shutil.rmtree(manifest.parent, ignore_errors=True)
         res = refiner_outcomes(det, args.val, log=lambda s: print(s, flush=True))
     except (ValueError, FileNotFoundError) as exc:
         print(f"ledgepose train landmark-thresholds: {exc}")
