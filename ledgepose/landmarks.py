@@ -48,6 +48,7 @@ from ledgepose.checks import as_numpy_frame, describe
 from ledgepose.models.landmark_net import (
     LandmarkNet,
     LandmarkNetConfig,
+    box_iou,
     decode_landmarks,
     fuse_bn,
     landmark_candidates,
@@ -73,7 +74,7 @@ from ledgepose.weights import read_manifest as _read_manifest
 __all__ = [
     "LandmarkDetector", "MANIFEST", "weights_dir", "sha256_file", "load_weights",
     "export_weights", "write_shipped", "read_manifest", "cli_export", "load_refiner",
-    "resize_square",
+    "resize_square", "RIGHT_IOU", "is_right",
 ]
 
 MANIFEST = "landmarks_manifest.json"  # in ledgepose.models' weights/ folder
@@ -84,6 +85,31 @@ DEFAULT_REFINER_PASSES = 2  # on lm_val the second pass gains 1.5 points of accu
 DEFAULT_FALLBACK_PROPOSALS = 1  # 1: no fallback; the manifest says what is shipped
 DEFAULT_TILE_CANDIDATES = 3  # boxes per tile in the second look
 DEFAULT_TILE_PROPOSALS = 2  # of them refined per frame
+
+
+RIGHT_IOU = 0.5  # a found landmark is right when its label is and its box overlaps this much
+
+
+def is_right(label: str | int | None, box: Any, true_label: str | int | None,
+             true_box: Any) -> bool:
+    """The accuracy rule of the bench, the threshold selection and the mining: the label is
+    the true one and the IoU of ``box`` with ``true_box`` (xyxy, any units) is at least
+    :data:`RIGHT_IOU`.
+
+    Labels are names of :data:`ledgepose.LANDMARK_CLASSES` or their indices; ``None``, a
+    negative index, ``"fake"`` or ``"none"`` (no board) is never right.
+    """
+    def name(v: str | int | None) -> str | None:
+        if isinstance(v, str):
+            return v if v in LANDMARK_CLASSES else None
+        return LANDMARK_CLASSES[int(v)] if v is not None and 0 <= int(v) < REJECT else None
+
+    want = name(true_label)
+    if want is None or name(label) != want or box is None or true_box is None:
+        return False
+    a = torch.tensor([float(v) for v in box], dtype=torch.float64)
+    b = torch.tensor([float(v) for v in true_box], dtype=torch.float64)
+    return float(box_iou(a, b)) >= RIGHT_IOU
 
 
 def read_manifest(path: str | Path | None = None) -> dict[str, Any]:

@@ -49,7 +49,7 @@ from ledgepose.types import LANDMARK_CLASSES
 __all__ = [
     "RefinerConfig", "DEFAULT_REFINER_CONFIG", "REFINER_CLASSES", "REJECT", "LandmarkRefiner",
     "crop_square", "crop_to_frame_boxes", "frame_to_crop_boxes", "decode_refiner",
-    "refiner_loss", "giou", "box_l1_giou",
+    "refiner_loss", "giou", "box_l1_giou", "normalize_crops",
 ]
 
 REFINER_CLASSES: tuple[str, ...] = (*LANDMARK_CLASSES, "reject")
@@ -70,6 +70,9 @@ class RefinerConfig:
             ``input_px`` and area-averages down (no aliasing when the crop is shrunk).
         conv_stride: 1: each stage is a stride-1 conv then a 2x2 max-pool (16 M
             multiply-adds at 64 px); 2: a stride-2 conv and no pool (4 M, ~4x cheaper).
+        normalize: standardise each crop before the first convolution (see
+            :func:`normalize_crops`), so that the paper's brightness scale, an affine change
+            of every pixel, leaves the crop the network sees unchanged.
     """
 
     input_px: int = 64
@@ -79,6 +82,7 @@ class RefinerConfig:
     dropout: float = 0.1
     max_supersample: int = 4
     conv_stride: int = 1
+    normalize: bool = False
 
     def __post_init__(self) -> None:
         if self.input_px < 16 or self.input_px % 16:
@@ -94,6 +98,28 @@ class RefinerConfig:
 
 
 DEFAULT_REFINER_CONFIG = RefinerConfig()
+
+
+CROP_STD_FLOOR = 0.004  # added to a crop's standard deviation (about one grey level of 255)
+
+
+def normalize_crops(x: torch.Tensor) -> torch.Tensor:
+    """Per-crop standardisation: ``(x - mean) / (std + 0.004) * 0.25 + 0.5`` with the mean and
+    standard deviation of each crop over its channels and pixels.
+
+    One affine map per crop, the same for the three channels, so colours keep their relations
+    while brightness and contrast are undone: the paper's brightness scale (``x * b / 50`` at
+    ``b <= 50``, ``x + (1 - x) (b - 50) / 50`` above) is such a map, so a board at brightness 10
+    or 90 reaches the first convolution as it would at 50, up to 8-bit quantisation and the
+    sensor noise, which is amplified with it. The output has mean 0.5 and standard deviation
+    about 0.25, the statistics of a typical crop at brightness 50, so weights trained on plain
+    ``[0, 1]`` crops are a good start for fine-tuning.
+
+    Shape: ``(B, 3, S, S)`` -> ``(B, 3, S, S)``.
+    """
+    mean = x.mean(dim=(1, 2, 3), keepdim=True)
+    std = (x - mean).square().mean(dim=(1, 2, 3), keepdim=True).sqrt()
+    return (x - mean) / (std + CROP_STD_FLOOR) * 0.25 + 0.5
 
 
 def _conv(c_in: int, c_out: int, stride: int = 1) -> nn.Sequential:
@@ -138,6 +164,8 @@ class LandmarkRefiner(nn.Module):
             self.fc2.weight[-4:] *= 0.1
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.config.normalize:
+            x = normalize_crops(x)
         f = self.features(x).flatten(1)
         return self.fc2(self.drop(F.leaky_relu(self.fc1(f), 0.1)))
 

@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from ledgepose.models.landmark_refiner import (
     decode_refiner,
     frame_to_crop_boxes,
     giou,
+    normalize_crops,
     refiner_loss,
 )
 
@@ -83,6 +85,48 @@ def test_config_errors_and_json_round_trip():
         RefinerConfig(context=0.0)
     cfg = RefinerConfig(channels=[8, 16, 32, 64])  # as read back from JSON
     assert cfg.channels == (8, 16, 32, 64) and hash(cfg)
+
+
+def test_normalized_crops_undo_the_brightness_scale():
+    from ledgepose.synth.landmarks import apply_brightness
+
+    rng = np.random.default_rng(3)
+    frame = render_scene(5)[0]
+    crop, _ = crop_square(frame, np.array([200.0, 150, 330, 280]))
+    x = crop.astype(np.float32) / 255
+    looks = {b: torch.from_numpy(apply_brightness(x, b).transpose(2, 0, 1)[None].copy())
+             for b in (10, 50, 90)}
+    out = {b: normalize_crops(v) for b, v in looks.items()}
+    for b, v in out.items():  # mean 0.5, std 0.25 * s / (s + 0.004) for a crop's std s
+        s_b = float(looks[b].std(unbiased=False))
+        assert abs(float(v.mean()) - 0.5) < 1e-5, b
+        assert abs(float(v.std(unbiased=False)) - 0.25 * s_b / (s_b + 0.004)) < 1e-4, b
+    # brightness 10 and 90 are affine maps of every pixel (std 0.031 here against 0.153 at
+    # 50): undone up to the std floor and 8-bit rounding
+    for b in (10, 90):
+        assert float((looks[b] - looks[50]).abs().mean()) > 0.1
+        assert float((out[b] - out[50]).abs().mean()) < 0.03, b
+        assert float((out[b] - out[50]).abs().max()) < 0.05, b
+    # the map is per crop: two crops in one batch do not mix
+    two = torch.cat([looks[10], looks[90]])
+    assert torch.allclose(normalize_crops(two), torch.cat([out[10], out[90]]), atol=1e-6)
+    # a flat crop is not blown up: its spread stays below the floor's
+    flat = torch.full((1, 3, 64, 64), 0.3) + 1e-3 * torch.from_numpy(
+        rng.standard_normal((1, 3, 64, 64)).astype(np.float32))
+    assert float(normalize_crops(flat).std()) < 0.25 * 0.001 / 0.004 * 1.1
+    # trained weights: with the standardisation on they answer nearly the same at brightness
+    # 10 as at 50; without it they do not
+    from ledgepose.landmarks import load_refiner
+
+    plain = load_refiner(weights_dir() / "landmark_refiner.pt")
+    norm = LandmarkRefiner(replace(plain.config, normalize=True)).eval()
+    norm.load_state_dict(plain.state_dict())
+    with torch.no_grad():
+        d_norm = (norm(looks[10]) - norm(looks[50])).abs().max()
+        d_plain = (plain(looks[10]) - plain(looks[50])).abs().max()
+    assert float(d_norm) < 0.25 * float(d_plain)
+    assert RefinerConfig(**{k: v for k, v in json.loads(json.dumps(
+        {"input_px": 64, "normalize": True})).items()}).normalize
 
 
 def test_giou_known_values():
@@ -304,6 +348,18 @@ def test_train_cli_and_ship(folder, tmp_path):
                str(tmp_path / "ft"), "--epochs", "1", "--batch-size", "8", "--jitters", "1",
                "--init", str(out / "best.pt"), "--lr", "0"])
     assert rc == 0
+    assert torch.load(tmp_path / "ft" / "best.pt", weights_only=True)["config"]["normalize"] \
+        is False
+    # --normalize with --init switches the loaded refiner's standardisation on
+    rc = main(["train", "landmark-refiner", "--data", str(folder), "--out",
+               str(tmp_path / "ftn"), "--epochs", "1", "--batch-size", "8", "--jitters", "1",
+               "--init", str(out / "best.pt"), "--lr", "0", "--normalize", "--limit", "4"])
+    ck = torch.load(tmp_path / "ftn" / "best.pt", weights_only=True)
+    assert rc == 0 and ck["config"]["normalize"] is True
+    from ledgepose.landmarks import load_refiner
+
+    ship_refiner(tmp_path / "ftn" / "best.pt", tmp_path / "refn.pt", manifest=man)
+    assert load_refiner(tmp_path / "refn.pt").config.normalize
     before = torch.load(out / "best.pt", weights_only=True)["model"]
     after = torch.load(tmp_path / "ft" / "best.pt", weights_only=True)["model"]
     # lr 0: the weights stay the checkpoint's (up to the weight average's rounding); only
@@ -351,6 +407,14 @@ def test_refiner_onnx_parity():
         x = rng.uniform(0, 1, (b, 3, 64, 64)).astype(np.float32)
         np.testing.assert_allclose(det_o.refiner_raw(x).numpy(), det_t.refiner_raw(x).numpy(),
                                    rtol=1e-3, atol=1e-5)
+    # a normalising refiner exports its per-crop standardisation
+    torch.manual_seed(1)
+    norm = LandmarkRefiner(RefinerConfig(normalize=True)).eval()
+    det_t = _plain_detector(refiner=norm)
+    det_o = LandmarkDetector(det_t.model, runtime="onnx", refiner=norm)
+    x = rng.uniform(0, 0.2, (3, 3, 64, 64)).astype(np.float32)
+    np.testing.assert_allclose(det_o.refiner_raw(x).numpy(), det_t.refiner_raw(x).numpy(),
+                               rtol=1e-3, atol=1e-4)
     # folded BN keeps the unfused network's output
     fresh = LandmarkRefiner().eval()
     x = torch.rand(2, 3, 64, 64)

@@ -1,11 +1,13 @@
 from __future__ import annotations
 
 import json
+import tempfile
+from pathlib import Path
 
 import pytest
 
 from ledgepose.cli import main
-from ledgepose.landmarks import LandmarkDetector
+from ledgepose.landmarks import LandmarkDetector, weights_dir
 from ledgepose.synth.landmarks import LandmarkSceneConfig, write_dataset
 from ledgepose.train.landmark_refiner import _iou, read_truth
 from ledgepose.train.landmark_thresholds import (
@@ -112,3 +114,19 @@ def test_cli_writes_the_grid(folder, tmp_path, capsys):
     assert len(data["grid"]) == len(GRID) ** 2 and len(data["outcomes"]) == 24
     assert rc == (0 if data["chosen"] else 1)
     assert "| refiner \\ tile |" in capsys.readouterr().out
+    # --refiner: a candidate judged with the shipped network and settings; the shipped file
+    # as the candidate gives the same outcomes, and its temporary manifest is removed
+    tmp = Path(tempfile.gettempdir())
+    before = set(tmp.glob("ledgepose-thresholds-*"))
+    out2 = tmp_path / "sel2.json"
+    rc2 = main(["train", "landmark-thresholds", "--val", str(folder), "--json", str(out2),
+                "--refiner", str(weights_dir() / "landmark_refiner.pt")])
+    again = json.loads(out2.read_text())
+    assert rc2 == rc and again["outcomes"] == data["outcomes"] and again["grid"] == data["grid"]
+    assert set(tmp.glob("ledgepose-thresholds-*")) == before
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    for bad in ("missing.pt", "junk.pt"):
+        assert main(["train", "landmark-thresholds", "--val", str(folder),
+                     "--refiner", str(tmp_path / bad)]) == 1
+        assert bad in capsys.readouterr().out
+    assert set(tmp.glob("ledgepose-thresholds-*")) == before

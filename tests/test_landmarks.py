@@ -10,7 +10,7 @@ from ledgepose.models.landmark_net import LandmarkNet, LandmarkNetConfig, box_io
 
 import ledgepose as lp
 from ledgepose.cli import main
-from ledgepose.landmarks import LandmarkDetector, read_manifest, sha256_file
+from ledgepose.landmarks import LandmarkDetector, is_right, read_manifest, sha256_file
 from ledgepose.synth.landmarks import LandmarkSceneConfig, render_scene
 
 
@@ -28,6 +28,18 @@ def test_manifest_sha256_matches_shipped_file():
     assert sha256_file(path) == entry["sha256"]
     assert entry["classes"] == list(lp.LANDMARK_CLASSES)
     assert path.stat().st_size < 8_000_000  # a few MB
+
+
+def test_accuracy_rule_is_label_and_iou():
+    box = (10.0, 10.0, 20.0, 20.0)
+    # IoU of (10, 10, 20, 20) with (10, 10, 20, x2): 10 / (x2 - 10) for x2 >= 20
+    assert is_right("h_shape", box, "h_shape", (10, 10, 20, 30))  # IoU 0.5 exactly
+    assert not is_right("h_shape", box, "h_shape", (10, 10, 20, 30.5))
+    assert is_right(1, box, "h_shape", box) and is_right("h_shape", box, 1, box)
+    assert not is_right("t_shape", box, "h_shape", box) and not is_right(0, box, 1, box)
+    for none in (None, -1, -2, "fake", "none", 5):
+        assert not is_right(none, box, "h_shape", box) and not is_right("h_shape", box, none, box)
+    assert not is_right("h_shape", None, "h_shape", box)
 
 
 def test_public_api_name(det):

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ledgepose.landmarks import LandmarkDetector
+from ledgepose.landmarks import LandmarkDetector, is_right
 from ledgepose.models.landmark_net import (
     PAPER_CONFIG,
     LandmarkNet,
@@ -89,7 +89,7 @@ def score_detector(det: LandmarkDetector, frames: list[np.ndarray], truths: list
             empty_accepted += int(p is not None)
             continue
         iou = 0.0 if p is None else float(box_iou(torch.tensor(p.box), torch.tensor(t.box)))
-        good = p is not None and p.label == t.kind and iou >= 0.5
+        good = p is not None and is_right(p.label, p.box, t.kind, t.box)
         confusion[t.label, 5 if p is None else LANDMARK_CLASSES.index(p.label)] += 1
         ok.append(good)
         ious.append(iou)

@@ -50,7 +50,7 @@ import functools
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -311,7 +311,7 @@ def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
         ``file -> [box, ...]`` (frame px xyxy; boxes of IoU >= 0.7 with one already kept are
         dropped) for the scenes with a wrong answer.
     """
-    from ledgepose.landmarks import LandmarkDetector, _valid_box
+    from ledgepose.landmarks import RIGHT_IOU, LandmarkDetector, _valid_box, is_right
 
     if detector is None:
         detector = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads)
@@ -339,10 +339,10 @@ def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
                 row = chunk[j]
                 board = row["label"] >= 0 and bool(row.get("box"))
                 wrong = int(c[k]) != REJECT and float(p[k]) >= threshold and not (
-                    board and int(c[k]) == row["label"] and _iou(refined[k], row["box"]) >= 0.5)
+                    board and is_right(int(c[k]), refined[k], row["label"], row["box"]))
                 missed = (miss_threshold is not None and board and not wrong
                           and float(probs[k, row["label"]]) < miss_threshold
-                          and _iou(shown[k], row["box"]) >= 0.5)
+                          and _iou(shown[k], row["box"]) >= RIGHT_IOU)
                 if not (wrong or missed):
                     continue
                 kept = out.setdefault(row["file"], [])
@@ -620,6 +620,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--context", type=float, default=1.6)
     p.add_argument("--conv-stride", type=int, default=1, choices=(1, 2),
                    help="2: stride-2 convolutions instead of conv + max-pool (4x cheaper)")
+    p.add_argument("--normalize", action="store_true",
+                   help="standardise each crop inside the refiner (brightness and contrast "
+                        "undone; see ledgepose.models.landmark_refiner.normalize_crops); with "
+                        "--init, switches it on in the loaded refiner's config")
     p.add_argument("--bf16", choices=BF16_MODES, default="auto",
                    help="bfloat16 autocast: auto (measured at the start; 2.8x faster with "
                         "AMX, 8x slower on an AVX2-only CPU), on, off")
@@ -638,7 +642,7 @@ def cli(argv: list[str]) -> int:
     torch.set_num_threads(args.threads)
     cv2.setNumThreads(args.threads)
     rcfg = RefinerConfig(input_px=args.input_px, context=args.context,
-                         conv_stride=args.conv_stride)
+                         conv_stride=args.conv_stride, normalize=args.normalize)
     cfg = RefinerTrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                              jitters=args.jitters, distractor_jitters=args.distractor_jitters,
                              hard_jitters=args.hard_jitters,
@@ -651,6 +655,8 @@ def cli(argv: list[str]) -> int:
 
             start = load_refiner(args.init)
             rcfg, init = start.config, start.state_dict()
+        if args.normalize:
+            rcfg = replace(rcfg, normalize=True)
         if not 0 <= args.miss_threshold <= 1:
             raise ValueError(f"--miss-threshold must be in [0, 1], got {args.miss_threshold}")
         unknown = [m for m in args.mine if Path(m).resolve() not in

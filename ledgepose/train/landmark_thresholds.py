@@ -72,7 +72,8 @@ def refiner_outcomes(detector: Any, sources: Sequence[str | Path], batch_size: i
         dicts with ``set``, ``file``, ``label`` (-1: no board), ``first``, ``tile``; "right"
         is the label and IoU >= 0.5 with the truth.
     """
-    from ledgepose.train.landmark_refiner import _iou, _read_rgb
+    from ledgepose.landmarks import is_right
+    from ledgepose.train.landmark_refiner import _read_rgb
 
     if detector.refiner is None or not detector.tile_fraction:
         raise ValueError("the detector has no tile look (no refiner, or tile_fraction 0)")
@@ -98,8 +99,7 @@ def refiner_outcomes(detector: Any, sources: Sequence[str | Path], batch_size: i
                 def answer(found, row=row):
                     if found is None:
                         return None
-                    ok = row["label"] >= 0 and found.label == LANDMARK_CLASSES[row["label"]] \
-                        and _iou(found.box, row["box"]) >= 0.5
+                    ok = is_right(found.label, found.box, row["label"], row["box"])
                     return [float(found.score), bool(ok), found.label]
                 out.append({"set": str(source), "file": row["file"], "label": row["label"],
                             "first": answer(a), "tile": answer(b)})
@@ -151,17 +151,23 @@ def _candidate_manifest(refiner: str | Path) -> Path:
     from ledgepose.landmarks import read_manifest, weights_dir
     from ledgepose.train.landmark_refiner import ship_refiner
 
+    if not Path(refiner).is_file():
+        raise ValueError(f"no refiner checkpoint at {refiner}")
     tmp = Path(tempfile.mkdtemp(prefix="ledgepose-thresholds-"))
-    man = weights_dir() / "landmarks_manifest.json"
-    shutil.copy(man, tmp / man.name)
-    data = read_manifest()
-    entry = data["models"][data["default"]]
-    shutil.copy(weights_dir() / entry["file"], tmp / entry["file"])
-    sub = entry["refiner"]
-    ship_refiner(refiner, tmp / "candidate_refiner.pt", manifest=tmp / man.name,
-                 score_threshold=sub["score_threshold"],
-                 proposal_threshold=sub["proposal_threshold"], passes=sub["passes"],
-                 fallback_proposals=sub["fallback_proposals"], tiles=sub["tiles"])
+    try:
+        man = weights_dir() / "landmarks_manifest.json"
+        shutil.copy(man, tmp / man.name)
+        data = read_manifest()
+        entry = data["models"][data["default"]]
+        shutil.copy(weights_dir() / entry["file"], tmp / entry["file"])
+        sub = entry["refiner"]
+        ship_refiner(refiner, tmp / "candidate_refiner.pt", manifest=tmp / man.name,
+                     score_threshold=sub["score_threshold"],
+                     proposal_threshold=sub["proposal_threshold"], passes=sub["passes"],
+                     fallback_proposals=sub["fallback_proposals"], tiles=sub["tiles"])
+    except Exception as exc:  # a foreign or corrupt checkpoint: leave nothing behind
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise ValueError(f"could not use {refiner} as a refiner checkpoint: {exc}") from None
     return tmp / man.name
 
 
