@@ -398,9 +398,9 @@ class LandmarkDetector:
                 ``score_threshold``);
                 ``False``: the single-stage detector.
             refiner_threshold, tile_threshold: override the manifest's refiner and tile
-                probabilities (the shipped 0.65 / 0.75 accepted none of 1764 empty or fake
-                validation frames; 0.50 / 0.50 find more boards and accepted 1 of them; see
-                the README).
+                probabilities (the shipped 0.90 / 0.80 accepted none of 3964 empty or fake
+                validation frames and found 99.71 % of 1376 boards; 0.50 / 0.50 found fewer,
+                99.64 %, and accepted 6 negatives; see the README).
 
         Raises:
             ValueError: unknown name, missing or corrupt weights (the path is named).

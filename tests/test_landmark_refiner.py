@@ -114,13 +114,15 @@ def test_normalized_crops_undo_the_brightness_scale():
     flat = torch.full((1, 3, 64, 64), 0.3) + 1e-3 * torch.from_numpy(
         rng.standard_normal((1, 3, 64, 64)).astype(np.float32))
     assert float(normalize_crops(flat).std()) < 0.25 * 0.001 / 0.004 * 1.1
-    # trained weights: with the standardisation on they answer nearly the same at brightness
-    # 10 as at 50; without it they do not
+    # the shipped weights: with the standardisation on they answer nearly the same at
+    # brightness 10 as at 50; the same weights without it do not
     from ledgepose.landmarks import load_refiner
 
-    plain = load_refiner(weights_dir() / "landmark_refiner.pt")
-    norm = LandmarkRefiner(replace(plain.config, normalize=True)).eval()
-    norm.load_state_dict(plain.state_dict())
+    shipped = load_refiner(weights_dir() / "landmark_refiner.pt")
+    plain = LandmarkRefiner(replace(shipped.config, normalize=False)).eval()
+    norm = LandmarkRefiner(replace(shipped.config, normalize=True)).eval()
+    plain.load_state_dict(shipped.state_dict())
+    norm.load_state_dict(shipped.state_dict())
     with torch.no_grad():
         d_norm = (norm(looks[10]) - norm(looks[50])).abs().max()
         d_plain = (plain(looks[10]) - plain(looks[50])).abs().max()

@@ -80,7 +80,7 @@ __all__ = ["RefinerTrainConfig", "read_truth", "make_crops", "crop_label", "jitt
 # the shipped one ran at 0.85 / 0.90)
 MINING_THRESHOLD = 0.3
 # a board shown well (IoU >= 0.5) whose true class gets less than this is mined as missed
-# (above the shipped thresholds, 0.65 / 0.75, so near misses count too)
+# (above the refiner thresholds shipped when it was chosen, 0.65 / 0.75: near misses count)
 MISS_THRESHOLD = 0.8
 
 
