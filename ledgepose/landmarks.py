@@ -107,9 +107,14 @@ def is_right(label: str | int | None, box: Any, true_label: str | int | None,
     want = name(true_label)
     if want is None or name(label) != want or box is None or true_box is None:
         return False
-    a = torch.tensor([float(v) for v in box], dtype=torch.float64)
-    b = torch.tensor([float(v) for v in true_box], dtype=torch.float64)
-    return float(box_iou(a, b)) >= RIGHT_IOU
+    return _iou(box, true_box) >= RIGHT_IOU
+
+
+def _iou(a: Any, b: Any) -> float:
+    """IoU of two xyxy boxes given as sequences (:func:`ledgepose.models.landmark_net.
+    box_iou` in float64)."""
+    return float(box_iou(torch.tensor(list(a), dtype=torch.float64),
+                         torch.tensor(list(b), dtype=torch.float64)))
 
 
 def read_manifest(path: str | Path | None = None) -> dict[str, Any]:

@@ -58,7 +58,7 @@ import cv2
 import numpy as np
 import torch
 
-from ledgepose.models.landmark_net import box_iou
+from ledgepose.landmarks import _iou  # IoU of two sequence boxes, shared with is_right
 from ledgepose.models.landmark_refiner import (
     REJECT,
     LandmarkRefiner,
@@ -273,12 +273,6 @@ def detector_proposals(folder: str | Path, threshold: float, limit: int | None =
                 and m.box[3] > m.box[1]:
             out[row["file"]] = np.array(m.box, np.float64)
     return out
-
-
-def _iou(a: Any, b: Any) -> float:
-    """IoU of two xyxy boxes (:func:`ledgepose.models.landmark_net.box_iou` on sequences)."""
-    return float(box_iou(torch.tensor(list(a), dtype=torch.float64),
-                         torch.tensor(list(b), dtype=torch.float64)))
 
 
 def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
