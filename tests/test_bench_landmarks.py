@@ -4,7 +4,9 @@ import json
 
 import pytest
 
-from ledgepose.bench.landmarks import LEVELS, make_scenes
+import numpy as np
+
+from ledgepose.bench.landmarks import LEVELS, make_scenes, time_processes
 from ledgepose.cli import main
 
 
@@ -42,8 +44,25 @@ def test_bench_landmarks_command(tmp_path, capsys):
     for r in rows.values():
         b = r["onnxruntime_batched"]
         assert b["frames"] == 3 and b["batch"] == 32 and 0 < b["fps_median"] <= b["fps_best"]
+    shipped = [r for name, r in rows.items() if name != "paper FC-4096"]
+    for r in shipped:  # two processes of one thread each, the same answers as one process
+        m = r["onnxruntime_processes"]
+        assert m["processes"] == 2 and m["threads"] == 1 and m["frames"] == 3
+        assert m["same_detections"] and m["mismatches"] == 0
+        assert 0 < m["fps_median"] <= m["fps_best"]
+    assert "onnxruntime_processes" not in rows["paper FC-4096"]
+    assert "(P = 2)" in text and "DIFFERENT" not in text
     assert not rows["paper FC-4096"]["trained"]  # no checkpoint given: size and speed only
     assert "| model |" in text and "fake frame" in text and "not trained" in text
     assert "batches of 32" in text and "empty accepted" in text
     assert main(["bench", "landmarks", "--n-empty", "-1"]) == 2  # a usage error
     assert refined["tile_fraction"] == pytest.approx(0.6) and "four tiles" in text
+
+
+def test_time_processes_names_a_failing_process():
+    """A process whose frames are bad reports its error; the parent raises it, not hangs."""
+    frames = [np.zeros((48, 64, 3), np.uint8), np.zeros((48, 64, 3), np.float32)]
+    with pytest.raises(RuntimeError, match="bench process 1 failed: TypeError.*uint8"):
+        time_processes(frames, processes=2, rounds=1)
+    with pytest.raises(ValueError, match="processes"):
+        time_processes(frames, processes=0)

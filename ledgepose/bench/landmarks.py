@@ -10,7 +10,11 @@ how often an empty scene (no board; the renderer's backgrounds and distractors) 
 landmark, and milliseconds per frame (a 640 x 480 frame, resize included) for torch and onnxruntime;
 for the refined detector also on a fake frame (the path of a rejection, with the fallback
 proposals when they are on); and frames per second through ``batch()`` in batches of 32
-(``--n-stream`` frames of 640 x 480, onnxruntime), as a stream or a folder is processed.
+(``--n-stream`` frames of 640 x 480, onnxruntime), as a stream or a folder is processed, in
+one process with ``--threads`` threads and, with ``--processes P`` (default 2), in ``P``
+processes of one thread each sharing the stream (one core each, as a folder is best processed
+on two cores: the Python work between the network calls then overlaps the other process's
+network call). The processes' detections are checked to equal the single process's.
 
 The scenes come from seeds the training never used (``--seed``, default 7); every landmark
 kind appears equally often at every brightness level.
@@ -21,7 +25,9 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import multiprocessing as mp
 import os
+import queue as queue_module
 import time
 from pathlib import Path
 from typing import Any
@@ -40,7 +46,8 @@ from ledgepose.models.landmark_net import (
 from ledgepose.synth.landmarks import LandmarkSceneConfig, render_scene
 from ledgepose.types import LANDMARK_CLASSES
 
-__all__ = ["make_scenes", "score_detector", "time_detector", "run", "table", "cli"]
+__all__ = ["make_scenes", "score_detector", "time_detector", "time_batched", "time_processes",
+           "run", "table", "cli"]
 
 LEVELS = tuple(range(10, 100, 10))
 
@@ -135,6 +142,114 @@ def time_batched(det: LandmarkDetector, frames: list[np.ndarray], batch: int = 3
             "fps_best": float(np.max(rates))}
 
 
+def _stream_child(k: int, processes: int, threads: int, frames: list[np.ndarray],
+                  detector: dict[str, Any], batch: int, rounds: int, barrier: Any,
+                  queue: Any) -> None:
+    """Runs in a fresh process: shard ``k`` of ``processes`` (frames ``k, k + P, ...``) of the
+    stream through ``batch()`` ``rounds`` times, each round started with the others at the
+    barrier; puts ``(k, starts, ends, detections of the first round)`` on the queue."""
+    try:
+        if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) >= processes:
+            cores = sorted(os.sched_getaffinity(0))
+            first = (k * threads) % len(cores)
+            os.sched_setaffinity(0, (cores + cores)[first:first + threads])
+        import cv2
+
+        torch.set_num_threads(threads)
+        cv2.setNumThreads(threads)
+        det = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads, **detector)
+        mine = frames[k::processes]
+        det.batch(mine[:batch])  # warm-up
+        starts, ends, found = [], [], None
+        for _ in range(rounds):
+            barrier.wait(timeout=600)
+            starts.append(time.perf_counter())  # CLOCK_MONOTONIC: one clock for all processes
+            out = [lm for i in range(0, len(mine), batch) for lm in det.batch(mine[i:i + batch])]
+            ends.append(time.perf_counter())
+            found = found if found is not None else [_as_row(lm) for lm in out]
+        queue.put((k, starts, ends, found))
+    except BaseException as exc:  # the parent reports it instead of waiting for ever
+        barrier.abort()
+        queue.put((k, None, None, f"{type(exc).__name__}: {exc}"))
+
+
+def _as_row(lm: Any) -> list[Any] | None:
+    return None if lm is None else [lm.label, [round(v, 3) for v in lm.box], round(lm.score, 4)]
+
+
+def time_processes(frames: list[np.ndarray], processes: int = 2, threads: int = 1,
+                   batch: int = 32, rounds: int = 7, refine: bool = True,
+                   expected: list[Any] | None = None) -> dict[str, Any]:
+    """Frames per second of ``processes`` spawned processes (``threads`` each, pinned to their
+    own cores where the OS allows) sharing ``frames`` through :meth:`LandmarkDetector.batch`
+    (onnxruntime, the shipped detector; ``refine=False``: the network alone): per round, all
+    frames over the time from the first process's start to the last one's end; the median
+    and the best of ``rounds`` rounds, each started together at a barrier.
+
+    ``expected``: the single process's ``batch()`` landmarks for ``frames``; the result's
+    ``same_detections`` says whether the processes found the same (label, box and score
+    to 3-4 decimals), and ``mismatches`` counts the frames that differ.
+
+    Raises:
+        RuntimeError: a process failed (its error is named).
+    """
+    if processes < 1 or threads < 1:
+        raise ValueError(f"processes and threads must be >= 1, got {processes}, {threads}")
+    ctx = mp.get_context("spawn")
+    barrier, queue = ctx.Barrier(processes), ctx.Queue()
+    procs = [ctx.Process(target=_stream_child, daemon=True,
+                         args=(k, processes, threads, frames, {"refine": refine}, batch, rounds,
+                               barrier, queue)) for k in range(processes)]
+    for pr in procs:
+        pr.start()
+    parts: dict[int, tuple[list[float], list[float], list[Any]]] = {}
+    try:
+        while len(parts) < processes:
+            try:
+                k, starts, ends, found = queue.get(timeout=1.0)
+            except queue_module.Empty:  # a process that died before reporting is an error
+                dead = [k for k, pr in enumerate(procs) if k not in parts
+                        and pr.exitcode is not None]
+                if dead:
+                    barrier.abort()
+                    raise RuntimeError(f"bench process {dead[0]} exited with status "
+                                       f"{procs[dead[0]].exitcode} before reporting") from None
+                continue
+            if starts is None:
+                raise RuntimeError(f"bench process {k} failed: {found}")
+            parts[k] = (starts, ends, found)
+    finally:
+        for pr in procs:
+            pr.join(timeout=30)
+            if pr.is_alive():
+                pr.terminate()
+    rates = [len(frames) / (max(parts[k][1][r] for k in parts) - min(parts[k][0][r] for k in parts))
+             for r in range(rounds)]
+    found: list[Any] = [None] * len(frames)
+    for k, (_, _, rows) in parts.items():
+        found[k::processes] = rows
+    out: dict[str, Any] = {"processes": processes, "threads": threads, "batch": batch,
+                           "frames": len(frames), "rounds": rounds,
+                           "fps_median": float(np.median(rates)), "fps_best": float(max(rates))}
+    if expected is not None:
+        want = [_as_row(lm) for lm in expected]
+        out["mismatches"] = sum(_differ(a, b) for a, b in zip(found, want, strict=True))
+        out["same_detections"] = out["mismatches"] == 0
+    return out
+
+
+def _stream_landmarks(det: LandmarkDetector, stream: list[np.ndarray], batch: int = 32
+                      ) -> list[Any]:
+    return [lm for i in range(0, len(stream), batch) for lm in det.batch(stream[i:i + batch])]
+
+
+def _differ(a: list[Any] | None, b: list[Any] | None) -> bool:
+    """Two :func:`_as_row` rows differ (label, or box / score beyond float noise)."""
+    if a is None or b is None:
+        return a is not b
+    return a[0] != b[0] or not np.allclose(a[1], b[1], atol=2e-3) or abs(a[2] - b[2]) > 2e-4
+
+
 def _paper_model(checkpoint: str | None) -> tuple[LandmarkNet, bool, dict]:
     if checkpoint and Path(checkpoint).is_file():
         blob = torch.load(checkpoint, map_location="cpu", weights_only=True)
@@ -164,8 +279,9 @@ def _model_row(det_torch: LandmarkDetector, det_onnx: LandmarkDetector, frames, 
 
 def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int = 2,
         paper_checkpoint: str | None = None, n_time: int = 200, n_stream: int = 64,
-        n_empty: int = 0) -> dict[str, Any]:
-    """The whole benchmark; returns the JSON-ready result."""
+        n_empty: int = 0, processes: int = 2) -> dict[str, Any]:
+    """The whole benchmark; returns the JSON-ready result (``processes`` 0 or 1: no
+    multi-process stream timing)."""
     torch.set_num_threads(threads)
     t0 = time.time()
     frames, truths = make_scenes(n_per_level, n_fake, seed, n_empty)
@@ -178,10 +294,16 @@ def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int =
     shipped_o = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads, refine=False)
     rows = {f"shipped ({shipped_t.name})": _model_row(shipped_t, shipped_o, frames, truths,
                                                        frame, True, n_time, stream)}
+    if processes > 1:
+        rows[f"shipped ({shipped_t.name})"]["onnxruntime_processes"] = time_processes(
+            stream, processes, 1, refine=False, expected=_stream_landmarks(shipped_o, stream))
     refined_t = LandmarkDetector.from_pretrained(threads=threads)
     if refined_t.refiner is not None:
         refined_o = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads)
         row = _model_row(refined_t, refined_o, frames, truths, frame, True, n_time, stream)
+        if processes > 1:
+            row["onnxruntime_processes"] = time_processes(
+                stream, processes, 1, expected=_stream_landmarks(refined_o, stream))
         # the timing frame must reach the second stage, or its cost is not measured
         row["timing_frame_refined"] = bool(
             float(decode_landmarks(refined_o.raw(refined_o.preprocess(frame)[None]))[1][0])
@@ -222,9 +344,13 @@ def table(result: dict[str, Any]) -> str:
     """Markdown table of a :func:`run` result."""
     head = ("| model | params | MB | accuracy | mean IoU | worst brightness | fake->circles | "
             "fake rejected | empty accepted | torch ms | ORT ms | ORT fps | "
-            "ORT fps, batches of 32 |")
-    lines = [head, "|" + "---|" * 13]
+            "ORT fps, batches of 32 | same, P processes x 1 thread |")
+    lines = [head, "|" + "---|" * 14]
     for name, r in result["models"].items():
+        multi = r.get("onnxruntime_processes")
+        multi_fps = (f"{multi['fps_median']:.0f} (P = {multi['processes']}"
+                     f"{'' if multi.get('same_detections', True) else ', DIFFERENT answers'})"
+                     if multi else "-")
         lines.append(
             f"| {name} | {r['parameters'] / 1e6:.2f} M | {r['size_mb_fp32']:.1f} | "
             f"{_fmt(r.get('accuracy'))} | {_fmt(r.get('mean_iou'), False)} | "
@@ -232,7 +358,8 @@ def table(result: dict[str, Any]) -> str:
             f"{_fmt(r.get('fake_rejected_rate'))} | {_fmt(r.get('empty_accepted_rate'))} | "
             f"{r['torch']['ms_median']:.2f} | "
             f"{r['onnxruntime']['ms_median']:.2f} | {r['onnxruntime']['fps']:.0f} | "
-            f"{r['onnxruntime_batched']['fps_median']:.0f} |")
+            f"{r['onnxruntime_batched']['fps_median']:.0f} | "
+            f"{multi_fps} |")
     lines.append("")
     lines.append("| brightness | " + " | ".join(str(b) for b in LEVELS) + " |")
     lines.append("|" + "---|" * (len(LEVELS) + 1))
@@ -280,18 +407,23 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--n-time", type=int, default=200, help="timed calls per runtime")
     p.add_argument("--n-stream", type=int, default=64,
                    help="640 x 480 frames timed through batch() in batches of 32")
+    p.add_argument("--processes", type=int, default=2,
+                   help="also time the stream in this many processes of one thread each "
+                        "(0 or 1: not)")
     p.add_argument("--paper-checkpoint", default=None,
                    help="checkpoint of an FC-4096 training run (best.pt); without it the paper "
                         "size is measured for size and speed only")
     p.add_argument("--json", default=None, help="write the result here")
     args = p.parse_args(argv)
+    if args.processes < 0:
+        p.error(f"--processes must be >= 0, got {args.processes}")
     if args.n_stream < 1:
         p.error(f"--n-stream must be at least 1, got {args.n_stream}")
     for name in ("n_per_level", "n_fake", "n_empty"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
     result = run(args.n_per_level, args.n_fake, args.seed, args.threads, args.paper_checkpoint,
-                 args.n_time, args.n_stream, args.n_empty)
+                 args.n_time, args.n_stream, args.n_empty, args.processes)
     print(table(result))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
