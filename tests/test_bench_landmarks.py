@@ -2,9 +2,8 @@ from __future__ import annotations
 
 import json
 
-import pytest
-
 import numpy as np
+import pytest
 
 from ledgepose.bench.landmarks import LEVELS, make_scenes, time_processes
 from ledgepose.cli import main

@@ -720,3 +720,50 @@ def test_make_crops_adds_the_hard_boxes(folder):
     assert len(hard["crops"]) == len(base["crops"]) + 2 * 3
     cls = hard["classes"][hard["scene"] == i]
     assert cls[0] == row["label"] and cls[3] == REJECT  # the boxes themselves, then jitters
+
+
+def test_mining_with_a_candidate_keeps_earlier_rounds(folder, tmp_path, monkeypatch):
+    """``--mine-with``: a candidate refiner mines (its sha256 names the cache);
+    ``--mined-before``: earlier runs' boxes of the folder are added, each box once."""
+    from dataclasses import asdict
+
+    import ledgepose.train.landmark_refiner as lr
+    from ledgepose.landmarks import sha256_file
+
+    cand = LandmarkRefiner(RefinerConfig(normalize=True))
+    ckpt = tmp_path / "cand.pt"
+    torch.save({"model": cand.state_dict(), "config": asdict(cand.config)}, ckpt)
+    seen = []
+
+    def fake_mine(folder_, detector=None, **kw):
+        seen.append(detector)
+        return {"a.jpg": [[1.0, 2.0, 3.0, 4.0]]}
+    monkeypatch.setattr(lr, "mine_hard_boxes", fake_mine)
+    earlier = tmp_path / "round1"
+    earlier.mkdir()
+    (earlier / f"hard_boxes_{folder.name}.json").write_text(json.dumps(
+        {"key": {}, "boxes": {"a.jpg": [[1.0, 2.0, 3.0, 4.0], [5.0, 6.0, 7.0, 8.0]],
+                              "b.jpg": [[0.0, 0.0, 9.0, 9.0]]}}))
+    (tmp_path / "empty").mkdir()
+    out, logs = tmp_path / "round2", []
+    got = lr._mined(folder, out, None, 1, logs.append, mine_with=ckpt,
+                    before=[earlier, earlier, tmp_path / "empty"])
+    assert got == {"a.jpg": [[1.0, 2.0, 3.0, 4.0], [5.0, 6.0, 7.0, 8.0]],
+                   "b.jpg": [[0.0, 0.0, 9.0, 9.0]]}
+    cache = json.loads((out / f"hard_boxes_{folder.name}.json").read_text())
+    assert cache["boxes"] == {"a.jpg": [[1.0, 2.0, 3.0, 4.0]]}  # only what was mined now
+    assert cache["key"]["refiner"] == sha256_file(ckpt)
+    det = seen[0]  # the shipped network with the candidate refiner
+    shipped = read_manifest()["models"][read_manifest()["default"]]
+    assert det.sha256 == shipped["sha256"] and det.refiner_sha256 != shipped["refiner"]["sha256"]
+    assert det.refiner.config == cand.config
+    assert any("no earlier hard boxes" in m for m in logs)
+    # the same call again reads the cache; the shipped refiner's key is another cache
+    lr._mined(folder, out, None, 1, logs.append, mine_with=ckpt)
+    assert len(seen) == 1
+    lr._mined(folder, out, None, 1, logs.append)
+    assert len(seen) == 2 and seen[1] is None
+    base = ["train", "landmark-refiner", "--data", str(folder), "--out", str(tmp_path / "x")]
+    assert main(base + ["--mine-with", str(ckpt)]) == 1  # needs --mine
+    assert main(base + ["--mine", str(folder), "--mine-with", str(tmp_path / "nope.pt")]) == 1
+    assert main(base + ["--mine", str(folder), "--mined-before", str(tmp_path / "nope")]) == 1

@@ -50,6 +50,7 @@ import functools
 import json
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -58,7 +59,7 @@ import cv2
 import numpy as np
 import torch
 
-from ledgepose.landmarks import _iou  # IoU of two sequence boxes, shared with is_right
+from ledgepose.landmarks import _iou, sha256_file  # _iou: the one IoU is_right uses too
 from ledgepose.models.landmark_refiner import (
     REJECT,
     LandmarkRefiner,
@@ -555,10 +556,22 @@ def _concat(parts: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
 
 
 def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
-           miss_threshold: float | None = MISS_THRESHOLD) -> dict[str, list[list[float]]]:
+           miss_threshold: float | None = MISS_THRESHOLD, mine_with: str | Path | None = None,
+           before: Sequence[str | Path] = ()) -> dict[str, list[list[float]]]:
     """:func:`mine_hard_boxes` on ``folder``, cached in ``out`` (the cache names the folder,
-    the limit, the thresholds and the shipped weights' sha256, and is redone when any
-    differs)."""
+    the limit, the thresholds and the sha256 of the network and of the refiner that mined,
+    and is redone when any differs).
+
+    Args:
+        mine_with: a refiner checkpoint (or shipped refiner file) to mine with instead of the
+            shipped refiner (the shipped network proposes; :func:`ledgepose.train.
+            landmark_thresholds.candidate_detector`): a fine-tuning round mines its own
+            mistakes.
+        before: earlier runs' ``--out`` folders; the boxes they cached for this folder
+            (``hard_boxes_<folder>.json``, whichever refiner mined them) are added to the ones
+            mined now (an exact duplicate once), so hard boxes of earlier rounds stay in the
+            training set. Only the boxes mined now are written to ``out``'s cache.
+    """
     from ledgepose.landmarks import read_manifest
 
     manifest = read_manifest()
@@ -566,18 +579,41 @@ def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
     key = {"folder": str(Path(folder).resolve()), "limit": limit,
            "threshold": MINING_THRESHOLD, "miss_threshold": miss_threshold,
            "network": entry["sha256"],
-           "refiner": entry.get("refiner", {}).get("sha256")}
-    cache = out / f"hard_boxes_{Path(folder).resolve().name}.json"
+           "refiner": sha256_file(mine_with) if mine_with
+           else entry.get("refiner", {}).get("sha256")}
+    name = Path(folder).resolve().name
+    cache = out / f"hard_boxes_{name}.json"
+    boxes = None
     if cache.is_file():
         data = json.loads(cache.read_text())
         if data.get("key") == key:
             log(f"  mined boxes of {folder} from {cache}")
-            return data["boxes"]
-    boxes = mine_hard_boxes(folder, limit=limit, threads=threads, log=log,
-                            miss_threshold=miss_threshold)
-    out.mkdir(parents=True, exist_ok=True)
-    cache.write_text(json.dumps({"key": key, "boxes": boxes}))
-    log(f"  {sum(map(len, boxes.values()))} hard boxes on {len(boxes)} scenes of {folder}")
+            boxes = data["boxes"]
+    if boxes is None:
+        detector = None
+        if mine_with:
+            from ledgepose.train.landmark_thresholds import candidate_detector
+
+            detector = candidate_detector(mine_with, threads)
+        boxes = mine_hard_boxes(folder, limit=limit, threads=threads, log=log,
+                                miss_threshold=miss_threshold, detector=detector)
+        out.mkdir(parents=True, exist_ok=True)
+        cache.write_text(json.dumps({"key": key, "boxes": boxes}))
+        log(f"  {sum(map(len, boxes.values()))} hard boxes on {len(boxes)} scenes of {folder}")
+    for run in before:
+        path = Path(run) / f"hard_boxes_{name}.json"
+        if not path.is_file():
+            log(f"  no earlier hard boxes of {folder} in {run}")
+            continue
+        boxes = {f: list(b) for f, b in boxes.items()}
+        added = 0
+        for file, earlier in json.loads(path.read_text())["boxes"].items():
+            kept = boxes.setdefault(file, [])
+            new = [b for b in earlier if b not in kept]
+            kept += new
+            added += len(new)
+        log(f"  {added} earlier hard boxes of {folder} from {path}; "
+            f"{sum(map(len, boxes.values()))} in all on {len(boxes)} scenes")
     return boxes
 
 
@@ -602,6 +638,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--mine", nargs="+", default=(), metavar="DIR",
                    help="mine hard boxes with the shipped detector on these --data folders "
                         "(cached as hard_boxes_<folder>.json in --out)")
+    p.add_argument("--mine-with", default=None, metavar="CKPT",
+                   help="mine with this refiner checkpoint instead of the shipped refiner "
+                        "(a round that mines its own mistakes)")
+    p.add_argument("--mined-before", nargs="+", default=(), metavar="RUN",
+                   help="earlier runs' --out folders: their cached hard boxes of the --mine "
+                        "folders are added to the ones mined now")
     p.add_argument("--miss-threshold", type=float, default=MISS_THRESHOLD,
                    help="also mine boards shown well (IoU >= 0.5) whose true class gets less "
                         "than this; 0: false accepts only (how the shipped refiner was mined)")
@@ -658,12 +700,19 @@ def cli(argv: list[str]) -> int:
         if unknown:
             raise ValueError(f"--mine folders must be among --data: {unknown}")
         mined = {Path(m).resolve() for m in args.mine}
+        if (args.mine_with or args.mined_before) and not mined:
+            raise ValueError("--mine-with and --mined-before need --mine folders")
+        if args.mine_with and not Path(args.mine_with).is_file():
+            raise ValueError(f"--mine-with: no refiner checkpoint at {args.mine_with}")
+        missing = [r for r in args.mined_before if not Path(r).is_dir()]
+        if missing:
+            raise ValueError(f"--mined-before: no such folder {missing[0]}")
         parts = []
         for folder in args.data:
             props = detector_proposals(folder, cfg.proposal_threshold, args.limit,
                                        args.threads, log) if args.proposals else None
             hard = _mined(folder, Path(args.out), args.limit, args.threads, log,
-                          args.miss_threshold or None) \
+                          args.miss_threshold or None, args.mine_with, args.mined_before) \
                 if Path(folder).resolve() in mined else None
             parts.append(make_crops(folder, rcfg, cfg, props, args.limit, log=log, hard=hard))
         data = _concat(parts)

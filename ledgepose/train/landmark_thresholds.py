@@ -28,8 +28,8 @@ import numpy as np
 
 from ledgepose.types import LANDMARK_CLASSES
 
-__all__ = ["GRID", "load_scenes", "refiner_outcomes", "threshold_grid", "select_thresholds",
-           "cli"]
+__all__ = ["GRID", "candidate_detector", "load_scenes", "refiner_outcomes", "threshold_grid",
+           "select_thresholds", "cli"]
 
 GRID = tuple(round(0.5 + 0.05 * i, 2) for i in range(10))  # 0.50 .. 0.95
 
@@ -171,6 +171,24 @@ def _candidate_manifest(refiner: str | Path) -> Path:
     return tmp / man.name
 
 
+def candidate_detector(refiner: str | Path, threads: int = 2) -> Any:
+    """The shipped detector on onnxruntime with ``refiner`` (a training checkpoint or a
+    shipped refiner file) in place of the shipped refiner, every other setting (network,
+    proposal threshold, passes, tiles, thresholds) shipped.
+
+    Raises:
+        ValueError: no such file, or not a refiner checkpoint (no temporary files are left).
+    """
+    from ledgepose.landmarks import LandmarkDetector
+
+    manifest = _candidate_manifest(refiner)
+    try:
+        return LandmarkDetector.from_pretrained(runtime="onnx", threads=threads,
+                                                manifest=manifest)
+    finally:  # the weights are in memory now: drop the temporary copy
+        shutil.rmtree(manifest.parent, ignore_errors=True)
+
+
 def cli(argv: list[str]) -> int:
     """``ledgepose train landmark-thresholds --val DIR|levels:SEED ... [--refiner CKPT]``."""
     from ledgepose.landmarks import LandmarkDetector
@@ -188,13 +206,8 @@ def cli(argv: list[str]) -> int:
     try:
         if any(v.startswith("levels:") and int(v[7:]) == 7 for v in args.val):
             raise ValueError("levels:7 is the bench's own seed; choose on another")
-        manifest = _candidate_manifest(args.refiner) if args.refiner else None
-        try:
-            det = LandmarkDetector.from_pretrained(runtime="onnx", threads=args.threads,
-                                                   manifest=manifest)
-        finally:  # the weights are in memory now: drop the temporary copy
-            if manifest is not None:
-                shutil.rmtree(manifest.parent, ignore_errors=True)
+        det = candidate_detector(args.refiner, args.threads) if args.refiner else \
+            LandmarkDetector.from_pretrained(runtime="onnx", threads=args.threads)
         res = refiner_outcomes(det, args.val, log=lambda s: print(s, flush=True))
     except (ValueError, FileNotFoundError) as exc:
         print(f"ledgepose train landmark-thresholds: {exc}")
