@@ -269,6 +269,10 @@ class LandmarkDetector:
         score_threshold: a best class score below it gives ``None``.
         threads: CPU threads: onnxruntime's intra-op threads, or for torch the process-wide
             ``torch.set_num_threads``; ``None``: leave torch's setting, 2 for onnxruntime.
+            For throughput over many frames, one detector per core with ``threads=1`` in its
+            own process beats one detector with all the threads: the Python work between the
+            network calls (crops, resizes, decoding) then overlaps the other process's network
+            call (356 against 279 frames/s on two cores; ``ledgepose bench landmarks``).
         onnx_path: an exported model to use for ``runtime="onnx"`` (default: export ``model``).
         refiner: an optional second stage (:class:`ledgepose.models.landmark_refiner.
             LandmarkRefiner`): every frame whose network score reaches ``proposal_threshold``
