@@ -7,7 +7,7 @@ import os
 import threading
 import time
 
-__all__ = ["exit_with_parent"]
+__all__ = ["exit_with_parent", "pin_to_cores"]
 
 
 def exit_with_parent(interval_s: float = 1.0) -> None:
@@ -28,3 +28,13 @@ def exit_with_parent(interval_s: float = 1.0) -> None:
                 os._exit(1)
 
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def pin_to_cores(k: int, threads: int) -> None:
+    """Pin this process to its own ``threads`` cores, the ``k``-th block of them (wrapping
+    round), when the OS allows it and there are more cores than ``threads``; the benches'
+    worker processes use it so that each of P processes has a core of its own."""
+    if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) > threads:
+        cores = sorted(os.sched_getaffinity(0))
+        first = (k * threads) % len(cores)
+        os.sched_setaffinity(0, (cores + cores)[first:first + threads])

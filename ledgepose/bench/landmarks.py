@@ -149,11 +149,11 @@ def _stream_child(k: int, processes: int, threads: int, frames: list[np.ndarray]
     stream through ``batch()`` ``rounds`` times, each round started with the others at the
     barrier; puts ``(k, starts, ends, detections of the first round)`` on the queue."""
     try:
-        if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) >= processes:
-            cores = sorted(os.sched_getaffinity(0))
-            first = (k * threads) % len(cores)
-            os.sched_setaffinity(0, (cores + cores)[first:first + threads])
         import cv2
+
+        from ledgepose.workers import pin_to_cores
+
+        pin_to_cores(k, threads)
 
         torch.set_num_threads(threads)
         cv2.setNumThreads(threads)
@@ -164,7 +164,7 @@ def _stream_child(k: int, processes: int, threads: int, frames: list[np.ndarray]
         for _ in range(rounds):
             barrier.wait(timeout=600)
             starts.append(time.perf_counter())  # CLOCK_MONOTONIC: one clock for all processes
-            out = [lm for i in range(0, len(mine), batch) for lm in det.batch(mine[i:i + batch])]
+            out = _stream_landmarks(det, mine, batch)
             ends.append(time.perf_counter())
             found = found if found is not None else [_as_row(lm) for lm in out]
         queue.put((k, starts, ends, found))
@@ -206,7 +206,7 @@ def time_processes(frames: list[np.ndarray], processes: int = 2, threads: int = 
     try:
         while len(parts) < processes:
             try:
-                k, starts, ends, found = queue.get(timeout=1.0)
+                k, starts, ends, rows = queue.get(timeout=1.0)
             except queue_module.Empty:  # a process that died before reporting is an error
                 dead = [k for k, pr in enumerate(procs) if k not in parts
                         and pr.exitcode is not None]
@@ -216,8 +216,8 @@ def time_processes(frames: list[np.ndarray], processes: int = 2, threads: int = 
                                        f"{procs[dead[0]].exitcode} before reporting") from None
                 continue
             if starts is None:
-                raise RuntimeError(f"bench process {k} failed: {found}")
-            parts[k] = (starts, ends, found)
+                raise RuntimeError(f"bench process {k} failed: {rows}")
+            parts[k] = (starts, ends, rows)
     finally:
         for pr in procs:
             pr.join(timeout=30)

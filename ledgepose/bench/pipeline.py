@@ -86,10 +86,9 @@ def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
     ``k, k + P, ...`` of ``shard = (k, P)``, on cores ``k * threads ...``), report."""
     os.environ["LEDGEPOSE_THREADS"] = str(threads)
     k, n_shards = shard
-    if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) > threads:
-        cores = sorted(os.sched_getaffinity(0))
-        first = (k * threads) % len(cores)
-        os.sched_setaffinity(0, (cores + cores)[first:first + threads])  # "2 cores"
+    from ledgepose.workers import pin_to_cores
+
+    pin_to_cores(k, threads)  # "2 cores"
     import resource
 
     import cv2

@@ -600,12 +600,12 @@ def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
         out.mkdir(parents=True, exist_ok=True)
         cache.write_text(json.dumps({"key": key, "boxes": boxes}))
         log(f"  {sum(map(len, boxes.values()))} hard boxes on {len(boxes)} scenes of {folder}")
+    boxes = {f: list(b) for f, b in boxes.items()}  # the cached lists stay as written
     for run in before:
         path = Path(run) / f"hard_boxes_{name}.json"
         if not path.is_file():
             log(f"  no earlier hard boxes of {folder} in {run}")
             continue
-        boxes = {f: list(b) for f, b in boxes.items()}
         added = 0
         for file, earlier in json.loads(path.read_text())["boxes"].items():
             kept = boxes.setdefault(file, [])
