@@ -92,6 +92,22 @@ def test_train_cli_writes_checkpoints_and_weights(folder, tmp_path):
     assert det.model.config.fc_features == 16
 
 
+def test_train_cli_concatenates_several_folders(folder, tmp_path, capsys):
+    other = write_dataset(tmp_path / "other", 5, seed=9)
+    rc = main(["train", "landmarks", "--data", str(folder), str(other), "--val", str(folder),
+               "--out", str(tmp_path / "run"), "--epochs", "1", "--batch-size", "4", "--fc",
+               "16", "--weights-out", str(tmp_path / "w" / "two.pt")])
+    assert rc == 0
+    assert "loaded 17 training images from 2 folders" in capsys.readouterr().out
+    recipe = read_manifest(tmp_path / "w" / "landmarks_manifest.json")["models"]["two"]["recipe"]
+    assert recipe["train_images"] == 17 and recipe["data"] == [str(folder), str(other)]
+    # a missing folder among them: exit status 2, named, before any training
+    rc = main(["train", "landmarks", "--data", str(folder), str(tmp_path / "nope"), "--val",
+               str(folder), "--out", str(tmp_path / "x"), "--epochs", "1"])
+    assert rc == 2 and "nope" in capsys.readouterr().out
+    assert not (tmp_path / "x").exists()
+
+
 def test_train_init_fine_tunes_given_weights(folder, tmp_path):
     out = tmp_path / "run"
     args = ["train", "landmarks", "--data", str(folder), "--val", str(folder), "--epochs", "1",

@@ -439,7 +439,8 @@ def cli(argv: list[str]) -> int:
     """``ledgepose train landmarks --data DIR --val DIR --out RUN [--fc N | --paper] ...``."""
     p = argparse.ArgumentParser(prog="ledgepose train landmarks",
                                 description="Train the RGB landing-landmark network.")
-    p.add_argument("--data", required=True, help="training folder (labelImg layout)")
+    p.add_argument("--data", required=True, nargs="+",
+                   help="training folders (labelImg layout), concatenated")
     p.add_argument("--val", required=True, help="validation folder (labelImg layout)")
     p.add_argument("--out", required=True, help="run folder for checkpoints")
     p.add_argument("--fc", type=int, default=DEFAULT_CONFIG.fc_features, help="FC1 width")
@@ -448,7 +449,8 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--batch-size", type=int, default=TrainConfig.batch_size)
     p.add_argument("--lr", type=float, default=TrainConfig.lr)
     p.add_argument("--max-minutes", type=float, default=None)
-    p.add_argument("--limit", type=int, default=None, help="use only the first N images")
+    p.add_argument("--limit", type=int, default=None,
+                   help="use only the first N images of each training folder")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--bf16", choices=BF16_MODES, default="auto",
@@ -467,10 +469,17 @@ def cli(argv: list[str]) -> int:
     cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                       max_minutes=args.max_minutes, seed=args.seed, bf16=args.bf16)
     t0 = time.time()
-    train_data = load_folder(args.data, net_cfg.input_px, args.limit)
-    val_data = load_folder(args.val, net_cfg.input_px)
-    print(f"loaded {len(train_data[0])} training and {len(val_data[0])} validation images "
-          f"in {time.time() - t0:.0f} s; config {asdict(net_cfg)}; recipe {asdict(cfg)}",
+    try:
+        parts = [load_folder(d, net_cfg.input_px, args.limit) for d in args.data]
+        val_data = load_folder(args.val, net_cfg.input_px)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"ledgepose train landmarks: {exc}", flush=True)
+        return 2
+    train_data = tuple(torch.cat(t) for t in zip(*parts, strict=True))
+    del parts
+    print(f"loaded {len(train_data[0])} training images from {len(args.data)} folders and "
+          f"{len(val_data[0])} validation images in {time.time() - t0:.0f} s; "
+          f"config {asdict(net_cfg)}; recipe {asdict(cfg)}",
           flush=True)
     log = lambda s: print(s, flush=True)  # noqa: E731
     try:
@@ -487,7 +496,8 @@ def cli(argv: list[str]) -> int:
     if args.weights_out:
         from ledgepose.landmarks import export_weights
 
-        recipe = {**asdict(cfg), "train_images": len(train_data[0]), "data": str(args.data)}
+        recipe = {**asdict(cfg), "train_images": len(train_data[0]),
+                  "data": [str(d) for d in args.data]}
         path = export_weights(Path(args.out) / "best.pt", args.weights_out, recipe=recipe)
         print(f"wrote {path}", flush=True)
     return 0
