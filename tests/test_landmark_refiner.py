@@ -767,3 +767,33 @@ def test_mining_with_a_candidate_keeps_earlier_rounds(folder, tmp_path, monkeypa
     assert main(base + ["--mine-with", str(ckpt)]) == 1  # needs --mine
     assert main(base + ["--mine", str(folder), "--mine-with", str(tmp_path / "nope.pt")]) == 1
     assert main(base + ["--mine", str(folder), "--mined-before", str(tmp_path / "nope")]) == 1
+
+
+def test_mining_in_processes_gives_the_same_boxes(folder, tmp_path):
+    """``--mine-workers``: P spawned processes of one thread, each every P-th scene, find the
+    boxes one process finds on the same scenes, in the folder's order; a failing worker is
+    named."""
+    from ledgepose.train.landmark_refiner import mine_hard_boxes, mine_parallel, read_truth
+
+    det = LandmarkDetector.from_pretrained(runtime="onnx", threads=1)
+    quiet = lambda *a: None  # noqa: E731
+    # 0.999: nearly every well-shown board counts as missed, so there is something to find
+    shards = [mine_hard_boxes(folder, detector=det, shard=(k, 2), miss_threshold=0.999,
+                              log=quiet) for k in range(2)]
+    files = [r["file"] for r in read_truth(folder)]
+    assert set(shards[0]) <= set(files[0::2]) and set(shards[1]) <= set(files[1::2])
+    serial = {**shards[0], **shards[1]}
+    assert len(serial) >= 3
+    par = mine_parallel(folder, 2, miss_threshold=0.999)
+    assert par == serial  # the same batches in each process: the same numbers
+    assert list(par) == [f for f in files if f in serial]
+    whole = mine_hard_boxes(folder, detector=det, miss_threshold=0.999, log=quiet)
+    assert whole.keys() == par.keys()  # one batch of all ten scenes: up to float rounding
+    for f in whole:
+        np.testing.assert_allclose(whole[f], par[f], atol=1e-3)
+    with pytest.raises(RuntimeError, match="mining worker 0 of 2 failed.*nope"):
+        mine_parallel(folder, 2, mine_with=tmp_path / "nope.pt")
+    with pytest.raises(ValueError, match="workers"):
+        mine_parallel(folder, 0)
+    base = ["train", "landmark-refiner", "--data", str(folder), "--out", str(tmp_path / "x")]
+    assert main(base + ["--mine", str(folder), "--mine-workers", "0"]) == 1

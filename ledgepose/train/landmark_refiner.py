@@ -74,7 +74,7 @@ from ledgepose.train.autocast import BF16_MODES, choose_bf16
 from ledgepose.train.landmarks import _colour_jitter, _Ema, _flip_turn, _lr_factor
 
 __all__ = ["RefinerTrainConfig", "read_truth", "make_crops", "crop_label", "jitter_box",
-           "augment_crops", "evaluate", "train", "ship_refiner", "mine_hard_boxes",
+           "augment_crops", "evaluate", "train", "ship_refiner", "mine_hard_boxes", "mine_parallel",
            "MINING_THRESHOLD", "MISS_THRESHOLD", "cli"]
 
 # refiner class probability from which a wrong answer is mined (the refiner mined for
@@ -279,8 +279,8 @@ def detector_proposals(folder: str | Path, threshold: float, limit: int | None =
 def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
                     limit: int | None = None, threads: int = 1, batch_size: int = 32,
                     detector: Any = None, log=print,
-                    miss_threshold: float | None = MISS_THRESHOLD
-                    ) -> dict[str, list[list[float]]]:
+                    miss_threshold: float | None = MISS_THRESHOLD,
+                    shard: tuple[int, int] = (0, 1)) -> dict[str, list[list[float]]]:
     """The boxes the shipped refiner answers wrongly on a folder's scenes.
 
     Every box the detector could show the refiner (:meth:`ledgepose.LandmarkDetector.
@@ -301,6 +301,8 @@ def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
         folder: a ``ledgepose synth landmarks`` folder.
         detector: a :class:`ledgepose.LandmarkDetector` with a refiner (default: the shipped
             one on onnxruntime).
+        shard: ``(k, n)``: only every ``n``-th scene from the ``k``-th (one of ``n`` workers;
+            :func:`mine_parallel`).
 
     Returns:
         ``file -> [box, ...]`` (frame px xyxy; boxes of IoU >= 0.7 with one already kept are
@@ -312,7 +314,8 @@ def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
         detector = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads)
     if detector.refiner is None:
         raise ValueError("mining needs a detector with a refiner")
-    rows = read_truth(folder, limit)
+    k, n = shard
+    rows = read_truth(folder, limit)[k::n]
     out: dict[str, list[list[float]]] = {}
     t0 = time.time()
     n_missed = 0
@@ -351,6 +354,57 @@ def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
             log(f"  mining {folder}: {done}/{len(rows)} scenes, {len(out)} with a wrong "
                 f"answer ({n_missed} missed-board boxes), {time.time() - t0:.0f} s")
     return out
+
+
+def _mine_shard(folder: str, limit: int | None, miss_threshold: float | None,
+                mine_with: str | None, k: int, n: int) -> dict[str, list[list[float]]]:
+    """One worker of :func:`mine_parallel` (a spawned process, one thread, its own core)."""
+    from ledgepose.landmarks import LandmarkDetector
+    from ledgepose.workers import exit_with_parent, pin_to_cores
+
+    exit_with_parent()
+    pin_to_cores(k, 1)
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    if mine_with:
+        from ledgepose.train.landmark_thresholds import candidate_detector
+
+        detector = candidate_detector(mine_with, 1)
+    else:
+        detector = LandmarkDetector.from_pretrained(runtime="onnx", threads=1)
+    return mine_hard_boxes(folder, limit=limit, detector=detector, shard=(k, n),
+                           miss_threshold=miss_threshold,
+                           log=lambda m: print(f"[worker {k}] {m.strip()}", flush=True))
+
+
+def mine_parallel(folder: str | Path, workers: int, limit: int | None = None,
+                  miss_threshold: float | None = MISS_THRESHOLD,
+                  mine_with: str | Path | None = None) -> dict[str, list[list[float]]]:
+    """:func:`mine_hard_boxes` in ``workers`` spawned processes of one thread each, each on
+    every ``workers``-th scene (one detector per core beats one detector with all the threads;
+    see :class:`ledgepose.LandmarkDetector`). The boxes are those one process finds (each
+    scene is mined on its own), in the folder's order.
+
+    Raises:
+        RuntimeError: a worker failed (named, with its error).
+    """
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    args = (str(folder), limit, miss_threshold, None if mine_with is None else str(mine_with))
+    found: dict[str, list[list[float]]] = {}
+    with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+        jobs = [pool.submit(_mine_shard, *args, k, workers) for k in range(workers)]
+        for k, job in enumerate(jobs):
+            try:
+                found.update(job.result())
+            except Exception as exc:  # a dead process is a BrokenProcessPool here
+                raise RuntimeError(f"mining worker {k} of {workers} failed on {folder}: "
+                                   f"{type(exc).__name__}: {exc}") from exc
+    return {row["file"]: found[row["file"]] for row in read_truth(folder, limit)
+            if row["file"] in found}
 
 
 # ----------------------------------------------------------------------------- augmentation
@@ -557,8 +611,10 @@ def _concat(parts: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
 
 def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
            miss_threshold: float | None = MISS_THRESHOLD, mine_with: str | Path | None = None,
-           before: Sequence[str | Path] = ()) -> dict[str, list[list[float]]]:
-    """:func:`mine_hard_boxes` on ``folder``, cached in ``out`` (the cache names the folder,
+           before: Sequence[str | Path] = (), workers: int = 1
+           ) -> dict[str, list[list[float]]]:
+    """:func:`mine_hard_boxes` on ``folder`` (in ``workers`` processes when > 1,
+    :func:`mine_parallel`; the same boxes), cached in ``out`` (the cache names the folder,
     the limit, the thresholds and the sha256 of the network and of the refiner that mined,
     and is redone when any differs).
 
@@ -589,6 +645,10 @@ def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
         if data.get("key") == key:
             log(f"  mined boxes of {folder} from {cache}")
             boxes = data["boxes"]
+    from_cache = boxes is not None
+    if boxes is None and workers > 1:
+        log(f"  mining {folder} in {workers} processes of one thread")
+        boxes = mine_parallel(folder, workers, limit, miss_threshold, mine_with)
     if boxes is None:
         detector = None
         if mine_with:
@@ -597,6 +657,7 @@ def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
             detector = candidate_detector(mine_with, threads)
         boxes = mine_hard_boxes(folder, limit=limit, threads=threads, log=log,
                                 miss_threshold=miss_threshold, detector=detector)
+    if not from_cache:
         out.mkdir(parents=True, exist_ok=True)
         cache.write_text(json.dumps({"key": key, "boxes": boxes}))
         log(f"  {sum(map(len, boxes.values()))} hard boxes on {len(boxes)} scenes of {folder}")
@@ -644,6 +705,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--mined-before", nargs="+", default=(), metavar="RUN",
                    help="earlier runs' --out folders: their cached hard boxes of the --mine "
                         "folders are added to the ones mined now")
+    p.add_argument("--mine-workers", type=int, default=1, metavar="N",
+                   help="mine in N processes of one thread each (one per core; the same "
+                        "boxes, faster than one process with N threads)")
     p.add_argument("--miss-threshold", type=float, default=MISS_THRESHOLD,
                    help="also mine boards shown well (IoU >= 0.5) whose true class gets less "
                         "than this; 0: false accepts only (how the shipped refiner was mined)")
@@ -693,6 +757,8 @@ def cli(argv: list[str]) -> int:
             rcfg, init = start.config, start.state_dict()
         if args.normalize:
             rcfg = replace(rcfg, normalize=True)
+        if args.mine_workers < 1:
+            raise ValueError(f"--mine-workers must be >= 1, got {args.mine_workers}")
         if not 0 <= args.miss_threshold <= 1:
             raise ValueError(f"--miss-threshold must be in [0, 1], got {args.miss_threshold}")
         unknown = [m for m in args.mine if Path(m).resolve() not in
@@ -712,7 +778,8 @@ def cli(argv: list[str]) -> int:
             props = detector_proposals(folder, cfg.proposal_threshold, args.limit,
                                        args.threads, log) if args.proposals else None
             hard = _mined(folder, Path(args.out), args.limit, args.threads, log,
-                          args.miss_threshold or None, args.mine_with, args.mined_before) \
+                          args.miss_threshold or None, args.mine_with, args.mined_before,
+                          args.mine_workers) \
                 if Path(folder).resolve() in mined else None
             parts.append(make_crops(folder, rcfg, cfg, props, args.limit, log=log, hard=hard))
         data = _concat(parts)
