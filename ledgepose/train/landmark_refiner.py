@@ -627,6 +627,8 @@ def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
             (``hard_boxes_<folder>.json``, whichever refiner mined them) are added to the ones
             mined now (an exact duplicate once), so hard boxes of earlier rounds stay in the
             training set. Only the boxes mined now are written to ``out``'s cache.
+        workers: processes of one thread each that mine (``--mine-workers``); 1: this
+            process, with ``threads``.
     """
     from ledgepose.landmarks import read_manifest
 

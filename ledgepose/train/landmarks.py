@@ -4,7 +4,9 @@ Data: a labelImg folder (``images/`` with ``labels/*.txt`` YOLO or ``annotations
 beside it, as ``ledgepose synth landmarks`` writes); an image without a label (or an empty one)
 is a negative, e.g. the fake. Images are resized to the network input (the paper: "we first
 resize the input image into 224 x 224", aspect not kept) with the detector's own
-:func:`ledgepose.landmarks.resize_square`, and held in memory as uint8.
+:func:`ledgepose.landmarks.resize_square`, and held in memory as uint8 (``--data`` takes
+several folders, concatenated: 39,802 scenes of 224 x 224 take about 6 GB, twice that while
+the folders are joined).
 
 Augmentation (kornia, per batch): the paper's "exposure, saturation and hue" jitter done as
 darknet does it (value and saturation scaled by a factor in ``[1/f, f]``, hue shifted; as one
