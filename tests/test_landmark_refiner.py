@@ -797,3 +797,42 @@ def test_mining_in_processes_gives_the_same_boxes(folder, tmp_path):
         mine_parallel(folder, 0)
     base = ["train", "landmark-refiner", "--data", str(folder), "--out", str(tmp_path / "x")]
     assert main(base + ["--mine", str(folder), "--mine-workers", "0"]) == 1
+
+
+def test_mining_and_proposals_with_a_candidate_network(folder, tmp_path, monkeypatch):
+    """--network: an unshipped network proposes for the mining (its sha256 keys the cache)
+    and for --proposals; the shipped refiner stays."""
+    from dataclasses import asdict
+
+    from ledgepose.models.landmark_net import LandmarkNet, LandmarkNetConfig
+
+    import ledgepose.train.landmark_refiner as lr
+    from ledgepose.landmarks import sha256_file
+
+    net = LandmarkNet(LandmarkNetConfig(fc_features=16))
+    ckpt = tmp_path / "net.pt"
+    torch.save({"model": net.state_dict(), "config": asdict(net.config)}, ckpt)
+    seen = []
+
+    def fake_mine(folder_, detector=None, **kw):
+        seen.append(detector)
+        return {}
+    monkeypatch.setattr(lr, "mine_hard_boxes", fake_mine)
+    lr._mined(folder, tmp_path / "run", None, 1, lambda *a: None, network=ckpt)
+    det = seen[0]
+    shipped = read_manifest()["models"][read_manifest()["default"]]
+    assert det.model.config.fc_features == 16 and det.sha256 != shipped["sha256"]
+    assert det.refiner_sha256 == shipped["refiner"]["sha256"]
+    cache = json.loads((tmp_path / "run" / f"hard_boxes_{folder.name}.json").read_text())
+    assert cache["key"]["network"] == sha256_file(ckpt)
+    # proposals from the candidate network: its own single-stage boxes
+    props = lr.detector_proposals(folder, 0.0, network=ckpt, log=lambda *a: None)
+    plain = LandmarkDetector(net, score_threshold=0.0)
+    rows = lr.read_truth(folder)
+    for row in rows:
+        want = plain(lr._read_rgb(folder, row))
+        if want is not None and row["file"] in props:
+            np.testing.assert_allclose(props[row["file"]], want.box, atol=1e-2)
+    assert props
+    base = ["train", "landmark-refiner", "--data", str(folder), "--out", str(tmp_path / "x")]
+    assert main(base + ["--network", str(tmp_path / "nope.pt")]) == 1

@@ -130,3 +130,23 @@ def test_cli_writes_the_grid(folder, tmp_path, capsys):
                      "--refiner", str(tmp_path / bad)]) == 1
         assert bad in capsys.readouterr().out
     assert set(tmp.glob("ledgepose-thresholds-*")) == before
+
+
+def test_cli_judges_a_candidate_network(folder, tmp_path, capsys):
+    """--network: the shipped network file as the candidate gives the shipped outcomes; a
+    missing or foreign file (a refiner given as the network) is named, exit 1, and no
+    temporary manifest is left."""
+    tmp = Path(tempfile.gettempdir())
+    before = set(tmp.glob("ledgepose-thresholds-*"))
+    base = ["train", "landmark-thresholds", "--val", str(folder)]
+    assert main([*base, "--json", str(tmp_path / "a.json")]) in (0, 1)
+    assert main([*base, "--json", str(tmp_path / "b.json"), "--network",
+                 str(weights_dir() / "landmark_net_fc128.pt")]) in (0, 1)
+    a, b = (json.loads((tmp_path / f).read_text()) for f in ("a.json", "b.json"))
+    assert b["network"].endswith("landmark_net_fc128.pt") and a["network"] is None
+    assert b["outcomes"] == a["outcomes"]
+    for bad in ("missing.pt", "landmark_refiner.pt"):
+        path = tmp_path / bad if bad == "missing.pt" else weights_dir() / bad
+        assert main([*base, "--network", str(path)]) == 1
+        assert bad in capsys.readouterr().out
+    assert set(tmp.glob("ledgepose-thresholds-*")) == before

@@ -255,13 +255,19 @@ def make_crops(folder: str | Path, rcfg: RefinerConfig, cfg: RefinerTrainConfig,
 
 
 def detector_proposals(folder: str | Path, threshold: float, limit: int | None = None,
-                       threads: int = 1, log=print) -> dict[str, np.ndarray]:
-    """The shipped detector's box on every scene whose score is above ``threshold`` (``log``
-    gets a progress line every 1000 scenes)."""
+                       threads: int = 1, log=print, network: str | Path | None = None
+                       ) -> dict[str, np.ndarray]:
+    """The shipped network's box (or ``network``'s, a checkpoint) on every scene whose score
+    is above ``threshold`` (``log`` gets a progress line every 1000 scenes)."""
     from ledgepose.landmarks import LandmarkDetector
 
-    det = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads, score_threshold=0.0,
-                                           refine=False)
+    if network is None:
+        det = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads,
+                                               score_threshold=0.0, refine=False)
+    else:
+        from ledgepose.train.landmark_thresholds import candidate_detector
+
+        det = candidate_detector(None, threads, network, score_threshold=0.0, refine=False)
     out = {}
     rows = read_truth(folder, limit)
     t0 = time.time()
@@ -357,7 +363,8 @@ def mine_hard_boxes(folder: str | Path, threshold: float = MINING_THRESHOLD,
 
 
 def _mine_shard(folder: str, limit: int | None, miss_threshold: float | None,
-                mine_with: str | None, k: int, n: int) -> dict[str, list[list[float]]]:
+                mine_with: str | None, network: str | None, k: int, n: int
+                ) -> dict[str, list[list[float]]]:
     """One worker of :func:`mine_parallel` (a spawned process, one thread, its own core)."""
     from ledgepose.landmarks import LandmarkDetector
     from ledgepose.workers import exit_with_parent, pin_to_cores
@@ -366,10 +373,10 @@ def _mine_shard(folder: str, limit: int | None, miss_threshold: float | None,
     pin_to_cores(k, 1)
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
-    if mine_with:
+    if mine_with or network:
         from ledgepose.train.landmark_thresholds import candidate_detector
 
-        detector = candidate_detector(mine_with, 1)
+        detector = candidate_detector(mine_with, 1, network)
     else:
         detector = LandmarkDetector.from_pretrained(runtime="onnx", threads=1)
     return mine_hard_boxes(folder, limit=limit, detector=detector, shard=(k, n),
@@ -379,11 +386,14 @@ def _mine_shard(folder: str, limit: int | None, miss_threshold: float | None,
 
 def mine_parallel(folder: str | Path, workers: int, limit: int | None = None,
                   miss_threshold: float | None = MISS_THRESHOLD,
-                  mine_with: str | Path | None = None) -> dict[str, list[list[float]]]:
+                  mine_with: str | Path | None = None, network: str | Path | None = None
+                  ) -> dict[str, list[list[float]]]:
     """:func:`mine_hard_boxes` in ``workers`` spawned processes of one thread each, each on
     every ``workers``-th scene (one detector per core beats one detector with all the threads;
     see :class:`ledgepose.LandmarkDetector`). The boxes are those one process finds (each
-    scene is mined on its own), in the folder's order.
+    scene is mined on its own), in the folder's order. ``mine_with`` / ``network``: a refiner
+    / network checkpoint in place of the shipped one (:func:`ledgepose.train.
+    landmark_thresholds.candidate_detector`).
 
     Raises:
         RuntimeError: a worker failed (named, with its error).
@@ -393,7 +403,8 @@ def mine_parallel(folder: str | Path, workers: int, limit: int | None = None,
 
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an int >= 1, got {workers!r}")
-    args = (str(folder), limit, miss_threshold, None if mine_with is None else str(mine_with))
+    args = (str(folder), limit, miss_threshold, None if mine_with is None else str(mine_with),
+            None if network is None else str(network))
     found: dict[str, list[list[float]]] = {}
     with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
         jobs = [pool.submit(_mine_shard, *args, k, workers) for k in range(workers)]
@@ -611,8 +622,8 @@ def _concat(parts: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
 
 def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
            miss_threshold: float | None = MISS_THRESHOLD, mine_with: str | Path | None = None,
-           before: Sequence[str | Path] = (), workers: int = 1
-           ) -> dict[str, list[list[float]]]:
+           before: Sequence[str | Path] = (), workers: int = 1,
+           network: str | Path | None = None) -> dict[str, list[list[float]]]:
     """:func:`mine_hard_boxes` on ``folder`` (in ``workers`` processes when > 1,
     :func:`mine_parallel`; the same boxes), cached in ``out`` (the cache names the folder,
     the limit, the thresholds and the sha256 of the network and of the refiner that mined,
@@ -620,15 +631,17 @@ def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
 
     Args:
         mine_with: a refiner checkpoint (or shipped refiner file) to mine with instead of the
-            shipped refiner (the shipped network proposes; :func:`ledgepose.train.
-            landmark_thresholds.candidate_detector`): a fine-tuning round mines its own
-            mistakes.
+            shipped refiner (the shipped network, or ``network``, proposes;
+            :func:`ledgepose.train.landmark_thresholds.candidate_detector`): a fine-tuning
+            round mines its own mistakes.
         before: earlier runs' ``--out`` folders; the boxes they cached for this folder
             (``hard_boxes_<folder>.json``, whichever refiner mined them) are added to the ones
             mined now (an exact duplicate once), so hard boxes of earlier rounds stay in the
             training set. Only the boxes mined now are written to ``out``'s cache.
         workers: processes of one thread each that mine (``--mine-workers``); 1: this
             process, with ``threads``.
+        network: a network checkpoint that proposes instead of the shipped network
+            (``--network``; its sha256 is the cache key's ``network``).
     """
     from ledgepose.landmarks import read_manifest
 
@@ -636,7 +649,7 @@ def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
     entry = manifest["models"][manifest["default"]]
     key = {"folder": str(Path(folder).resolve()), "limit": limit,
            "threshold": MINING_THRESHOLD, "miss_threshold": miss_threshold,
-           "network": entry["sha256"],
+           "network": sha256_file(network) if network else entry["sha256"],
            "refiner": sha256_file(mine_with) if mine_with
            else entry.get("refiner", {}).get("sha256")}
     name = Path(folder).resolve().name
@@ -650,13 +663,13 @@ def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
     from_cache = boxes is not None
     if boxes is None and workers > 1:
         log(f"  mining {folder} in {workers} processes of one thread")
-        boxes = mine_parallel(folder, workers, limit, miss_threshold, mine_with)
+        boxes = mine_parallel(folder, workers, limit, miss_threshold, mine_with, network)
     if boxes is None:
         detector = None
-        if mine_with:
+        if mine_with or network:
             from ledgepose.train.landmark_thresholds import candidate_detector
 
-            detector = candidate_detector(mine_with, threads)
+            detector = candidate_detector(mine_with, threads, network)
         boxes = mine_hard_boxes(folder, limit=limit, threads=threads, log=log,
                                 miss_threshold=miss_threshold, detector=detector)
     if not from_cache:
@@ -707,6 +720,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--mined-before", nargs="+", default=(), metavar="RUN",
                    help="earlier runs' --out folders: their cached hard boxes of the --mine "
                         "folders are added to the ones mined now")
+    p.add_argument("--network", default=None, metavar="CKPT",
+                   help="a network checkpoint (ledgepose train landmarks) that proposes for "
+                        "--proposals, --val and --mine instead of the shipped network")
     p.add_argument("--mine-workers", type=int, default=1, metavar="N",
                    help="mine in N processes of one thread each (one per core; the same "
                         "boxes, faster than one process with N threads)")
@@ -772,23 +788,26 @@ def cli(argv: list[str]) -> int:
             raise ValueError("--mine-with and --mined-before need --mine folders")
         if args.mine_with and not Path(args.mine_with).is_file():
             raise ValueError(f"--mine-with: no refiner checkpoint at {args.mine_with}")
+        if args.network and not Path(args.network).is_file():
+            raise ValueError(f"--network: no network checkpoint at {args.network}")
         missing = [r for r in args.mined_before if not Path(r).is_dir()]
         if missing:
             raise ValueError(f"--mined-before: no such folder {missing[0]}")
         parts = []
         for folder in args.data:
             props = detector_proposals(folder, cfg.proposal_threshold, args.limit,
-                                       args.threads, log) if args.proposals else None
+                                       args.threads, log, args.network) \
+                if args.proposals else None
             hard = _mined(folder, Path(args.out), args.limit, args.threads, log,
                           args.miss_threshold or None, args.mine_with, args.mined_before,
-                          args.mine_workers) \
+                          args.mine_workers, args.network) \
                 if Path(folder).resolve() in mined else None
             parts.append(make_crops(folder, rcfg, cfg, props, args.limit, log=log, hard=hard))
         data = _concat(parts)
         val, counts = None, {}
         if args.val:
             vprops = detector_proposals(args.val, cfg.proposal_threshold, args.limit,
-                                        args.threads, log)
+                                        args.threads, log, args.network)
             val = make_crops(args.val, rcfg, cfg, vprops, args.limit, jitter=False, log=log)
             counts = _counts(args.val, args.limit)
     except ValueError as exc:

@@ -145,52 +145,69 @@ def select_thresholds(grid: Sequence[dict[str, Any]], margin: float = 0.05
     return max(ok, key=lambda g: (g["right"], -g["refiner"] - g["tile"])) if ok else None
 
 
-def _candidate_manifest(refiner: str | Path) -> Path:
-    """A temporary copy of the shipped manifest whose refiner is ``refiner`` (a checkpoint),
-    the shipped network and refiner settings kept."""
-    from ledgepose.landmarks import read_manifest, weights_dir
+def _candidate_manifest(refiner: str | Path | None, network: str | Path | None = None) -> Path:
+    """A temporary copy of the shipped manifest whose refiner is ``refiner`` and whose network
+    is ``network`` (checkpoints; ``None``: the shipped one), every setting kept."""
+    from ledgepose.landmarks import read_manifest, weights_dir, write_shipped
     from ledgepose.train.landmark_refiner import ship_refiner
+    from ledgepose.weights import write_manifest
 
-    if not Path(refiner).is_file():
-        raise ValueError(f"no refiner checkpoint at {refiner}")
+    for what, path in (("refiner", refiner), ("network", network)):
+        if path is not None and not Path(path).is_file():
+            raise ValueError(f"no {what} checkpoint at {path}")
     tmp = Path(tempfile.mkdtemp(prefix="ledgepose-thresholds-"))
+    man = tmp / "landmarks_manifest.json"
+    what, path = "network", network
     try:
-        man = weights_dir() / "landmarks_manifest.json"
-        shutil.copy(man, tmp / man.name)
         data = read_manifest()
         entry = data["models"][data["default"]]
-        shutil.copy(weights_dir() / entry["file"], tmp / entry["file"])
-        sub = entry["refiner"]
-        ship_refiner(refiner, tmp / "candidate_refiner.pt", manifest=tmp / man.name,
-                     score_threshold=sub["score_threshold"],
-                     proposal_threshold=sub["proposal_threshold"], passes=sub["passes"],
-                     fallback_proposals=sub["fallback_proposals"], tiles=sub["tiles"])
+        if network is None:
+            shutil.copy(weights_dir() / entry["file"], tmp / entry["file"])
+        else:  # the shipped refiner file is found among the shipped weights
+            entry.update(write_shipped(network, tmp / entry["file"])[1])
+        write_manifest(man, data)
+        if refiner is not None:
+            what, path = "refiner", refiner
+            sub = entry["refiner"]
+            ship_refiner(refiner, tmp / "candidate_refiner.pt", manifest=man,
+                         score_threshold=sub["score_threshold"],
+                         proposal_threshold=sub["proposal_threshold"], passes=sub["passes"],
+                         fallback_proposals=sub["fallback_proposals"], tiles=sub["tiles"])
     except Exception as exc:  # a foreign or corrupt checkpoint: leave nothing behind
         shutil.rmtree(tmp, ignore_errors=True)
-        raise ValueError(f"could not use {refiner} as a refiner checkpoint: {exc}") from None
-    return tmp / man.name
+        raise ValueError(f"could not use {path} as a {what} checkpoint: {exc}") from None
+    return man
 
 
-def candidate_detector(refiner: str | Path, threads: int = 2) -> Any:
+def candidate_detector(refiner: str | Path | None = None, threads: int = 2,
+                       network: str | Path | None = None, **kwargs: Any) -> Any:
     """The shipped detector on onnxruntime with ``refiner`` (a training checkpoint or a
-    shipped refiner file) in place of the shipped refiner, every other setting (network,
-    proposal threshold, passes, tiles, thresholds) shipped.
+    shipped refiner file) in place of the shipped refiner and ``network`` (a ``ledgepose train
+    landmarks`` checkpoint or shipped file) in place of the shipped network (``None``: the
+    shipped one), every other setting (proposal threshold, passes, tiles, thresholds)
+    shipped; ``kwargs`` go to :meth:`ledgepose.LandmarkDetector.from_pretrained` (e.g.
+    ``refine=False``).
 
     Raises:
-        ValueError: no such file, or not a refiner checkpoint (no temporary files are left).
+        ValueError: no such file, or not a checkpoint of that kind (no temporary files are
+            left).
     """
     from ledgepose.landmarks import LandmarkDetector
 
-    manifest = _candidate_manifest(refiner)
+    manifest = _candidate_manifest(refiner, network)
     try:
         return LandmarkDetector.from_pretrained(runtime="onnx", threads=threads,
-                                                manifest=manifest)
+                                                manifest=manifest, **kwargs)
+    except (TypeError, KeyError, RuntimeError) as exc:  # e.g. a refiner given as the network
+        raise ValueError(f"could not use {network} as the network: "
+                         f"{type(exc).__name__}: {exc}") from None
     finally:  # the weights are in memory now: drop the temporary copy
         shutil.rmtree(manifest.parent, ignore_errors=True)
 
 
 def cli(argv: list[str]) -> int:
-    """``ledgepose train landmark-thresholds --val DIR|levels:SEED ... [--refiner CKPT]``."""
+    """``ledgepose train landmark-thresholds --val DIR|levels:SEED ... [--refiner CKPT]
+    [--network CKPT]``."""
     from ledgepose.landmarks import LandmarkDetector
 
     p = argparse.ArgumentParser(prog="ledgepose train landmark-thresholds",
@@ -200,13 +217,17 @@ def cli(argv: list[str]) -> int:
                    help="ledgepose synth landmarks folders, or levels:SEED (the bench's mix)")
     p.add_argument("--refiner", default=None,
                    help="a refiner checkpoint to judge (default: the shipped refiner)")
+    p.add_argument("--network", default=None,
+                   help="a network checkpoint (ledgepose train landmarks) to judge with it "
+                        "(default: the shipped network)")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--json", default=None, help="write the grid and every outcome here")
     args = p.parse_args(argv)
     try:
         if any(v.startswith("levels:") and int(v[7:]) == 7 for v in args.val):
             raise ValueError("levels:7 is the bench's own seed; choose on another")
-        det = candidate_detector(args.refiner, args.threads) if args.refiner else \
+        det = candidate_detector(args.refiner, args.threads, args.network) \
+            if args.refiner or args.network else \
             LandmarkDetector.from_pretrained(runtime="onnx", threads=args.threads)
         res = refiner_outcomes(det, args.val, log=lambda s: print(s, flush=True))
     except (ValueError, FileNotFoundError) as exc:
@@ -225,7 +246,8 @@ def cli(argv: list[str]) -> int:
     print("chosen: " + (json.dumps(best) if best else "none (every pair accepts a negative "
                                                        "or has a neighbour that does)"))
     if args.json:
-        Path(args.json).write_text(json.dumps({"refiner": args.refiner, "val": args.val,
+        Path(args.json).write_text(json.dumps({"refiner": args.refiner,
+                                               "network": args.network, "val": args.val,
                                                "grid": grid, "chosen": best,
                                                "outcomes": res}))
     return 0 if best else 1
