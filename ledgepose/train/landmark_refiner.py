@@ -259,15 +259,9 @@ def detector_proposals(folder: str | Path, threshold: float, limit: int | None =
                        ) -> dict[str, np.ndarray]:
     """The shipped network's box (or ``network``'s, a checkpoint) on every scene whose score
     is above ``threshold`` (``log`` gets a progress line every 1000 scenes)."""
-    from ledgepose.landmarks import LandmarkDetector
+    from ledgepose.train.landmark_thresholds import candidate_detector
 
-    if network is None:
-        det = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads,
-                                               score_threshold=0.0, refine=False)
-    else:
-        from ledgepose.train.landmark_thresholds import candidate_detector
-
-        det = candidate_detector(None, threads, network, score_threshold=0.0, refine=False)
+    det = candidate_detector(None, threads, network, score_threshold=0.0, refine=False)
     out = {}
     rows = read_truth(folder, limit)
     t0 = time.time()
@@ -366,19 +360,14 @@ def _mine_shard(folder: str, limit: int | None, miss_threshold: float | None,
                 mine_with: str | None, network: str | None, k: int, n: int
                 ) -> dict[str, list[list[float]]]:
     """One worker of :func:`mine_parallel` (a spawned process, one thread, its own core)."""
-    from ledgepose.landmarks import LandmarkDetector
+    from ledgepose.train.landmark_thresholds import candidate_detector
     from ledgepose.workers import exit_with_parent, pin_to_cores
 
     exit_with_parent()
     pin_to_cores(k, 1)
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
-    if mine_with or network:
-        from ledgepose.train.landmark_thresholds import candidate_detector
-
-        detector = candidate_detector(mine_with, 1, network)
-    else:
-        detector = LandmarkDetector.from_pretrained(runtime="onnx", threads=1)
+    detector = candidate_detector(mine_with, 1, network)
     return mine_hard_boxes(folder, limit=limit, detector=detector, shard=(k, n),
                            miss_threshold=miss_threshold,
                            log=lambda m: print(f"[worker {k}] {m.strip()}", flush=True))
@@ -666,7 +655,7 @@ def _mined(folder: str | Path, out: Path, limit: int | None, threads: int, log,
         boxes = mine_parallel(folder, workers, limit, miss_threshold, mine_with, network)
     if boxes is None:
         detector = None
-        if mine_with or network:
+        if mine_with or network:  # else mine_hard_boxes builds the shipped detector
             from ledgepose.train.landmark_thresholds import candidate_detector
 
             detector = candidate_detector(mine_with, threads, network)

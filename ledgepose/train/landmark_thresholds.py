@@ -186,7 +186,7 @@ def candidate_detector(refiner: str | Path | None = None, threads: int = 2,
     landmarks`` checkpoint or shipped file) in place of the shipped network (``None``: the
     shipped one), every other setting (proposal threshold, passes, tiles, thresholds)
     shipped; ``kwargs`` go to :meth:`ledgepose.LandmarkDetector.from_pretrained` (e.g.
-    ``refine=False``).
+    ``refine=False``). With neither, the shipped detector itself (no temporary copy).
 
     Raises:
         ValueError: no such file, or not a checkpoint of that kind (no temporary files are
@@ -194,6 +194,8 @@ def candidate_detector(refiner: str | Path | None = None, threads: int = 2,
     """
     from ledgepose.landmarks import LandmarkDetector
 
+    if refiner is None and network is None:
+        return LandmarkDetector.from_pretrained(runtime="onnx", threads=threads, **kwargs)
     manifest = _candidate_manifest(refiner, network)
     try:
         return LandmarkDetector.from_pretrained(runtime="onnx", threads=threads,
@@ -208,7 +210,6 @@ def candidate_detector(refiner: str | Path | None = None, threads: int = 2,
 def cli(argv: list[str]) -> int:
     """``ledgepose train landmark-thresholds --val DIR|levels:SEED ... [--refiner CKPT]
     [--network CKPT]``."""
-    from ledgepose.landmarks import LandmarkDetector
 
     p = argparse.ArgumentParser(prog="ledgepose train landmark-thresholds",
                                 description="Choose the refiner and tile thresholds on "
@@ -226,9 +227,7 @@ def cli(argv: list[str]) -> int:
     try:
         if any(v.startswith("levels:") and int(v[7:]) == 7 for v in args.val):
             raise ValueError("levels:7 is the bench's own seed; choose on another")
-        det = candidate_detector(args.refiner, args.threads, args.network) \
-            if args.refiner or args.network else \
-            LandmarkDetector.from_pretrained(runtime="onnx", threads=args.threads)
+        det = candidate_detector(args.refiner, args.threads, args.network)
         res = refiner_outcomes(det, args.val, log=lambda s: print(s, flush=True))
     except (ValueError, FileNotFoundError) as exc:
         print(f"ledgepose train landmark-thresholds: {exc}")
