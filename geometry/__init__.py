@@ -10,6 +10,7 @@ Example::
 from __future__ import annotations
 
 from ledgepose.geometry.baselines import hough_baseline, paper_baseline
+from ledgepose.geometry.edge_offsets import EdgeOffsetModel, correct_edges
 from ledgepose.geometry.estimate import GeometryConfig, estimate
 from ledgepose.geometry.merge import MergeConfig, merge_segments, merge_segments_greedy
 from ledgepose.geometry.projection import BackProjection, back_project, undistort_pixels
@@ -29,6 +30,7 @@ __all__ = [
     "merge_segments", "merge_segments_greedy", "MergeConfig",
     "find_ledge", "find_ledge_longest", "pixel_width_range", "SearchConfig", "LedgePair",
     "refine_edges", "fit_lines", "correct_wall_edge", "RefineConfig",
+    "correct_edges", "EdgeOffsetModel",
     "back_project", "undistort_pixels", "BackProjection",
     "paper_baseline", "hough_baseline",
 ]

@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 import torch
 from ledgepose.geometry.boxfit import BoxFrame, make_box_frame
+from ledgepose.geometry.edge_offsets import correct_edges, default_edge_model
 from ledgepose.geometry.merge import MergeConfig, merge_segments
 from ledgepose.geometry.projection import back_project, plane_normal, undistort_pixels
 from ledgepose.geometry.refine import RefineConfig, correct_wall_edge, refine_edges
@@ -44,7 +45,12 @@ class GeometryConfig:
         unrefined_sigma_px: endpoint noise assumed for unrefined edges (uncertainty only).
         wall_correction: move the nadir-side edge to the top/wall corner when a wall
             broadens its step (:func:`correct_wall_edge`; needs a camera). Off by default:
-            on the rendered scenes it lowered the success rate (52 -> 55 % without it).
+            on the rendered scenes it lowered the success rate (52 -> 55 % without it;
+            79.2 -> 74.8 % on the geometry bench of 2026-12-18).
+        edge_offsets: move the nadir-side edge by the shipped learned offset
+            (:mod:`ledgepose.geometry.edge_offsets`; needs a camera; skipped when no model
+            is shipped).
+        edge_offsets_max_px: the largest shift it may apply (pixels).
         undistort_crop: with a distorted camera, work on the crop resampled to undistorted
             pixels (straight edges); off: raw crop, endpoints undistorted at the end.
         box_fit: treat the box as tight around the ledge top and score each candidate by
@@ -69,6 +75,8 @@ class GeometryConfig:
     unrefined_sigma_px: float = 0.5
     undistort_crop: bool = True
     wall_correction: bool = False
+    edge_offsets: bool = True
+    edge_offsets_max_px: float = 3.0
     box_fit: bool = True
     coarse_min_width_px: float = 0.0
     coarse_min_area_px: int = 20000
@@ -200,7 +208,8 @@ def _width_range(camera: Camera | None, alt: float | None, cfg: SearchConfig
 
 
 def _edges(crop: _Crop, pair: LedgePair, camera: Camera | None, cfg: GeometryConfig,
-           nadir: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+           nadir: np.ndarray | None = None, debug: dict[str, Any] | None = None
+           ) -> tuple[torch.Tensor, torch.Tensor]:
     """(undistorted edges in frame px, endpoint sigma px) of the chosen pair."""
     lines = torch.as_tensor(pair.edges)
     sig = torch.full((2,), cfg.unrefined_sigma_px, dtype=torch.float64)
@@ -215,6 +224,15 @@ def _edges(crop: _Crop, pair: LedgePair, camera: Camera | None, cfg: GeometryCon
             lines, sig = ref, det["endpoint_sigma_px"]
     if cfg.wall_correction and nadir is not None:
         lines = torch.as_tensor(correct_wall_edge(crop.image, lines.numpy(), nadir))
+    if debug is not None:
+        debug["edges_crop"] = lines.numpy().copy()
+    model = default_edge_model() if cfg.edge_offsets and nadir is not None else None
+    if model is not None:
+        fixed, shift = correct_edges(crop.image, lines.numpy(), nadir, model,
+                                     cfg.edge_offsets_max_px)
+        lines = torch.as_tensor(fixed, dtype=lines.dtype)
+        if debug is not None:
+            debug["edge_shift_px"] = shift
     lines = lines + torch.as_tensor(crop.origin, dtype=lines.dtype).repeat(2)
     if crop.camera is None and camera is not None and camera.has_distortion:
         lines = undistort_pixels(lines.reshape(4, 2), camera).reshape(2, 4)
@@ -244,7 +262,11 @@ def estimate(frame: Any, box: Any, camera: Camera | None = None, altitude_m: flo
         return_debug: also return a dict with ``segments`` and ``merged`` (raw frame px,
             endpoints mapped), ``pair`` (:class:`LedgePair`, working-crop px),
             ``edges_raw`` (the chosen edges after refinement, raw frame px), ``crop_box``
-            (the raw-frame box searched), ``width_range_px`` and ``timings_ms`` (per stage).
+            (the raw-frame box searched), ``width_range_px``, ``timings_ms`` (per stage),
+            the working crop (``crop_image`` float ``(h, w)``, ``crop_origin`` the frame pixel
+            of crop pixel (0, 0), undistorted when ``crop_undistorted``; ``nadir_crop`` the nadir
+            point in crop px or None), ``edges_crop`` (the refined edges in crop px before
+            the learned edge offset) and ``edge_shift_px`` (that offset, when applied).
 
     Returns:
         :class:`ledgepose.LedgePose`, or ``None`` when no ledge is found (not an error);
@@ -342,6 +364,9 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
 
     nadir = _nadir(camera, attitude_deg, crop)
     bf = _box_frame(crop, box, cfg, frame_hw) if cfg.box_fit else None
+    debug["crop_image"], debug["crop_origin"], debug["nadir_crop"] = (
+        crop.image, crop.origin, nadir)
+    debug["crop_undistorted"] = crop.camera is not None
     pair = None
     for seg_cfg in _segment_configs(cfg, crop.image.shape, wr):
         seg = detect_segments(crop.image, None, seg_cfg)
@@ -360,7 +385,7 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
     if pair is None:
         return None
     with torch.inference_mode():
-        und, sig = _edges(crop, pair, camera, cfg, nadir)
+        und, sig = _edges(crop, pair, camera, cfg, nadir, debug)
     und = und.clone()
     debug["edges_raw"] = (und.numpy().copy() if camera is None or not camera.has_distortion
                           else distort_np(camera, und.numpy().reshape(-1, 2)).reshape(2, 4))

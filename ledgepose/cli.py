@@ -22,6 +22,7 @@ COMMANDS: dict[tuple[str, str | None], str] = {
     ("train", "landmark-thresholds"): "ledgepose.train.landmark_thresholds:cli",
     ("train", "ledge-refiner"): "ledgepose.train.ledge_refiner:cli",
     ("train", "pair-ranker"): "ledgepose.train.pair_ranker:cli",
+    ("train", "edge-offsets"): "ledgepose.train.edge_offsets:cli",
     ("train", "pose-verifier"): "ledgepose.train.pose_verifier:cli",
     ("export", "ledge"): "ledgepose.detector:cli_export",
     ("export", "landmarks"): "ledgepose.landmarks:cli_export",
