@@ -58,18 +58,22 @@ def n_features() -> int:
     return len(NEAR_R) + len(FAR_R) + N_SCALARS
 
 
-def _profile(img: np.ndarray, line: np.ndarray, outward: np.ndarray, r: np.ndarray
-             ) -> np.ndarray:
-    """Median over ``_N_ALONG`` stations along ``line`` of the image sampled at ``line + r *
-    outward`` (bilinear, ``cv2.remap``): ``(len(r),)``."""
+def _profiles(img: np.ndarray, specs: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+              ) -> list[np.ndarray]:
+    """For each ``(line, outward, r)``: the median over ``_N_ALONG`` stations along ``line``
+    of the image sampled at ``line + r * outward`` (bilinear), ``(len(r),)``; one
+    ``cv2.remap`` call for all of them."""
     import cv2
 
     f = (np.arange(_N_ALONG) + 0.5) / _N_ALONG
-    base = line[:2][None] + f[:, None] * (line[2:] - line[:2])[None]
-    pts = (base[:, None] + r[None, :, None] * outward[None, None]).astype(np.float32)
-    v = cv2.remap(img, pts[..., 0], pts[..., 1], cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE)
-    return np.median(v, axis=0)
+    pts = []
+    for line, outward, r in specs:
+        base = line[:2][None] + f[:, None] * (line[2:] - line[:2])[None]
+        pts.append(base[:, None] + r[None, :, None] * outward[None, None])
+    grid = np.concatenate(pts, axis=1).astype(np.float32)
+    v = np.median(cv2.remap(img, grid[..., 0], grid[..., 1], cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_REPLICATE), axis=0)
+    return np.split(v, np.cumsum([len(r) for _, _, r in specs])[:-1])
 
 
 def edge_offset_features(image: Any, lines: Any, nadir_px: Any
@@ -104,11 +108,12 @@ def edge_offset_features(image: Any, lines: Any, nadir_px: Any
         between = float(rho.min() <= rn <= rho.max())
         dn = abs(rho[near] - rn)
     far = 1 - near
-    p_near = _profile(img, e[near], outward[near], NEAR_R)
-    p_far = _profile(img, e[far], outward[far], FAR_R)
     # the strip's middle line: edge 1 re-ordered to run the same way as edge 0
     e1 = e[1] if np.dot(e[0, 2:] - e[0, :2], e[1, 2:] - e[1, :2]) >= 0 else e[1][[2, 3, 0, 1]]
-    mid = float(_profile(img, 0.5 * (e[0] + e1), outward[0], np.zeros(1))[0])
+    p_near, p_far, p_mid = _profiles(img, [(e[near], outward[near], NEAR_R),
+                                           (e[far], outward[far], FAR_R),
+                                           (0.5 * (e[0] + e1), outward[0], np.zeros(1))])
+    mid = float(p_mid[0])
     s = float(np.std(np.concatenate([p_near, p_far]))) + 1e-3
     sc = np.array([w / 20.0, np.log(max(w, 1.0)), min(dn, 400.0) / 100.0, between])
     x = np.concatenate([(p_near - mid) / s, (p_far - mid) / s, sc]).astype(np.float32)

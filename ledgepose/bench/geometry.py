@@ -6,7 +6,9 @@ stage (:func:`ledgepose.geometry.estimate`), the paper read literally
 (:func:`ledgepose.geometry.paper_baseline`) and Canny + HoughLinesP
 (:func:`ledgepose.geometry.hough_baseline`); a fourth, labelled row ``geometry_truthprior``
 is this stage given an angle prior that is the *true* orientation plus N(0, 3 deg) noise (a
-stand-in for the detector's angle head; it uses truth, the main row does not). A scene
+stand-in for the detector's angle head; it uses truth, the main row does not); a fifth,
+``geometry_no_edge_offset``, is this stage without the learned near-edge offset
+(:mod:`ledgepose.geometry.edge_offsets`), so its effect is measured in the same run. A scene
 succeeds when a pose is returned with orientation error < 2 deg and width error < 10 %.
 Error statistics are over the scenes where the method returned a pose (``found``); time is
 the median wall time of one call, one thread (``torch.set_num_threads(1)``,
@@ -26,15 +28,20 @@ import numpy as np
 
 __all__ = ["cli", "run_bench", "format_table", "METHODS"]
 
-METHODS: tuple[str, ...] = ("geometry", "paper_literal", "canny_hough", "geometry_truthprior")
+METHODS: tuple[str, ...] = ("geometry", "paper_literal", "canny_hough", "geometry_truthprior",
+                            "geometry_no_edge_offset")
 PRIOR_NOISE_DEG = 3.0
 
 
 def _methods() -> dict[str, Callable[..., Any]]:
-    from ledgepose.geometry import estimate, hough_baseline, paper_baseline
+    from functools import partial
+
+    from ledgepose.geometry import GeometryConfig, estimate, hough_baseline, paper_baseline
 
     return {"geometry": estimate, "paper_literal": paper_baseline, "canny_hough": hough_baseline,
-            "geometry_truthprior": estimate}
+            "geometry_truthprior": estimate,
+            "geometry_no_edge_offset": partial(estimate,
+                                               config=GeometryConfig(edge_offsets=False))}
 
 
 def _truth_prior(truth: Any, seed: int) -> float:

@@ -133,7 +133,7 @@ def collect(n: int, seed: int, workers: int = 1, progress: bool = True
             "index": np.array(index)}
 
 
-def fit(data: dict[str, np.ndarray], hidden: int = 32, epochs: int = 100,
+def fit(data: dict[str, np.ndarray], hidden: int = 128, epochs: int = 200,
         weight_decay: float = 1e-2, dropout: float = 0.1, seed: int = 0,
         meta: dict[str, Any] | None = None) -> Any:
     """An :class:`ledgepose.geometry.edge_offsets.EdgeOffsetModel` fitted on the right
@@ -190,12 +190,12 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ledgepose train edge-offsets",
                                 description="Fit the learned near-edge offset of the geometry "
                                             "stage on rendered scenes.")
-    p.add_argument("--n", type=int, default=8000, help="training scenes")
+    p.add_argument("--n", type=int, default=24000, help="training scenes")
     p.add_argument("--seed", type=int, default=31, help="training dataset seed")
     p.add_argument("--val-n", type=int, default=1000, help="validation scenes")
     p.add_argument("--val-seed", type=int, default=32, help="validation dataset seed")
-    p.add_argument("--hidden", type=int, default=32)
-    p.add_argument("--epochs", type=int, default=100)
+    p.add_argument("--hidden", type=int, default=128)
+    p.add_argument("--epochs", type=int, default=200)
     p.add_argument("--workers", type=int, default=1, help="processes collecting scenes")
     p.add_argument("--cache", default=None, metavar="F.npz",
                    help="keep the collected features here (reused when present)")
