@@ -101,7 +101,20 @@ def test_train_cli_fits_and_reports(tmp_path, capsys):
     r = PairRanker.load(out)
     assert r.meta["validation"]["true boxes"]["oracle"] >= r.meta["validation"][
         "true boxes"]["hand_top1"]
-    assert cli(["--n", "3"]) == 2
+    assert cli(["--n", "3"]) == 2 and cli(["--workers", "0"]) == 2
+
+
+def test_collect_with_two_workers_gives_what_one_process_gives():
+    from ledgepose.train.pair_ranker import collect
+
+    one = collect(3, 500100, None, progress=False, with_prior=True)
+    two = collect(3, 500100, None, progress=False, with_prior=True, workers=2)
+    assert set(one) == set(two) and len(one["label"]) > 0
+    for k in one:
+        np.testing.assert_array_equal(one[k], two[k])
+    assert set(np.unique(one["kind"])) == {0, 2, 3}  # true box, loose box, true + prior
+    with pytest.raises(ValueError, match="workers"):
+        collect(2, 500100, object(), progress=False, workers=2)
 
 
 def test_ship_lists_the_ranker_and_a_damaged_file_fails(tmp_path, monkeypatch):

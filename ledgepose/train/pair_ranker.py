@@ -51,28 +51,42 @@ def _labels(cands: dict[str, Any], orientation_deg: float, width_px: float) -> n
                                     < _WIDTH_TOL * width_px)
 
 
-def _loose(box: tuple[float, ...], shape: tuple[int, ...], rng: np.random.Generator
+def _loose(box: tuple[float, ...], shape: tuple[int, ...], grow: np.ndarray
            ) -> tuple[float, ...]:
-    """The true box grown by 10-60 % of its size on each side, on its own (clipped to the
-    frame): a box that is not tight, so that the ranker learns to do without the box fit."""
+    """The true box grown by ``grow`` (4 fractions in 0.1-0.6, one per side) of its size on
+    each side (clipped to the frame): a box that is not tight, so that the ranker learns to
+    do without the box fit."""
     w, h = box[2] - box[0], box[3] - box[1]
-    g = rng.uniform(0.1, 0.6, 4) * np.array([w, h, w, h])
+    g = np.asarray(grow) * np.array([w, h, w, h])
     out = np.array(box) + g * np.array([-1, -1, 1, 1])
     return (max(out[0], -0.5), max(out[1], -0.5), min(out[2], shape[1] - 0.5),
             min(out[3], shape[0] - 0.5))
 
 
-def collect(n: int, seed: int, detector: Any = None, progress: bool = True,
-            with_prior: bool = False, patches: bool = False) -> dict[str, np.ndarray]:
-    """Candidates of ``n`` rendered scenes: ``features (R, F)``, ``label (R,)``, ``group (R,)``
-    (one group per searched crop), ``hand (R,)`` (the hand-made score), ``kind (R,)``
-    (0 true box, 1 detector box, 2 a loose box around the truth, 3 the true box with the
-    true angle + N(0, 3 deg) as the prior); with ``patches`` also ``patches (R, rows, cols)``
-    float16 (:func:`ledgepose.geometry.ranker.pair_patches`)."""
+def _draws(n: int, seed: int, with_prior: bool) -> list[tuple[float | None, np.ndarray]]:
+    """Per scene the random draws of :func:`collect` (prior noise, loose-box growth), in the
+    order one generator seeded with ``seed`` gives them, so workers give the same crops."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        noise = float(rng.normal(0.0, 3.0)) if with_prior else None
+        out.append((noise, rng.uniform(0.1, 0.6, 4)))
+    return out
+
+
+def _scene_crops(ks: list[int], seed: int, detector: Any, patches: bool,
+                 draws: list[tuple[float | None, np.ndarray]]) -> list[list[tuple]]:
+    """Per scene ``seed + k`` (``k`` in ``ks``, ``draws`` theirs) the searched crops:
+    ``(features, label, hand, kind, patches | None)`` each. ``detector == "shipped"``: load
+    the shipped detector here (a worker process)."""
     from ledgepose.geometry import GeometryConfig, estimate
     from ledgepose.pipeline import default_geometry_config
     from ledgepose.synth.thermal import render_scene
 
+    if isinstance(detector, str):
+        from ledgepose.detector import LedgeDetector
+
+        detector = LedgeDetector.from_pretrained(runtime="onnx", threads=1)
     g_true = GeometryConfig()
     g_true = replace(g_true, search=replace(g_true.search, use_ranker=False))
     g_det = default_geometry_config()
@@ -80,19 +94,17 @@ def collect(n: int, seed: int, detector: Any = None, progress: bool = True,
     if patches:
         g_true = replace(g_true, search=replace(g_true.search, keep_patches=True))
         g_det = replace(g_det, search=replace(g_det.search, keep_patches=True))
-    rng = np.random.default_rng(seed)
-    feats, labels, groups, hand, kinds, strips = [], [], [], [], [], []
-    group, t0 = 0, time.time()
-    for k in range(n):
+    out = []
+    for k, (noise, grow) in zip(ks, draws, strict=True):
         sc = render_scene(seed + k, preset=_PRESETS[k % len(_PRESETS)], negative=False)
         led = sc.ledge
         jobs = [(led.box, g_true, None, 0)]
-        if with_prior:
-            noisy = float(led.orientation_deg + rng.normal(0.0, 3.0)) % 180.0
-            jobs.append((led.box, g_true, noisy, 3))
-        jobs.append((_loose(led.box, sc.frame.shape, rng), g_det, None, 2))
+        if noise is not None:
+            jobs.append((led.box, g_true, float(led.orientation_deg + noise) % 180.0, 3))
+        jobs.append((_loose(led.box, sc.frame.shape, grow), g_det, None, 2))
         if detector is not None:
             jobs += [(d.box, g_det, d.angle_deg, 1) for d in detector(sc.frame)[:3]]
+        crops = []
         for box, cfg, prior, kind in jobs:
             _, dbg = estimate(sc.frame, box, camera=sc.camera, altitude_m=sc.altitude_m,
                               config=cfg, prior_deg=prior, return_debug=True)
@@ -100,21 +112,77 @@ def collect(n: int, seed: int, detector: Any = None, progress: bool = True,
             if pair is None or not pair.candidates:
                 continue
             c = pair.candidates
-            feats.append(c["features"])
-            labels.append(_labels(c, led.orientation_deg, led.width_px))
-            hand.append(c["score"])
-            groups.append(np.full(len(c["score"]), group))
-            kinds.append(np.full(len(c["score"]), kind))
-            if patches:
-                strips.append(c["patches"].astype(np.float16))
-            group += 1
-        if progress and (k + 1) % 250 == 0:
-            print(f"  {k + 1}/{n} scenes, {group} crops, {time.time() - t0:.0f} s", flush=True)
-    if not feats:
+            crops.append((c["features"], _labels(c, led.orientation_deg, led.width_px),
+                          c["score"], kind,
+                          c["patches"].astype(np.float16) if patches else None))
+        out.append(crops)
+    return out
+
+
+def _crops_shard(job: tuple) -> list[list[tuple]]:
+    import cv2
+
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    return _scene_crops(*job)
+
+
+def collect(n: int, seed: int, detector: Any = None, progress: bool = True,
+            with_prior: bool = False, patches: bool = False, workers: int = 1
+            ) -> dict[str, np.ndarray]:
+    """Candidates of ``n`` rendered scenes: ``features (R, F)``, ``label (R,)``, ``group (R,)``
+    (one group per searched crop), ``hand (R,)`` (the hand-made score), ``kind (R,)``
+    (0 true box, 1 detector box, 2 a loose box around the truth, 3 the true box with the
+    true angle + N(0, 3 deg) as the prior); with ``patches`` also ``patches (R, rows, cols)``
+    float16 (:func:`ledgepose.geometry.ranker.pair_patches`).
+
+    ``workers > 1`` splits the scenes between that many spawned processes (one thread
+    each); ``detector`` must then be ``None`` or ``"shipped"`` (each worker loads the
+    shipped detector). The result is the same as one process gives, in scene order."""
+    if workers > 1 and detector is not None and detector != "shipped":
+        raise ValueError("collect: with workers > 1 pass detector=None or 'shipped' (each "
+                         "worker loads the shipped detector)")
+    draws = _draws(n, seed, with_prior)
+    chunk = 25
+    jobs = [(list(range(a, min(a + chunk, n))), seed, detector, patches,
+             draws[a:a + chunk]) for a in range(0, n, chunk)]
+    scenes: list[list[tuple]] = []
+    t0 = time.time()
+
+    def report(k: int) -> None:
+        done = min(k * chunk, n)
+        if progress and (done % 250 == 0 or done == n):
+            crops = sum(len(c) for c in scenes)
+            print(f"  {done}/{n} scenes, {crops} crops, {time.time() - t0:.0f} s", flush=True)
+
+    if workers > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        from ledgepose.workers import exit_with_parent
+
+        ctx = mp.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=exit_with_parent) as pool:
+            for k, part in enumerate(pool.map(_crops_shard, jobs), 1):
+                scenes += part
+                report(k)
+    else:
+        if isinstance(detector, str):
+            from ledgepose.detector import LedgeDetector
+
+            detector = LedgeDetector.from_pretrained(runtime="onnx", threads=1)
+        for k, job in enumerate(jobs, 1):
+            scenes += _scene_crops(job[0], seed, detector, patches, job[4])
+            report(k)
+    crops = [c for sc in scenes for c in sc]
+    if not crops:
         raise ValueError("no candidates were collected")
+    feats, labels, hand, kinds, strips = zip(*crops, strict=True)
     out = {"features": np.concatenate(feats), "label": np.concatenate(labels),
-           "group": np.concatenate(groups), "hand": np.concatenate(hand),
-           "kind": np.concatenate(kinds)}
+           "group": np.concatenate([np.full(len(h), g) for g, h in enumerate(hand)]),
+           "hand": np.concatenate(hand),
+           "kind": np.concatenate([np.full(len(h), kd) for kd, h in zip(kinds, hand,
+                                                                         strict=True)])}
     if patches:
         out["patches"] = np.concatenate(strips)
     return out
@@ -304,6 +372,8 @@ def _parser() -> argparse.ArgumentParser:
                         "strip patch; ledgepose.models.pair_ranker) instead of the perceptron")
     p.add_argument("--patch-epochs", type=int, default=6, help="epochs of the patch ranker")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes collecting scenes (one thread each; same candidates)")
     p.add_argument("--cache", default=None, metavar="F.npz",
                    help="keep the collected candidates here (reused when present)")
     p.add_argument("--out", default=None, help="ranker JSON to write (default: the shipped "
@@ -325,8 +395,13 @@ def cli(argv: list[str]) -> int:
     if args.n < 10 or args.val_n < 10:
         print("ledgepose train pair-ranker: --n and --val-n must be at least 10")
         return 2
-    det = None
-    if not args.no_detector:
+    if args.workers < 1:
+        print(f"ledgepose train pair-ranker: --workers must be at least 1, got {args.workers}")
+        return 2
+    det: Any = None
+    if not args.no_detector and args.workers > 1:
+        det = "shipped"  # each worker loads it
+    elif not args.no_detector:
         from ledgepose.detector import LedgeDetector
 
         det = LedgeDetector.from_pretrained(runtime="onnx", threads=args.threads)
@@ -339,10 +414,11 @@ def cli(argv: list[str]) -> int:
         va = {k[3:]: z[k] for k in z.files if k.startswith("va_")}
     else:
         print(f"collecting candidates of {args.n} training scenes", flush=True)
-        tr = collect(args.n, args.seed, det, with_prior=args.with_prior, patches=args.patches)
+        tr = collect(args.n, args.seed, det, with_prior=args.with_prior, patches=args.patches,
+                     workers=args.workers)
         print(f"collecting candidates of {args.val_n} validation scenes", flush=True)
         va = collect(args.val_n, args.val_seed, det, with_prior=args.with_prior,
-                     patches=args.patches)
+                     patches=args.patches, workers=args.workers)
         if cache is not None:
             np.savez(cache, key=key, **{f"tr_{k}": v for k, v in tr.items()},
                      **{f"va_{k}": v for k, v in va.items()})
