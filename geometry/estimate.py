@@ -261,7 +261,8 @@ def estimate(frame: Any, box: Any, camera: Camera | None = None, altitude_m: flo
         prior_deg: expected orientation (e.g. the detector's angle head), degrees.
         return_debug: also return a dict with ``segments`` and ``merged`` (raw frame px,
             endpoints mapped), ``pair`` (:class:`LedgePair`, working-crop px),
-            ``edges_raw`` (the chosen edges after refinement, raw frame px), ``crop_box``
+            ``edges_raw`` (the chosen edges after refinement and the learned near-edge offset,
+            raw frame px), ``crop_box``
             (the raw-frame box searched), ``width_range_px``, ``timings_ms`` (per stage),
             the working crop (``crop_image`` float ``(h, w)``, ``crop_origin`` the frame pixel
             of crop pixel (0, 0), undistorted when ``crop_undistorted``; ``nadir_crop`` the nadir
