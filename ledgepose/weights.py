@@ -118,3 +118,19 @@ def ship_listed_file(src: str | Path, out_dir: str | Path, name: str, key: str,
                 **fields}
     write_manifest(man_path, man)
     return dst
+
+
+def save_or_ship(save: Any, out: str | Path | None, name: str, ship: Any) -> Path:
+    """What a trainer does with its result: ``save(path)`` it to ``out`` (parent folders made)
+    or, with no ``out``, save it as ``name`` in a temporary folder and ``ship(path)`` it into
+    the weights folder (which lists it in the manifest). Returns where it went."""
+    if out:
+        path = Path(out)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save(path)
+        return path
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        save(Path(tmp) / name)
+        return Path(ship(Path(tmp) / name))

@@ -164,3 +164,23 @@ def test_trainer_cli_and_shipping(tmp_path, capsys, monkeypatch) -> None:
     finally:
         monkeypatch.undo()
         default_edge_model.cache_clear()
+
+
+def test_save_or_ship(tmp_path) -> None:
+    from ledgepose.weights import save_or_ship
+
+    model = _constant(0.5)
+    out = save_or_ship(model.save, tmp_path / "a" / "m.json", "edge_offsets.json", None)
+    assert out == tmp_path / "a" / "m.json" and EdgeOffsetModel.load(out)(
+        np.zeros(n_features())) == pytest.approx(0.5)
+    shipped = []
+
+    def ship(path):  # what ship_edge_model does, into tmp_path
+        assert path.name == "edge_offsets.json" and path.is_file()
+        dst = tmp_path / "shipped.json"
+        shutil.copyfile(path, dst)
+        shipped.append(dst)
+        return dst
+
+    assert save_or_ship(model.save, None, "edge_offsets.json", ship) == shipped[0]
+    assert EdgeOffsetModel.load(shipped[0]).meta == model.meta

@@ -245,18 +245,10 @@ def cli(argv: list[str]) -> int:
         print(f"| {name}, {r['scenes']} | {r['right_pairs']} | {r['mae_before_px']:.3f} / "
               f"{r['mae_after_px']:.3f} | {100 * r['success_before']:.1f} -> "
               f"{100 * r['success_after']:.1f} % |")
-    if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        model.save(out)
-    else:
-        import tempfile
+    from ledgepose.geometry.edge_offsets import ship_edge_model
+    from ledgepose.weights import save_or_ship
 
-        from ledgepose.geometry.edge_offsets import ship_edge_model
-
-        with tempfile.TemporaryDirectory() as tmp:
-            model.save(Path(tmp) / "edge_offsets.json")
-            out = ship_edge_model(Path(tmp) / "edge_offsets.json")
+    out = save_or_ship(model.save, args.out, "edge_offsets.json", ship_edge_model)
     print(f"wrote {out}")
     print(json.dumps(rows))
     return 0

@@ -443,18 +443,11 @@ def cli(argv: list[str]) -> int:
     for name, r in rows.items():
         print(f"| {name} | {100 * r['hand_top1']:.1f} % | {100 * r['ranker_top1']:.1f} % | "
               f"{100 * r['oracle']:.1f} % |")
-    if args.out:
-        out = Path(args.out)
-        ranker.save(out)
-    else:  # the shipped file, listed in the manifest
-        import tempfile
+    from ledgepose.geometry.ranker import ship_ranker
+    from ledgepose.weights import save_or_ship
 
-        from ledgepose.geometry.ranker import ship_ranker
-
-        name = "pair_ranker.pt" if args.patches else "pair_ranker.json"
-        with tempfile.TemporaryDirectory() as tmp:
-            ranker.save(Path(tmp) / name)
-            out = ship_ranker(Path(tmp) / name)
+    name = "pair_ranker.pt" if args.patches else "pair_ranker.json"
+    out = save_or_ship(ranker.save, args.out, name, ship_ranker)
     print(f"wrote {out}")
     print(json.dumps(rows))
     return 0

@@ -318,17 +318,10 @@ def cli(argv: list[str]) -> int:
               f"{100 * r['raw'][1]:.1f} % | {100 * r['verifier'][0]:.1f} / "
               f"{100 * r['verifier'][1]:.1f} % |")
     print(f"threshold (<= {100 * args.max_false:.0f} % false poses): {ver.threshold:.4g}")
-    if args.out:
-        out = Path(args.out)
-        ver.save(out)
-    else:
-        import tempfile
+    from ledgepose.verifier import ship_verifier
+    from ledgepose.weights import save_or_ship
 
-        from ledgepose.verifier import ship_verifier
-
-        with tempfile.TemporaryDirectory() as tmp:
-            ver.save(Path(tmp) / "pose_verifier.json")
-            out = ship_verifier(Path(tmp) / "pose_verifier.json")
+    out = save_or_ship(ver.save, args.out, "pose_verifier.json", ship_verifier)
     print(f"wrote {out}")
     print(json.dumps(ver.meta["validation"]))
     return 0
