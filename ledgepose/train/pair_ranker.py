@@ -1,6 +1,6 @@
 """Training of the pair-search ranker (:mod:`ledgepose.geometry.ranker`).
 
-``ledgepose train pair-ranker --n N --seed S --val-n M --val-seed T --out F.json``:
+``ledgepose train pair-ranker --n N --seed S --val-n M --val-seed T [--workers W] --out F.json``:
 
 1. renders ``N`` scenes (:func:`ledgepose.synth.thermal.render_scene` with seeds ``S, S+1,
    ...``, every camera preset in turn, a ledge in each);
