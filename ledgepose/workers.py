@@ -1,13 +1,14 @@
-"""Helpers for the process pools (``ledgepose batch --workers``, ``train pose-verifier
---workers``)."""
+"""Helpers for the process pools (``ledgepose batch --workers``, the trainers' ``--workers``)."""
 
 from __future__ import annotations
 
 import os
 import threading
 import time
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
 
-__all__ = ["exit_with_parent", "pin_to_cores"]
+__all__ = ["exit_with_parent", "pin_to_cores", "spawn_map"]
 
 
 def exit_with_parent(interval_s: float = 1.0) -> None:
@@ -38,3 +39,32 @@ def pin_to_cores(k: int, threads: int) -> None:
         cores = sorted(os.sched_getaffinity(0))
         first = (k * threads) % len(cores)
         os.sched_setaffinity(0, (cores + cores)[first:first + threads])
+
+
+def _one_thread_worker() -> None:
+    """Initializer of :func:`spawn_map`'s workers: one torch and one OpenCV thread each, and
+    the process ends with its parent."""
+    import cv2
+    import torch
+
+    exit_with_parent()
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+
+
+def _call(job: tuple[Callable[..., Any], tuple]) -> Any:
+    fn, args = job
+    return fn(*args)
+
+
+def spawn_map(fn: Callable[..., Any], jobs: Iterable[tuple], workers: int) -> Iterator[Any]:
+    """``fn(*job)`` for every job, in ``workers`` spawned processes of one thread each
+    (spawned: forking after torch or onnxruntime have started threads can hang); the results
+    come in job order, as each is ready, so the caller can report progress. ``fn`` must be
+    a module-level function (it is pickled)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                             initializer=_one_thread_worker) as pool:
+        yield from pool.map(_call, [(fn, tuple(job)) for job in jobs])

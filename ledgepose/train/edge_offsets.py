@@ -87,14 +87,6 @@ def _scene_rows(seed: int, indices: list[int]) -> list[tuple]:
     return rows
 
 
-def _shard(job: tuple[int, list[int]]) -> list[tuple]:
-    import cv2
-
-    torch.set_num_threads(1)
-    cv2.setNumThreads(1)
-    return _scene_rows(*job)
-
-
 def collect(n: int, seed: int, workers: int = 1, progress: bool = True
             ) -> dict[str, np.ndarray]:
     """Features and targets of ``n`` rendered scenes (see the module doc): ``x (R, F)``,
@@ -111,16 +103,12 @@ def collect(n: int, seed: int, workers: int = 1, progress: bool = True
                   f"{time.time() - t0:.0f} s", flush=True)
 
     if workers > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+        from ledgepose.workers import spawn_map
 
-        from ledgepose.workers import exit_with_parent
-
-        ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=exit_with_parent) as pool:
-            for k, part in enumerate(pool.map(_shard, [(seed, c) for c in chunks]), 1):
-                rows += part
-                report(k)
+        for k, part in enumerate(spawn_map(_scene_rows, [(seed, c) for c in chunks], workers),
+                                 1):
+            rows += part
+            report(k)
     else:
         for k, c in enumerate(chunks, 1):
             rows += _scene_rows(seed, c)

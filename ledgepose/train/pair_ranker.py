@@ -119,14 +119,6 @@ def _scene_crops(ks: list[int], seed: int, detector: Any, patches: bool,
     return out
 
 
-def _crops_shard(job: tuple) -> list[list[tuple]]:
-    import cv2
-
-    torch.set_num_threads(1)
-    cv2.setNumThreads(1)
-    return _scene_crops(*job)
-
-
 def collect(n: int, seed: int, detector: Any = None, progress: bool = True,
             with_prior: bool = False, patches: bool = False, workers: int = 1
             ) -> dict[str, np.ndarray]:
@@ -156,16 +148,11 @@ def collect(n: int, seed: int, detector: Any = None, progress: bool = True,
             print(f"  {done}/{n} scenes, {crops} crops, {time.time() - t0:.0f} s", flush=True)
 
     if workers > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+        from ledgepose.workers import spawn_map
 
-        from ledgepose.workers import exit_with_parent
-
-        ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=exit_with_parent) as pool:
-            for k, part in enumerate(pool.map(_crops_shard, jobs), 1):
-                scenes += part
-                report(k)
+        for k, part in enumerate(spawn_map(_scene_crops, jobs, workers), 1):
+            scenes += part
+            report(k)
     else:
         if isinstance(detector, str):
             from ledgepose.detector import LedgeDetector

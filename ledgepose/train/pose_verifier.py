@@ -64,23 +64,18 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
         if estimator is not None:
             raise ValueError("collect: pass estimator=None with workers > 1 (each worker "
                              "loads the shipped estimator)")
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+        from ledgepose.workers import spawn_map
 
-        from ledgepose.workers import exit_with_parent
-
-        # chunks of frames, in order, so that progress comes back as they finish; a worker
-        # whose parent was killed ends itself (exit_with_parent)
+        # chunks of frames, in order, so that progress comes back as they finish; each
+        # worker loads the shipped estimator on one thread
         chunks = [list(range(a, min(a + _CHUNK, total))) for a in range(0, total, _CHUNK)]
-        ctx = mp.get_context("spawn")  # fork after torch/onnxruntime threads start can hang
         rows, t0 = [], time.time()
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=exit_with_parent) as pool:
-            jobs = [(fs, n, seed, presets) for fs in chunks]
-            for k, part in enumerate(pool.map(_collect_shard, jobs), 1):
-                rows += part
-                if progress and (k % 5 == 0 or k == len(chunks)):
-                    print(f"  {chunks[k - 1][-1] + 1}/{total} frames, {len(rows)} poses, "
-                          f"{time.time() - t0:.0f} s", flush=True)
+        jobs = [(fs, n, seed, None, presets, False) for fs in chunks]
+        for k, part in enumerate(spawn_map(_collect_frames, jobs, workers), 1):
+            rows += part
+            if progress and (k % 5 == 0 or k == len(chunks)):
+                print(f"  {chunks[k - 1][-1] + 1}/{total} frames, {len(rows)} poses, "
+                      f"{time.time() - t0:.0f} s", flush=True)
     else:
         rows = _collect_frames(range(total), n, seed, estimator, presets, progress)
     if not rows:
@@ -89,17 +84,6 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
     return {"features": np.stack(feats), "label": np.array(labels), "frame": np.array(frames),
             "rank": np.array(ranks), "raw": np.array(raws),
             "positive": np.arange(total) < n}
-
-
-def _collect_shard(job: tuple[list[int], int, int, tuple[str, ...]]) -> list[tuple]:
-    """One task of :func:`collect`'s workers: its frames with the shipped estimator on one
-    thread (the parent reports progress)."""
-    import cv2
-
-    torch.set_num_threads(1)
-    cv2.setNumThreads(1)
-    frames, n, seed, presets = job
-    return _collect_frames(frames, n, seed, None, presets, progress=False)
 
 
 def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
