@@ -79,7 +79,7 @@ class PipelineConfig:
             instead). The score is the pose verifier's probability when a verifier scores
             the pose (:mod:`ledgepose.verifier`; it needs a camera and an altitude), else
             detector score x geometry score. ``None`` (default): the verifier's own
-            threshold (``PoseVerifier.threshold``, chosen on tuning frames and recorded in
+            threshold (its ``threshold``, chosen on tuning frames and recorded in
             its file), or :data:`UNVERIFIED_MIN_SCORE` for the product. ``ledgepose bench
             pipeline`` writes every score, to re-tune.
         use_angle_prior: pass the detector's axis angle to the pair search as ``prior_deg``.
@@ -216,8 +216,10 @@ class LedgePoseEstimator:
         box_refiner: optional :class:`ledgepose.models.ledge_refiner.LedgeRefiner`; each
             candidate box is refined with it before the geometry stage (``from_pretrained``
             loads the shipped one).
-        verifier: optional :class:`ledgepose.verifier.PoseVerifier`; it re-scores the
-            returned poses (``from_pretrained`` loads the shipped one).
+        verifier: optional :class:`ledgepose.verifier.PoseVerifier` (features) or
+            :class:`ledgepose.verifier.PatchPoseVerifier` (features and each pose's strip
+            patch, ``needs_patch``); it re-scores the returned poses (``from_pretrained``
+            loads the shipped one).
 
     Example:
         >>> est = LedgePoseEstimator.from_pretrained()            # doctest: +SKIP
@@ -419,7 +421,7 @@ class LedgePoseEstimator:
         debug.poses = list(raw)
         for i in order:
             pose, thr = self._final_score(raw[i], candidates[i], debug.geometry[i], i,
-                                          frame.shape)
+                                          frame, camera)
             if pose is not raw[i]:
                 debug.verified[i] = float(pose.score)
             debug.poses[i] = pose if pose.score >= thr else None
@@ -436,20 +438,28 @@ class LedgePoseEstimator:
         return kept
 
     def _final_score(self, pose: LedgePose, det: Detection, gdebug: Any, rank: int,
-                     shape: tuple[int, ...]) -> tuple[LedgePose, float]:
+                     frame: np.ndarray, camera: Camera | None) -> tuple[LedgePose, float]:
         """The pose with its final score (the verifier's probability when it can score it)
         and the threshold that score must reach."""
-        from ledgepose.verifier import pose_features
+        from ledgepose.verifier import pose_features, strip_patch
 
         cfg = self.config
         feats = None
         if self.verifier is not None and isinstance(gdebug, dict):
             feats = pose_features(det, pose, gdebug.get("pair"), gdebug["width_range_px"],
-                                  rank, shape[:2])
+                                  rank, frame.shape[:2])
+        edges = gdebug.get("edges_raw") if isinstance(gdebug, dict) else None
+        if getattr(self.verifier, "needs_patch", False) and (edges is None or camera is None):
+            feats = None
         if feats is None:
             thr = UNVERIFIED_MIN_SCORE if cfg.min_score is None else cfg.min_score
             return pose, thr
-        prob = float(np.asarray(self.verifier(feats)).reshape(-1)[0])
+        if getattr(self.verifier, "needs_patch", False):
+            # the nadir side orders the patch's rows: the principal point, as in training
+            patch = strip_patch(frame, edges, (camera.cx, camera.cy))
+            prob = float(np.asarray(self.verifier(feats, patch)).reshape(-1)[0])
+        else:
+            prob = float(np.asarray(self.verifier(feats)).reshape(-1)[0])
         thr = float(getattr(self.verifier, "threshold", 0.5)) if cfg.min_score is None \
             else cfg.min_score
         return replace(pose, score=prob), thr

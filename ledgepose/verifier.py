@@ -4,9 +4,9 @@ The pipeline's own score, detector score x geometry score, ranks the poses of on
 well but separates right poses from wrong ones poorly: on 500 + 2000 rendered validation
 frames (every camera preset in turn, seeds 820000..) a threshold on it that lets through at
 most 2 % of the frames without a ledge keeps a right pose in 20.8 % of the frames with one
-(31.6 % at <= 5 %); a threshold on the verifier's probability keeps 36.4 % (46.2 %). The
-verifier is a small ensemble of perceptrons (five, from five training seeds; their mean
-probability) over everything the pipeline knows about the
+(31.6 % at <= 5 %); a threshold on the feature verifier's probability keeps 36.4 % (46.2 %).
+The feature verifier (:class:`PoseVerifier`) is a small ensemble of perceptrons (five, from
+five training seeds; their mean probability) over everything the pipeline knows about the
 chosen pose (:data:`FEATURES`: both scores, every factor of the pair search, the detector's
 angle against the pose's, the width against the expected range, the metric width and the
 edge-fit uncertainties, how many candidates competed, the box's rank and size), trained
@@ -15,16 +15,31 @@ pose is right (orientation within 2 deg and width within 10 % of the truth; any 
 frame without a ledge is wrong). Its probability becomes ``LedgePose.score`` and
 ``PipelineConfig.min_score`` thresholds it. It re-scores; it does not choose: the pose the
 detector x geometry score ranks first is still the one returned (choosing by the verifier
-measured the same). The shipped threshold (0.496, the <= 2 % point on those frames) gave
+measured the same). Its threshold (0.496, the <= 2 % point on those frames) gave
 44.3 % success and 3.0 % false poses on 300 + 300 Optris frames neither training nor the
 threshold saw (seed 840000), and 39.0 % / 6 % on the pipeline bench's 300 + 100 (see the
 README for the other sensors and the earlier verifiers: a single network trained on 6,000
 frames, threshold 0.641, gave 27.2 % (44.8 %) on validation, 33.0 % / 2.3 % on the Optris
 frames, 27.0 % / 4 % on the bench).
 
+**The patch verifier** (:class:`PatchPoseVerifier`, ``ledgepose train pose-verifier
+--patch``; the shipped one since 2026-12-18) also looks at the pose: small CNNs
+(:mod:`ledgepose.models.pose_verifier`) read its *strip patch* (:func:`strip_patch`: the
+frame resampled across and along the two edges, two widths of context beyond each) beside
+the same features, and their probability is combined with the perceptrons' (geometric
+mean). The features say how well the pair search liked the pair; the patch shows what lies
+on either side of it (a roof and the ground far below, or roof on both sides as for a pipe
+or a seam). On 500 + 2000 rendered frames neither training nor the threshold saw (seed
+880000, every preset in turn), at the threshold chosen for <= 2 % false poses on the
+validation frames: 41.2 % success at 2.3 % false poses, against 37.8 % (2.4 %) for the
+perceptrons alone refit on the same poses and 37.2 % (2.5 %) for the earlier shipped ones;
+at <= 5 % and 10 % the gain is smaller (49.8 against 49.6 %, 56.8 against 56.2 %). The
+numbers of the shipped file are in its ``meta`` and in ``manifest.json``.
+
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
-detector x geometry score. Shipped as ``models/weights/pose_verifier.json`` (plain JSON,
-sha256 in ``manifest.json`` as ``pose_verifier``).
+detector x geometry score. Shipped as the file the ``pose_verifier`` entry of
+``models/weights/manifest.json`` names (``pose_verifier.pt``, a torch file read with
+``weights_only=True``, or ``pose_verifier.json`` for a feature verifier), with its sha256.
 """
 
 from __future__ import annotations
@@ -37,7 +52,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FEATURES", "pose_features", "PoseVerifier", "default_verifier", "ship_verifier"]
+__all__ = ["FEATURES", "PATCH_HW", "pose_features", "strip_patch", "PoseVerifier",
+           "PatchPoseVerifier", "load_verifier", "default_verifier", "ship_verifier"]
 
 _TERMS = ("centrality", "coverage", "prior", "width", "fit", "contrast", "homogeneity", "sides")
 
@@ -194,13 +210,17 @@ class PoseVerifier:
         Path(path).write_text(json.dumps(self.to_dict(), indent=1) + "\n")
 
     @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> PoseVerifier:
+        """The verifier :meth:`to_dict` describes."""
+        return cls(d["mean"], d["std"], d["w1"], d["b1"], d["w2"], d["b2"],
+                   tuple(d["features"]), d.get("meta"), float(d.get("threshold", 0.5)))
+
+    @classmethod
     def load(cls, path: str | Path) -> PoseVerifier:
         """Read a verifier JSON; ``ValueError`` naming the file when it is missing or bad."""
         path = Path(path)
         try:
-            d = json.loads(path.read_text())
-            return cls(d["mean"], d["std"], d["w1"], d["b1"], d["w2"], d["b2"],
-                       tuple(d["features"]), d.get("meta"), float(d.get("threshold", 0.5)))
+            return cls.from_dict(json.loads(path.read_text()))
         except FileNotFoundError:
             raise ValueError(f"pose verifier file not found: {path}") from None
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
@@ -210,10 +230,184 @@ class PoseVerifier:
                 from None
 
 
+#: ``(rows, cols)`` of a pose's strip patch (:func:`strip_patch`).
+PATCH_HW: tuple[int, int] = (40, 32)
+
+
+def strip_patch(frame: np.ndarray, edges: Any, nadir_px: Any,
+                hw: tuple[int, int] = PATCH_HW) -> np.ndarray:
+    """``(rows, cols)`` float32 strip patch of a pose: ``frame`` resampled (bilinear, border
+    replicated) into the pose's own frame, so that every pose looks alike whatever its
+    angle, length and width.
+
+    Columns run along the overlap of the two edges; rows run across them, from ``2 w + 8``
+    px beyond one edge to as far beyond the other (``w`` the pixel width), starting on the
+    side that faces ``nadir_px`` (so a wall, which a nadir camera sees on the far side, is
+    always in the lower rows). The values are the frame's own (not normalised; the patch
+    verifier standardises each patch, so the frame's units do not matter).
+
+    Args:
+        frame: ``(H, W)`` scalar frame the pose was measured in (raw pixels).
+        edges: ``(2, 4)`` the pose's two edges ``x1, y1, x2, y2`` in the same pixels (the
+            geometry stage's ``edges_raw``).
+        nadir_px: ``(u, v)`` of the nadir point in the same pixels (for a level camera the
+            principal point).
+    """
+    import cv2
+
+    rows, cols = hw
+    e = np.asarray(edges, np.float64).reshape(2, 4)
+    d = e[:, 2:] - e[:, :2]
+    d = d / (np.linalg.norm(d, axis=1, keepdims=True) + 1e-12)
+    if d[0] @ d[1] < 0:
+        d[1] = -d[1]
+    t = d.mean(0)
+    t = t / (np.linalg.norm(t) + 1e-12)
+    n = np.array([-t[1], t[0]])
+    rho = 0.5 * (e[:, :2] + e[:, 2:]) @ n
+    s = np.stack([e[:, :2] @ t, e[:, 2:] @ t], 1)
+    s0, s1 = s.min(1).max(), s.max(1).min()
+    if s1 - s0 < 4:  # edges that barely overlap: their whole extent
+        s0, s1 = s.min(), s.max()
+    lo, hi = rho.min(), rho.max()
+    margin = 2.0 * max(hi - lo, 1.0) + 8.0
+    r = np.linspace(lo - margin, hi + margin, rows)
+    if n @ np.asarray(nadir_px, np.float64).reshape(2) > 0.5 * (lo + hi):
+        r = r[::-1]
+    along = np.linspace(s0, s1, cols)
+    x = along[None, :] * t[0] + r[:, None] * n[0]
+    y = along[None, :] * t[1] + r[:, None] * n[1]
+    return cv2.remap(np.ascontiguousarray(frame, np.float32), x.astype(np.float32),
+                     y.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def standardize_patches(patches: np.ndarray) -> np.ndarray:
+    """``(N, rows, cols)`` strip patches -> ``(N, 1, rows, cols)`` float32, each to zero mean
+    and unit standard deviation (+ 1e-3): the patch verifier's input."""
+    p = np.asarray(patches, np.float32)
+    p = p - p.mean(axis=(1, 2), keepdims=True)
+    return (p / (p.std(axis=(1, 2), keepdims=True) + 1e-3))[:, None]
+
+
+class PatchPoseVerifier:
+    """The verifier's job done by :class:`ledgepose.models.pose_verifier.PoseVerifierNet`
+    networks, which also read each pose's strip patch (:func:`strip_patch`): the mean of
+    their probabilities, or with a ``companion`` (a :class:`PoseVerifier` over the same
+    features) the geometric mean of that and the companion's probability.
+
+    The two err on different poses: on 500 + 2000 held-out rendered frames (seed 880000,
+    every preset in turn; thresholds chosen on the validation frames) the feature verifier
+    alone kept a right pose in 37.2 % of the ledge frames at 2.5 % false poses, three patch
+    networks alone in 39.2 % (2.2 %), their geometric mean in 42.0 % (2.4 %).
+
+    Args:
+        nets: the networks (put in eval mode), one or more.
+        mean, std: ``(F,)`` feature normalisation.
+        threshold: as :class:`PoseVerifier`'s.
+        meta: the training recipe and measured numbers (kept in the file).
+        companion: optional :class:`PoseVerifier` combined as above (kept in the file).
+    """
+
+    #: the pipeline passes each pose's strip patch.
+    needs_patch = True
+
+    def __init__(self, nets: list[Any], mean: Any, std: Any, threshold: float = 0.5,
+                 meta: dict[str, Any] | None = None,
+                 companion: PoseVerifier | None = None) -> None:
+        if companion is not None and not isinstance(companion, PoseVerifier):
+            raise TypeError(f"companion must be a PoseVerifier or None, got "
+                            f"{type(companion).__name__}")
+        self.companion = companion
+        self.nets = [net.eval() for net in nets]
+        self.mean, self.std = np.asarray(mean, np.float64), np.asarray(std, np.float64)
+        if not self.nets:
+            raise ValueError("a patch pose verifier needs at least one network")
+        if self.mean.shape != (len(FEATURES),) or self.std.shape != self.mean.shape:
+            raise ValueError(f"patch pose verifier normalisation has shape {self.mean.shape}, "
+                             f"{self.std.shape}; expected ({len(FEATURES)},)")
+        if not 0.0 <= float(threshold) <= 1.0:
+            raise ValueError(f"pose verifier threshold must lie in [0, 1], got {threshold}")
+        self.threshold = float(threshold)
+        self.meta = meta or {}
+
+    @property
+    def members(self) -> int:
+        """How many networks the verifier averages."""
+        return len(self.nets)
+
+    def __call__(self, x: np.ndarray, patches: np.ndarray) -> np.ndarray:
+        """Probability that each pose is right (the mean over the networks): ``(N, F)``
+        features + ``(N, rows, cols)`` patches -> ``(N,)``; ``(F,)`` + ``(rows, cols)`` ->
+        scalar."""
+        import torch
+
+        x = np.asarray(x, np.float64)
+        one = x.ndim == 1
+        z = torch.from_numpy(((np.atleast_2d(x) - self.mean) / self.std).astype(np.float32))
+        p = np.asarray(patches, np.float32)
+        pt = torch.from_numpy(standardize_patches(p[None] if one else p))
+        with torch.inference_mode():
+            prob = torch.stack([torch.sigmoid(net(pt, z)) for net in self.nets]).mean(0)
+        out = prob.double().numpy()
+        if self.companion is not None:
+            out = np.sqrt(out * np.atleast_1d(self.companion(np.atleast_2d(x))))
+        return out[0] if one else out
+
+    def save(self, path: str | Path) -> None:
+        import torch
+
+        torch.save({"kind": "pose_patch_verifier", "features": list(FEATURES),
+                    "patch_hw": list(PATCH_HW), "config": self.nets[0].config,
+                    "state_dicts": [net.state_dict() for net in self.nets],
+                    "mean": self.mean.tolist(), "std": self.std.tolist(),
+                    "threshold": self.threshold, "meta": self.meta,
+                    "companion": None if self.companion is None else self.companion.to_dict()},
+                   path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> PatchPoseVerifier:
+        """Read a patch verifier file (``weights_only``); ``ValueError`` naming the file when
+        it is missing, not a patch verifier, or made for other features or patches."""
+        import torch
+
+        from ledgepose.models.pose_verifier import PoseVerifierNet
+
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"pose verifier file not found: {path}")
+        try:
+            d = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # noqa: BLE001 - torch raises many kinds on a bad file
+            raise ValueError(f"pose verifier file {path} cannot be read: {exc}") from None
+        if not isinstance(d, dict) or d.get("kind") != "pose_patch_verifier":
+            raise ValueError(f"{path} is not a patch pose verifier file")
+        if tuple(d["features"]) != FEATURES or tuple(d["patch_hw"]) != PATCH_HW:
+            raise ValueError(f"patch pose verifier {path} was trained on features "
+                             f"{d['features']} and {tuple(d['patch_hw'])} patches; this "
+                             f"version computes {list(FEATURES)} and {PATCH_HW}")
+        cfg = d["config"]
+        nets = []
+        for sd in d["state_dicts"]:
+            net = PoseVerifierNet(cfg["n_features"], tuple(cfg["channels"]), cfg["hidden"],
+                                  cfg.get("dropout", 0.1))
+            net.load_state_dict(sd)
+            nets.append(net)
+        comp = d.get("companion")
+        return cls(nets, d["mean"], d["std"], float(d.get("threshold", 0.5)), d.get("meta"),
+                   None if comp is None else PoseVerifier.from_dict(comp))
+
+
+def load_verifier(path: str | Path) -> PoseVerifier | PatchPoseVerifier:
+    """A verifier file: ``.json`` a :class:`PoseVerifier`, anything else (``.pt``) a
+    :class:`PatchPoseVerifier`."""
+    return PoseVerifier.load(path) if Path(path).suffix == ".json" \
+        else PatchPoseVerifier.load(path)
+
+
 @functools.lru_cache(maxsize=1)
-def default_verifier() -> PoseVerifier | None:
-    """The shipped verifier (``models/weights/pose_verifier.json``, sha256 listed as
-    ``pose_verifier`` in ``manifest.json``), or ``None`` if none is shipped.
+def default_verifier() -> PoseVerifier | PatchPoseVerifier | None:
+    """The shipped verifier (the file listed as ``pose_verifier`` in
+    ``models/weights/manifest.json``, with its sha256), or ``None`` if none is shipped.
 
     Raises:
         ValueError: the file fails the manifest's sha256 (corrupt or modified).
@@ -221,21 +415,33 @@ def default_verifier() -> PoseVerifier | None:
     from ledgepose.weights import listed_file
 
     path = listed_file("pose_verifier", "pose_verifier.json", "pose verifier weights")
-    return None if path is None else PoseVerifier.load(path)
+    return None if path is None else load_verifier(path)
 
 
 def ship_verifier(path: str | Path, out_dir: str | Path | None = None) -> Path:
-    """Copy a verifier JSON into the weights folder as ``pose_verifier.json`` and list it
-    (sha256, recipe, measured numbers) as ``pose_verifier`` in ``manifest.json``."""
+    """Copy a verifier file into the weights folder (``pose_verifier.json`` for a
+    :class:`PoseVerifier`, ``pose_verifier.pt`` for a :class:`PatchPoseVerifier`) and list
+    it (sha256, recipe, measured numbers) as ``pose_verifier`` in ``manifest.json``; the
+    other kind's file, if shipped before, is removed."""
     from ledgepose.weights import ship_listed_file, weights_dir
 
-    verifier = PoseVerifier.load(path)
-    dst = ship_listed_file(path, Path(out_dir) if out_dir else weights_dir(),
-                           "pose_verifier.json", "pose_verifier",
-                           {"hidden": verifier.hidden, "members": verifier.members,
-                            "threshold": verifier.threshold,
-                            "features": list(FEATURES),
-                            "training": verifier.meta.get("command"),
-                            "validation": verifier.meta.get("validation")})
+    verifier = load_verifier(path)
+    out = Path(out_dir) if out_dir else weights_dir()
+    name = "pose_verifier.json" if isinstance(verifier, PoseVerifier) else "pose_verifier.pt"
+    fields: dict[str, Any] = {"members": verifier.members, "threshold": verifier.threshold,
+                              "features": list(FEATURES)}
+    if isinstance(verifier, PoseVerifier):
+        fields["hidden"] = verifier.hidden
+    else:
+        fields["patch_hw"] = list(PATCH_HW)
+        fields["network"] = verifier.nets[0].config
+        fields["companion_members"] = None if verifier.companion is None \
+            else verifier.companion.members
+    fields.update({"training": verifier.meta.get("command"),
+                   "validation": verifier.meta.get("validation")})
+    dst = ship_listed_file(path, out, name, "pose_verifier", fields)
+    other = out / ("pose_verifier.pt" if name.endswith(".json") else "pose_verifier.json")
+    if other.is_file() and other.resolve() != Path(path).resolve():
+        other.unlink()
     default_verifier.cache_clear()
     return dst

@@ -269,3 +269,204 @@ def test_train_cli_fits_reports_and_ships(tmp_path, capsys, monkeypatch):
     finally:
         monkeypatch.undo()
         default_verifier.cache_clear()
+
+
+# ----------------------------------------------------------------- the patch verifier
+
+
+def test_strip_patch_puts_the_strip_in_the_middle_rows_nadir_side_first():
+    from ledgepose.verifier import PATCH_HW, strip_patch
+
+    frame = np.zeros((300, 300), np.float32)
+    frame[150:161, :] = 10.0   # the strip: rows 150..160
+    frame[161:170, :] = 5.0    # a wall beyond its lower edge
+    import cv2
+
+    frame = cv2.GaussianBlur(frame, (0, 0), 2.0)  # smooth: resampling twice stays close
+    edges = np.array([[100.0, 150.0, 200.0, 150.0], [200.0, 160.0, 100.0, 160.0]])  # any order
+    below = strip_patch(frame, edges, (150.0, 290.0))   # nadir below the strip
+    above = strip_patch(frame, edges, (150.0, 5.0))
+    assert below.shape == above.shape == PATCH_HW and below.dtype == np.float32
+    # span: 10 px wide + 2 x (2 x 10 + 8) px of context = 66 px over 40 rows
+    rows = np.linspace(150 - 28, 160 + 28, PATCH_HW[0])
+    want = np.interp(rows, np.arange(300), frame[:, 150])
+    np.testing.assert_allclose(above[:, 16], want, atol=1e-4)          # top row first
+    np.testing.assert_allclose(below[:, 16], want[::-1], atol=1e-4)    # nadir side first
+    assert np.ptp(above, axis=1).max() < 1e-4  # constant along the edges
+    # a tilted copy of the same strip gives the same patch
+    ang = np.deg2rad(30.0)
+    rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+    c = np.array([150.0, 155.0])
+    m = np.hstack([rot, (c - rot @ c)[:, None]])
+    tilted = cv2.warpAffine(frame, m, (300, 300), flags=cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_REPLICATE)
+    e2 = np.array([np.r_[rot @ (e[:2] - c) + c, rot @ (e[2:] - c) + c] for e in edges])
+    nadir2 = rot @ (np.array([150.0, 5.0]) - c) + c
+    np.testing.assert_allclose(strip_patch(tilted, e2, nadir2), above, atol=0.2)
+
+
+def _patch_verifier(seed: int = 0, members: int = 2, threshold: float = 0.6):
+    import torch
+    from ledgepose.models.pose_verifier import PoseVerifierNet
+
+    from ledgepose.verifier import PatchPoseVerifier
+
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    f = len(FEATURES)
+    return PatchPoseVerifier([PoseVerifierNet(f) for _ in range(members)],
+                             rng.normal(size=f), rng.uniform(0.5, 2, f), threshold)
+
+
+def test_patch_verifier_file_round_trip_mean_of_members_and_errors(tmp_path):
+    import torch
+
+    from ledgepose.verifier import PATCH_HW, PatchPoseVerifier, load_verifier
+
+    v = _patch_verifier()
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(5, len(FEATURES)))
+    p = rng.normal(size=(5, *PATCH_HW)).astype(np.float32)
+    prob = v(x, p)
+    assert prob.shape == (5,) and ((prob > 0) & (prob < 1)).all()
+    assert np.ndim(v(x[1], p[1])) == 0 and v(x[1], p[1]) == pytest.approx(prob[1], rel=1e-5)
+    # a patch's units do not matter (each is standardised): counts or degrees C alike
+    np.testing.assert_allclose(v(x, 0.1 * p - 100.0), prob, rtol=1e-4)
+    one = PatchPoseVerifier(v.nets[:1], v.mean, v.std)
+    two = PatchPoseVerifier(v.nets[1:], v.mean, v.std)
+    np.testing.assert_allclose(prob, 0.5 * (one(x, p) + two(x, p)), rtol=1e-6)
+    path = tmp_path / "v.pt"
+    v.save(path)
+    back = load_verifier(path)
+    assert isinstance(back, PatchPoseVerifier) and back.members == 2 and back.threshold == 0.6
+    np.testing.assert_allclose(back(x, p), prob, rtol=1e-6)
+    d = torch.load(path, weights_only=True)
+    d["patch_hw"] = [24, 32]
+    torch.save(d, path)
+    with pytest.raises(ValueError, match="patches"):
+        PatchPoseVerifier.load(path)
+    torch.save({"kind": "something else"}, path)
+    with pytest.raises(ValueError, match="not a patch pose verifier"):
+        PatchPoseVerifier.load(path)
+    path.write_bytes(b"not a torch file")
+    with pytest.raises(ValueError, match="cannot be read"):
+        PatchPoseVerifier.load(path)
+    with pytest.raises(ValueError, match="not found"):
+        PatchPoseVerifier.load(tmp_path / "missing.pt")
+    # with a companion feature verifier: the geometric mean of the two, kept in the file
+    comp = _verifier(rng.normal(size=len(FEATURES)), -0.2)
+    both = PatchPoseVerifier(v.nets, v.mean, v.std, 0.6, companion=comp)
+    np.testing.assert_allclose(both(x, p), np.sqrt(prob * comp(x)), rtol=1e-6)
+    assert both(x[1], p[1]) == pytest.approx(both(x, p)[1], rel=1e-6)
+    both.save(path)
+    np.testing.assert_allclose(load_verifier(path)(x, p), both(x, p), rtol=1e-6)
+    with pytest.raises(TypeError, match="companion"):
+        PatchPoseVerifier(v.nets, v.mean, v.std, companion="features")
+    with pytest.raises(ValueError, match="at least one network"):
+        PatchPoseVerifier([], v.mean, v.std)
+    with pytest.raises(ValueError, match="threshold"):
+        _patch_verifier(threshold=2.0)
+
+
+class _RecordingPatch(_Recording):
+    """A patch verifier double: records the features and the patch."""
+
+    needs_patch = True
+
+    def __call__(self, x, patch):
+        self.seen.append((np.asarray(x), np.asarray(patch)))
+        return np.array([self.prob])
+
+
+def test_pipeline_gives_the_patch_verifier_the_poses_strip(scene):
+    from ledgepose.verifier import PATCH_HW, strip_patch
+
+    rec = _RecordingPatch(0.9)
+    pose, dbg = LedgePoseEstimator(_oracle(scene), verifier=rec)(
+        scene.frame, camera=scene.camera, altitude_m=scene.altitude_m, return_debug=True)
+    assert pose.score == pytest.approx(0.9) and len(rec.seen) == 1
+    x, patch = rec.seen[0]
+    assert x.shape == (len(FEATURES),) and patch.shape == PATCH_HW
+    want = strip_patch(scene.frame, dbg.geometry[0]["edges_raw"],
+                       (scene.camera.cx, scene.camera.cy))
+    np.testing.assert_allclose(patch, want, rtol=1e-6)
+    # the strip is the ledge top: its middle rows differ from the rows beyond its edges
+    mid = patch[18:22].mean()
+    assert abs(mid - patch[:4].mean()) > 0.5 * patch.std() or \
+        abs(mid - patch[-4:].mean()) > 0.5 * patch.std()
+    # without a camera nothing is verified
+    rec2 = _RecordingPatch(0.01)
+    pose2 = LedgePoseEstimator(_oracle(scene), verifier=rec2)(scene.frame)
+    assert rec2.seen == [] and pose2 is not None
+
+
+def _toy_patches(data: dict[str, np.ndarray], seed: int) -> dict[str, np.ndarray]:
+    """:func:`_toy` poses with patches that alone tell the right ones: a bright middle
+    band on right poses, none on the others; feature 0 is made useless."""
+    from ledgepose.verifier import PATCH_HW
+
+    rng = np.random.default_rng(seed)
+    n = len(data["label"])
+    p = rng.normal(size=(n, *PATCH_HW)).astype(np.float32)
+    p[data["label"], 16:24] += 3.0
+    out = dict(data, patch=p)
+    out["features"] = data["features"].copy()
+    out["features"][:, 0] = rng.normal(size=n)
+    return out
+
+
+def test_fit_patch_verifier_learns_from_the_patch_and_workers_change_nothing():
+    from ledgepose.train.pose_verifier import choose_threshold, fit_patch_verifier, rates_at
+
+    tr, va = _toy_patches(_toy(300, 0), 2), _toy_patches(_toy(200, 1), 3)
+    v = fit_patch_verifier(tr, members=2, epochs=6, progress=False)
+    s = v(va["features"], va["patch"])
+    right = (va["label"][0::2] & va["positive"]).sum() / va["positive"].sum()
+    success, false = rates_at(s, va, choose_threshold(s, va, 0.02))
+    assert false <= 0.02 and success >= 0.9 * right
+    v2 = fit_patch_verifier(tr, members=2, epochs=6, progress=False, workers=2)
+    np.testing.assert_allclose(v2(va["features"], va["patch"]), s, rtol=1e-5)
+    with pytest.raises(ValueError, match="patches=True"):
+        fit_patch_verifier(_toy(20, 0))
+    with pytest.raises(ValueError, match="members"):
+        fit_patch_verifier(tr, members=0)
+
+
+def test_train_cli_patch_fits_ships_a_torch_file_and_replaces_the_json(tmp_path, capsys,
+                                                                      monkeypatch):
+    import ledgepose.weights
+    from ledgepose.train.pose_verifier import cli
+    from ledgepose.verifier import PatchPoseVerifier, ship_verifier
+
+    base = ["--n", "12", "--negatives", "12", "--seed", "830100", "--val-n", "10",
+            "--val-negatives", "10", "--val-seed", "831100"]
+    args = [*base, "--patch", "--patch-epochs", "2", "--members", "1"]
+    assert cli([*args, "--out", str(tmp_path / "v.json")]) == 2
+    assert "not .json" in capsys.readouterr().out
+    assert cli([*base, "--out", str(tmp_path / "v.pt")]) == 2  # a feature verifier to .pt
+    assert cli([*args, "--patch-epochs", "0"]) == 2 and cli([*args, "--patch-members", "0"]) == 2
+    out = tmp_path / "v.pt"
+    assert cli([*args, "--patch-members", "2", "--epochs", "50", "--out", str(out)]) == 0
+    assert "| <= 2 % |" in capsys.readouterr().out
+    v = PatchPoseVerifier.load(out)
+    assert v.members == 2 and v.meta["validation"]["frames"] == [10, 10]
+    assert v.companion is not None and v.companion.members == 1  # --members 1 perceptron
+    wdir = tmp_path / "w"
+    wdir.mkdir()
+    shutil.copyfile(ledgepose.weights.weights_dir() / "manifest.json", wdir / "manifest.json")
+    (wdir / "pose_verifier.json").write_text("{}")   # the feature verifier shipped before
+    dst = ship_verifier(out, wdir)
+    man = json.loads((wdir / "manifest.json").read_text())
+    assert dst.name == "pose_verifier.pt" and man["pose_verifier"]["file"] == dst.name
+    assert not (wdir / "pose_verifier.json").exists()
+    monkeypatch.setattr(ledgepose.weights, "weights_dir", lambda: wdir)
+    default_verifier.cache_clear()
+    try:
+        assert isinstance(default_verifier(), PatchPoseVerifier)
+        dst.write_bytes(dst.read_bytes()[:-1] + b"x")
+        default_verifier.cache_clear()
+        with pytest.raises(ValueError, match="sha256"):
+            default_verifier()
+    finally:
+        monkeypatch.undo()
+        default_verifier.cache_clear()

@@ -1,7 +1,7 @@
 """Training of the pose verifier (:mod:`ledgepose.verifier`).
 
 ``ledgepose train pose-verifier [--n N --negatives M --seed S] [--val-n ...] [--members K]
-[--workers W] [--cache F.npz] [--out F.json]``:
+[--patch [--patch-epochs E]] [--workers W] [--cache F.npz] [--out F]``:
 
 1. renders ``N`` frames with a ledge and ``M`` without (``render_scene(S + i)``, every
    camera preset in turn, ``--presets`` to choose) and the validation frames from
@@ -13,7 +13,9 @@
    frame without a ledge is wrong; ``--workers`` processes share the frames, with the same
    result);
 3. fits ``--members`` perceptrons (full-batch Adam on the logistic loss, seeds 0, 1, ...;
-   their mean probability is the verifier's) and picks its
+   their mean probability is the verifier's), or with ``--patch`` as many small CNNs that
+   also read each pose's strip patch (:func:`fit_patch_verifier`; the patches are collected
+   in step 2), and picks its
    threshold on the validation frames: the lowest that lets through at most
    ``--max-false`` of the frames without a ledge;
 4. prints, on the validation frames, success (a right pose returned) against false poses
@@ -38,7 +40,8 @@ import torch
 # a pose is right by the pipeline bench's criterion (orientation and width tolerances)
 from ledgepose.bench.pipeline import pose_is_right
 
-__all__ = ["collect", "fit_verifier", "frame_picks", "rates_at", "choose_threshold", "cli"]
+__all__ = ["collect", "fit_verifier", "fit_patch_verifier", "frame_picks", "rates_at",
+           "choose_threshold", "cli"]
 
 _MAX_RANK = 3
 _CHUNK = 50  # frames per task of collect(workers > 1)
@@ -48,12 +51,13 @@ PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80", "flir-lep
 
 
 def collect(n: int, negatives: int, seed: int, estimator: Any = None,
-            presets: tuple[str, ...] = PRESETS, progress: bool = True, workers: int = 1
-            ) -> dict[str, np.ndarray]:
+            presets: tuple[str, ...] = PRESETS, progress: bool = True, workers: int = 1,
+            patches: bool = False) -> dict[str, np.ndarray]:
     """Poses of rendered frames (``render_scene(seed + i, preset=presets[i % len(presets)],
     negative=i >= n)``): ``features (R, F)``, ``label (R,)`` (right pose), ``frame (R,)``,
-    ``rank (R,)``, ``raw (R,)`` (detector x geometry score), and per frame ``positive (n +
-    negatives,)``.
+    ``rank (R,)``, ``raw (R,)`` (detector x geometry score), with ``patches`` also
+    ``patch (R, rows, cols)`` (:func:`ledgepose.verifier.strip_patch`, float32), and per
+    frame ``positive (n + negatives,)``.
 
     ``workers > 1`` splits the frames between that many spawned processes (each with its own
     shipped estimator on one thread; ``estimator`` must then be ``None``); the result is the
@@ -70,28 +74,32 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
         # worker loads the shipped estimator on one thread
         chunks = [list(range(a, min(a + _CHUNK, total))) for a in range(0, total, _CHUNK)]
         rows, t0 = [], time.time()
-        jobs = [(fs, n, seed, None, presets, False) for fs in chunks]
+        jobs = [(fs, n, seed, None, presets, False, patches) for fs in chunks]
         for k, part in enumerate(spawn_map(_collect_frames, jobs, workers), 1):
             rows += part
             if progress and (k % 5 == 0 or k == len(chunks)):
                 print(f"  {chunks[k - 1][-1] + 1}/{total} frames, {len(rows)} poses, "
                       f"{time.time() - t0:.0f} s", flush=True)
     else:
-        rows = _collect_frames(range(total), n, seed, estimator, presets, progress)
+        rows = _collect_frames(range(total), n, seed, estimator, presets, progress, patches)
     if not rows:
         raise ValueError("no poses were collected")
-    feats, labels, frames, ranks, raws = zip(*rows, strict=True)
-    return {"features": np.stack(feats), "label": np.array(labels), "frame": np.array(frames),
-            "rank": np.array(ranks), "raw": np.array(raws),
-            "positive": np.arange(total) < n}
+    feats, labels, frames, ranks, raws, strips = zip(*rows, strict=True)
+    out = {"features": np.stack(feats), "label": np.array(labels), "frame": np.array(frames),
+           "rank": np.array(ranks), "raw": np.array(raws), "positive": np.arange(total) < n}
+    if patches:
+        out["patch"] = np.stack(strips).astype(np.float32)
+    return out
 
 
 def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
-                    presets: tuple[str, ...], progress: bool) -> list[tuple]:
-    """``(features, right, frame, rank, raw score)`` of each pose of the frames ``frames``."""
+                    presets: tuple[str, ...], progress: bool, patches: bool = False
+                    ) -> list[tuple]:
+    """``(features, right, frame, rank, raw score, strip patch or None)`` of each pose of
+    the frames ``frames``."""
     from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
     from ledgepose.synth.thermal import render_scene
-    from ledgepose.verifier import pose_features
+    from ledgepose.verifier import pose_features, strip_patch
 
     if estimator is None:
         estimator = LedgePoseEstimator.from_pretrained(
@@ -115,7 +123,9 @@ def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
                 continue
             right = sc.ledge is not None and pose_is_right(
                 pose.orientation_deg, pose.width_m, sc.ledge.orientation_deg, sc.ledge.width_m)
-            rows.append((x, right, f, r, float(pose.score)))
+            strip = strip_patch(sc.frame, g["edges_raw"], (sc.camera.cx, sc.camera.cy)) \
+                if patches else None
+            rows.append((x, right, f, r, float(pose.score), strip))
         if progress and done % 250 == 0:
             print(f"  {done}/{len(frames)} frames, {len(rows)} poses, {time.time() - t0:.0f} s",
                   flush=True)
@@ -151,6 +161,82 @@ def fit_verifier(data: dict[str, np.ndarray], hidden: int = 16, epochs: int = 15
                                                   net[2].weight[0], net[2].bias[0])])
     w1, b1, w2, b2 = (np.stack(a) for a in zip(*nets, strict=True))
     return PoseVerifier(mean, std, w1, b1, w2, b2, meta=meta)
+
+
+def fit_patch_verifier(data: dict[str, np.ndarray], members: int = 3, epochs: int = 30,
+                       lr: float = 2e-3, weight_decay: float = 1e-3, batch: int = 256,
+                       seed: int = 0, workers: int = 1, meta: dict[str, Any] | None = None,
+                       progress: bool = True, companion: Any = None) -> Any:
+    """A :class:`ledgepose.verifier.PatchPoseVerifier` fitted to collected poses with
+    patches (``collect(..., patches=True)``): ``members`` networks (seeds ``seed``, ``seed +
+    1``, ...), each by AdamW with a one-cycle schedule (peak ``lr``) on the logistic loss
+    for ``epochs`` passes, the patches flipped along the edges at random; ``workers``
+    spawned processes fit members side by side (the same networks as one process);
+    ``companion`` (a feature verifier, :func:`fit_verifier`) is combined with them (see
+    :class:`ledgepose.verifier.PatchPoseVerifier`). The threshold stays 0.5 until
+    :func:`choose_threshold`."""
+    from ledgepose.models.pose_verifier import PoseVerifierNet
+    from ledgepose.verifier import PatchPoseVerifier
+
+    if not (isinstance(members, int) and members >= 1):
+        raise ValueError(f"members must be an integer >= 1, got {members!r}")
+    if "patch" not in data:
+        raise ValueError("fit_patch_verifier needs poses collected with patches=True")
+    x = data["features"].astype(np.float64)
+    mean, std = x.mean(0), x.std(0) + 1e-9
+    jobs = [(x, data["patch"], data["label"], mean, std, epochs, lr, weight_decay, batch,
+             seed + m, progress and workers <= 1) for m in range(members)]
+    if workers > 1:
+        from ledgepose.workers import spawn_map
+
+        states = list(spawn_map(_fit_patch_member, jobs, workers))
+    else:
+        states = [_fit_patch_member(*job) for job in jobs]
+    nets = []
+    for cfg, sd in states:
+        net = PoseVerifierNet(cfg["n_features"], tuple(cfg["channels"]), cfg["hidden"],
+                              cfg["dropout"])
+        net.load_state_dict(sd)
+        nets.append(net)
+    return PatchPoseVerifier(nets, mean, std, meta=meta, companion=companion)
+
+
+def _fit_patch_member(x: np.ndarray, patch: np.ndarray, label: np.ndarray, mean: np.ndarray,
+                      std: np.ndarray, epochs: int, lr: float, weight_decay: float,
+                      batch: int, seed: int, progress: bool) -> tuple[dict, dict]:
+    """One network of :func:`fit_patch_verifier`: ``(config, state_dict)``."""
+    from ledgepose.models.pose_verifier import PoseVerifierNet
+    from ledgepose.verifier import standardize_patches
+
+    torch.manual_seed(seed)
+    g = torch.Generator().manual_seed(seed)
+    feats = torch.tensor((x - mean) / std, dtype=torch.float32)
+    pt = torch.from_numpy(standardize_patches(patch))
+    y = torch.tensor(np.asarray(label, np.float32))
+    net = PoseVerifierNet(feats.shape[1])
+    opt = torch.optim.AdamW(net.parameters(), lr / 2, weight_decay=weight_decay)
+    per_epoch = (len(y) + batch - 1) // batch
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, lr, total_steps=epochs * per_epoch)
+    t0 = time.time()
+    for ep in range(epochs):
+        net.train()
+        perm = torch.randperm(len(y), generator=g)
+        for b in range(0, len(y), batch):
+            idx = perm[b:b + batch]
+            p = pt[idx]
+            flip = torch.rand(len(idx), generator=g) < 0.5   # along the edges: same pose
+            p = torch.where(flip[:, None, None, None], p.flip(3), p)
+            loss = torch.nn.functional.binary_cross_entropy_with_logits(net(p, feats[idx]),
+                                                                        y[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+        if progress and ((ep + 1) % 10 == 0 or ep + 1 == epochs):
+            print(f"  network seed {seed}: epoch {ep + 1}/{epochs}, loss {loss.item():.3f}, "
+                  f"{time.time() - t0:.0f} s", flush=True)
+    net.eval()
+    return net.config, {k: v.detach().clone() for k, v in net.state_dict().items()}
 
 
 def frame_picks(score: np.ndarray, data: dict[str, np.ndarray]
@@ -203,6 +289,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, default=1500)
     p.add_argument("--members", type=int, default=5,
                    help="networks averaged (training seeds 0, 1, ...); 1: a single network")
+    p.add_argument("--patch", action="store_true",
+                   help="fit the patch verifier: small CNNs that also read each pose's strip "
+                        "patch (a .pt file) instead of perceptrons over the features (JSON)")
+    p.add_argument("--patch-epochs", type=int, default=30,
+                   help="passes over the poses for each patch network")
+    p.add_argument("--patch-members", type=int, default=4,
+                   help="patch networks averaged; the --members perceptrons are combined "
+                        "with them (geometric mean of the two probabilities)")
     p.add_argument("--presets", default=",".join(PRESETS),
                    help="camera presets the frames cycle through (default: all five)")
     p.add_argument("--max-false", type=float, default=0.02,
@@ -212,8 +306,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="processes rendering and running the pipeline (one thread each)")
     p.add_argument("--cache", default=None, metavar="F.npz",
                    help="keep the collected poses here (reused when present)")
-    p.add_argument("--out", default=None, help="verifier JSON to write (default: the shipped "
-                                               "models/weights/pose_verifier.json)")
+    p.add_argument("--out", default=None,
+                   help="verifier file to write: .json, or with --patch any other suffix "
+                        "(default: ship it into models/weights and the manifest)")
     return p
 
 
@@ -224,7 +319,7 @@ def _collect_cached(args: argparse.Namespace) -> tuple[dict[str, np.ndarray], ..
 
     names = hashlib.sha256(",".join(FEATURES).encode()).hexdigest()[:12]  # other features
     key = (f"{args.n}-{args.negatives}-{args.seed}-{args.val_n}-{args.val_negatives}-"
-           f"{args.val_seed}-{args.presets}-{names}")
+           f"{args.val_seed}-{args.presets}-{names}" + ("-patch" if args.patch else ""))
     cache = Path(args.cache) if args.cache else None
     if cache is not None and cache.is_file():
         with np.load(cache) as z:
@@ -239,11 +334,12 @@ def _collect_cached(args: argparse.Namespace) -> tuple[dict[str, np.ndarray], ..
             min_score=0.0), verify_poses=False, threads=args.threads)
     print(f"collecting poses of {args.n} + {args.negatives} training frames", flush=True)
     presets = tuple(args.presets.split(","))
-    tr = collect(args.n, args.negatives, args.seed, est, presets, workers=args.workers)
+    tr = collect(args.n, args.negatives, args.seed, est, presets, workers=args.workers,
+                 patches=args.patch)
     print(f"collecting poses of {args.val_n} + {args.val_negatives} validation frames",
           flush=True)
     va = collect(args.val_n, args.val_negatives, args.val_seed, est, presets,
-                 workers=args.workers)
+                 workers=args.workers, patches=args.patch)
     if cache is not None:
         np.savez(cache, key=key, **{f"tr_{k}": v for k, v in tr.items()},
                  **{f"va_{k}": v for k, v in va.items()})
@@ -270,6 +366,14 @@ def cli(argv: list[str]) -> int:
     if args.members < 1:
         print(f"ledgepose train pose-verifier: --members must be at least 1, got {args.members}")
         return 2
+    if args.patch and (args.patch_epochs < 1 or args.patch_members < 1):
+        print(f"ledgepose train pose-verifier: --patch-epochs and --patch-members must be at "
+              f"least 1, got {args.patch_epochs} and {args.patch_members}")
+        return 2
+    if args.out and (Path(args.out).suffix == ".json") == args.patch:
+        print(f"ledgepose train pose-verifier: --out {args.out}: the patch verifier is a torch "
+              f"file (not .json), the feature verifier a .json file")
+        return 2
     if not 0.0 <= args.max_false < 1.0:
         print(f"ledgepose train pose-verifier: --max-false must lie in [0, 1), got "
               f"{args.max_false}")
@@ -284,7 +388,16 @@ def cli(argv: list[str]) -> int:
             "members": args.members}
     ver = fit_verifier(tr, hidden=args.hidden, epochs=args.epochs, meta=meta,
                        members=args.members)
-    v_score, v_raw = ver(va["features"]), va["raw"]
+    if args.patch:
+        print(f"fitting {args.patch_members} patch networks on {len(tr['label'])} poses",
+              flush=True)
+        meta["patch_members"] = args.patch_members
+        ver = fit_patch_verifier(tr, members=args.patch_members, epochs=args.patch_epochs,
+                                 workers=args.workers, meta=meta, companion=ver)
+        v_score = ver(va["features"], va["patch"])
+    else:
+        v_score = ver(va["features"])
+    v_raw = va["raw"]
     ver.threshold = choose_threshold(v_score, va, args.max_false)
     rows = []
     for fp in (0.02, 0.05, 0.10, 0.20):
@@ -305,7 +418,8 @@ def cli(argv: list[str]) -> int:
     from ledgepose.verifier import ship_verifier
     from ledgepose.weights import save_or_ship
 
-    out = save_or_ship(ver.save, args.out, "pose_verifier.json", ship_verifier)
+    out = save_or_ship(ver.save, args.out,
+                       "pose_verifier.pt" if args.patch else "pose_verifier.json", ship_verifier)
     print(f"wrote {out}")
     print(json.dumps(ver.meta["validation"]))
     return 0

@@ -1,0 +1,62 @@
+"""The patch pose verifier's network: is the pose the pipeline found a right one, judged on
+what its strip looks like as well as on the pipeline's numbers.
+
+**Beyond the paper.** :mod:`ledgepose.verifier` explains why a pose needs a verifier. This
+network reads, besides the pose's features (:data:`ledgepose.verifier.FEATURES`), its
+*strip patch* (:func:`ledgepose.verifier.strip_patch`): the frame resampled into the pose's
+own frame, rows across the two edges with two widths and 8 px of context beyond each (the
+nadir-facing side first), columns along the edges' overlap. A ledge top between a roof and
+the ground far below, a pipe or a seam on a roof, and a facade strip differ there in ways
+the pipeline's factors summarise poorly.
+
+Layout (patch ``40 x 32``, ``channels = (16, 32, 64)``):
+
+====== ================================================================= ==============
+stage  operation                                                         output
+====== ================================================================= ==============
+C1     conv 3x3 + ReLU, max-pool 2                                       16 x 20 x 16
+C2     conv 3x3 + ReLU, max-pool 2                                       32 x 10 x 8
+C3     conv 3x3 + ReLU, mean over the whole map                          64
+FC1    [C3, normalised features] -> ``hidden`` + ReLU (+ dropout 0.1)    hidden
+FC2    -> 1 logit (the pose is right)                                    1
+====== ================================================================= ==============
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+__all__ = ["PoseVerifierNet"]
+
+
+class PoseVerifierNet(nn.Module):
+    """Logit that a pose is right, from its strip patch and its features.
+
+    Args:
+        n_features: length of a pose's (normalised) feature vector.
+        channels: widths of the three convolutions.
+        hidden: width of the fully connected layer.
+        dropout: dropout after FC1 while training.
+    """
+
+    def __init__(self, n_features: int, channels: tuple[int, int, int] = (16, 32, 64),
+                 hidden: int = 64, dropout: float = 0.1) -> None:
+        super().__init__()
+        c1, c2, c3 = (int(c) for c in channels)
+        self.config = {"n_features": int(n_features), "channels": [c1, c2, c3],
+                       "hidden": int(hidden), "dropout": float(dropout)}
+        self.conv = nn.Sequential(
+            nn.Conv2d(1, c1, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(c1, c2, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(c2, c3, 3, padding=1), nn.ReLU())
+        self.head = nn.Sequential(nn.Linear(c3 + int(n_features), int(hidden)), nn.ReLU(),
+                                  nn.Dropout(float(dropout)), nn.Linear(int(hidden), 1))
+
+    def forward(self, patches: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        """``(B, 1, rows, cols)`` (or ``(B, rows, cols)``) normalised patches + ``(B, F)``
+        normalised features -> ``(B,)`` logits."""
+        if patches.dim() == 3:
+            patches = patches[:, None]
+        z = self.conv(patches).mean(dim=(2, 3))
+        return self.head(torch.cat([z, features], 1))[:, 0]
