@@ -297,18 +297,11 @@ class PatchRanker:
     def load(cls, path: str | Path) -> PatchRanker:
         """Read a patch ranker file; ``ValueError`` naming the file when it is missing, not
         a patch ranker, or made for other features or another patch size."""
-        import torch
         from ledgepose.models.pair_ranker import PairPatchNet
 
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"patch ranker file not found: {path}")
-        try:
-            d = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # noqa: BLE001 - torch raises many kinds on a bad file
-            raise ValueError(f"patch ranker file {path} cannot be read: {exc}") from None
-        if not isinstance(d, dict) or d.get("kind") != "pair_patch_ranker":
-            raise ValueError(f"{path} is not a patch ranker file")
+        from ledgepose.weights import read_torch_kind
+
+        d = read_torch_kind(path, "pair_patch_ranker", "patch ranker")
         if tuple(d["features"]) != FEATURES or tuple(d["patch_hw"]) != PATCH_HW:
             raise ValueError(f"patch ranker {path} was trained on features {d['features']} "
                              f"and {tuple(d['patch_hw'])} patches; this version computes "

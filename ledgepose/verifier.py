@@ -121,6 +121,13 @@ def pose_features(detection: Any, pose: Any, pair: Any, width_range_px: tuple[fl
     return x if np.isfinite(x).all() else None
 
 
+def _threshold(v: Any) -> float:
+    """A verifier's threshold, checked to be a probability."""
+    if not 0.0 <= float(v) <= 1.0:
+        raise ValueError(f"pose verifier threshold must lie in [0, 1], got {v}")
+    return float(v)
+
+
 class PoseVerifier:
     """One-hidden-layer perceptrons over :data:`FEATURES`: ``P(the pose is right)``.
 
@@ -161,9 +168,7 @@ class PoseVerifier:
             raise ValueError(f"pose verifier weights have inconsistent shapes: mean "
                              f"{self.mean.shape}, w1 {w1.shape}, b1 {b1.shape}, "
                              f"w2 {w2.shape}, b2 {b2.shape}")
-        if not 0.0 <= float(threshold) <= 1.0:
-            raise ValueError(f"pose verifier threshold must lie in [0, 1], got {threshold}")
-        self.threshold = float(threshold)
+        self.threshold = _threshold(threshold)
         self.meta = meta or {}
 
     @property
@@ -325,9 +330,7 @@ class PatchPoseVerifier:
         if self.mean.shape != (len(FEATURES),) or self.std.shape != self.mean.shape:
             raise ValueError(f"patch pose verifier normalisation has shape {self.mean.shape}, "
                              f"{self.std.shape}; expected ({len(FEATURES)},)")
-        if not 0.0 <= float(threshold) <= 1.0:
-            raise ValueError(f"pose verifier threshold must lie in [0, 1], got {threshold}")
-        self.threshold = float(threshold)
+        self.threshold = _threshold(threshold)
         self.meta = meta or {}
 
     @property
@@ -368,19 +371,10 @@ class PatchPoseVerifier:
     def load(cls, path: str | Path) -> PatchPoseVerifier:
         """Read a patch verifier file (``weights_only``); ``ValueError`` naming the file when
         it is missing, not a patch verifier, or made for other features or patches."""
-        import torch
-
         from ledgepose.models.pose_verifier import PoseVerifierNet
+        from ledgepose.weights import read_torch_kind
 
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"pose verifier file not found: {path}")
-        try:
-            d = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # noqa: BLE001 - torch raises many kinds on a bad file
-            raise ValueError(f"pose verifier file {path} cannot be read: {exc}") from None
-        if not isinstance(d, dict) or d.get("kind") != "pose_patch_verifier":
-            raise ValueError(f"{path} is not a patch pose verifier file")
+        d = read_torch_kind(path, "pose_patch_verifier", "patch pose verifier")
         if tuple(d["features"]) != FEATURES or tuple(d["patch_hw"]) != PATCH_HW:
             raise ValueError(f"patch pose verifier {path} was trained on features "
                              f"{d['features']} and {tuple(d['patch_hw'])} patches; this "

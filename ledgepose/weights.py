@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["weights_dir", "sha256_file", "read_manifest", "write_manifest", "manifest_entry",
-           "listed_file", "ship_listed_file"]
+           "listed_file", "ship_listed_file", "read_torch_kind"]
 
 
 def weights_dir() -> Path:
@@ -134,3 +134,22 @@ def save_or_ship(save: Any, out: str | Path | None, name: str, ship: Any) -> Pat
     with tempfile.TemporaryDirectory() as tmp:
         save(Path(tmp) / name)
         return Path(ship(Path(tmp) / name))
+
+
+def read_torch_kind(path: str | Path, kind: str, what: str) -> dict[str, Any]:
+    """The dict a torch file of ``kind`` holds (``torch.load(..., weights_only=True)``, so no
+    code in it runs), for the side files that are torch files (the patch ranker, the patch
+    pose verifier); ``ValueError`` naming ``what`` and the file when it is missing, cannot be
+    read, or is not a dict whose ``"kind"`` is ``kind``."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} file not found: {path}")
+    try:
+        d = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - torch raises many kinds on a bad file
+        raise ValueError(f"{what} file {path} cannot be read: {exc}") from None
+    if not isinstance(d, dict) or d.get("kind") != kind:
+        raise ValueError(f"{path} is not a {what} file")
+    return d

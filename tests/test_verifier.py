@@ -258,11 +258,20 @@ def test_train_cli_fits_reports_and_ships(tmp_path, capsys, monkeypatch):
     man = json.loads((wdir / "manifest.json").read_text())
     assert man["pose_verifier"]["file"] == dst.name and man["pose_verifier"]["threshold"] \
         == v.threshold
+    _loads_then_fails_when_damaged(monkeypatch, wdir, dst, PoseVerifier)
+
+
+def _loads_then_fails_when_damaged(monkeypatch, wdir, dst, kind) -> None:
+    """With ``wdir`` as the weights folder, :func:`default_verifier` loads the shipped
+    ``dst`` as ``kind``; with one byte of ``dst`` changed it fails the sha256."""
+    import ledgepose.weights
+
     monkeypatch.setattr(ledgepose.weights, "weights_dir", lambda: wdir)
     default_verifier.cache_clear()
     try:
-        assert isinstance(default_verifier(), PoseVerifier)
-        dst.write_text(dst.read_text().replace("0.", "1.", 1))
+        assert isinstance(default_verifier(), kind)
+        data = dst.read_bytes()
+        dst.write_bytes(data[:-2] + (b"x" if data[-2:-1] != b"x" else b"y") + data[-1:])
         default_verifier.cache_clear()
         with pytest.raises(ValueError, match="sha256"):
             default_verifier()
@@ -459,14 +468,4 @@ def test_train_cli_patch_fits_ships_a_torch_file_and_replaces_the_json(tmp_path,
     man = json.loads((wdir / "manifest.json").read_text())
     assert dst.name == "pose_verifier.pt" and man["pose_verifier"]["file"] == dst.name
     assert not (wdir / "pose_verifier.json").exists()
-    monkeypatch.setattr(ledgepose.weights, "weights_dir", lambda: wdir)
-    default_verifier.cache_clear()
-    try:
-        assert isinstance(default_verifier(), PatchPoseVerifier)
-        dst.write_bytes(dst.read_bytes()[:-1] + b"x")
-        default_verifier.cache_clear()
-        with pytest.raises(ValueError, match="sha256"):
-            default_verifier()
-    finally:
-        monkeypatch.undo()
-        default_verifier.cache_clear()
+    _loads_then_fails_when_damaged(monkeypatch, wdir, dst, PatchPoseVerifier)
