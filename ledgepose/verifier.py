@@ -301,9 +301,10 @@ class PatchPoseVerifier:
     features) the geometric mean of that and the companion's probability.
 
     The two err on different poses: on 500 + 2000 held-out rendered frames (seed 880000,
-    every preset in turn; thresholds chosen on the validation frames) the feature verifier
-    alone kept a right pose in 37.2 % of the ledge frames at 2.5 % false poses, three patch
-    networks alone in 39.2 % (2.2 %), their geometric mean in 42.0 % (2.4 %).
+    every preset in turn; thresholds chosen on the validation frames for <= 2 % false
+    poses) the feature verifier alone kept a right pose in 37.8 % of the ledge frames at
+    2.4 % false poses, the four shipped patch networks alone in 39.6 % (2.5 %), their
+    geometric mean (the shipped file) in 41.2 % (2.3 %).
 
     Args:
         nets: the networks (put in eval mode), one or more.
@@ -339,9 +340,10 @@ class PatchPoseVerifier:
         return len(self.nets)
 
     def __call__(self, x: np.ndarray, patches: np.ndarray) -> np.ndarray:
-        """Probability that each pose is right (the mean over the networks): ``(N, F)``
-        features + ``(N, rows, cols)`` patches -> ``(N,)``; ``(F,)`` + ``(rows, cols)`` ->
-        scalar."""
+        """Probability that each pose is right (the mean over the networks, with a
+        companion its geometric mean with the companion's): ``(N, F)`` features + ``(N,
+        rows, cols)`` patches (:func:`strip_patch`) -> ``(N,)``; ``(F,)`` + ``(rows, cols)``
+        -> scalar."""
         import torch
 
         x = np.asarray(x, np.float64)

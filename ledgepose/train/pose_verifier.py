@@ -1,7 +1,7 @@
 """Training of the pose verifier (:mod:`ledgepose.verifier`).
 
 ``ledgepose train pose-verifier [--n N --negatives M --seed S] [--val-n ...] [--members K]
-[--patch [--patch-epochs E]] [--workers W] [--cache F.npz] [--out F]``:
+[--patch [--patch-members P] [--patch-epochs E]] [--workers W] [--cache F.npz] [--out F]``:
 
 1. renders ``N`` frames with a ledge and ``M`` without (``render_scene(S + i)``, every
    camera preset in turn, ``--presets`` to choose) and the validation frames from
@@ -13,9 +13,10 @@
    frame without a ledge is wrong; ``--workers`` processes share the frames, with the same
    result);
 3. fits ``--members`` perceptrons (full-batch Adam on the logistic loss, seeds 0, 1, ...;
-   their mean probability is the verifier's), or with ``--patch`` as many small CNNs that
-   also read each pose's strip patch (:func:`fit_patch_verifier`; the patches are collected
-   in step 2), and picks its
+   their mean probability is the verifier's); with ``--patch`` also ``--patch-members``
+   small CNNs that read each pose's strip patch beside its features
+   (:func:`fit_patch_verifier`; the patches are collected in step 2), whose mean
+   probability is combined with the perceptrons' (geometric mean); and picks its
    threshold on the validation frames: the lowest that lets through at most
    ``--max-false`` of the frames without a ledge;
 4. prints, on the validation frames, success (a right pose returned) against false poses
@@ -214,7 +215,7 @@ def _fit_patch_member(x: np.ndarray, patch: np.ndarray, label: np.ndarray, mean:
     pt = torch.from_numpy(standardize_patches(patch))
     y = torch.tensor(np.asarray(label, np.float32))
     net = PoseVerifierNet(feats.shape[1])
-    opt = torch.optim.AdamW(net.parameters(), lr / 2, weight_decay=weight_decay)
+    opt = torch.optim.AdamW(net.parameters(), lr, weight_decay=weight_decay)  # lr: OneCycle's
     per_epoch = (len(y) + batch - 1) // batch
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, lr, total_steps=epochs * per_epoch)
     t0 = time.time()
@@ -290,8 +291,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--members", type=int, default=5,
                    help="networks averaged (training seeds 0, 1, ...); 1: a single network")
     p.add_argument("--patch", action="store_true",
-                   help="fit the patch verifier: small CNNs that also read each pose's strip "
-                        "patch (a .pt file) instead of perceptrons over the features (JSON)")
+                   help="fit the patch verifier (a .pt file): small CNNs that read each pose's "
+                        "strip patch and features, combined with the --members perceptrons; "
+                        "without it, the perceptrons alone (JSON)")
     p.add_argument("--patch-epochs", type=int, default=30,
                    help="passes over the poses for each patch network")
     p.add_argument("--patch-members", type=int, default=4,
