@@ -86,6 +86,19 @@ class PipelineConfig:
         dedup_angle_deg, dedup_offset_frac: with ``all=True``, two poses closer than this in
             angle and whose centre lines are closer than ``dedup_offset_frac`` x width are
             the same ledge (seen from two overlapping boxes); the better one is kept.
+        retry_growth: when the pose verifier withholds the frame's pose (or the geometry
+            stage found none), the box it came from (else the best detection) grown by this
+            fraction of its size (half on each side) is searched once more, and that pose
+            is returned if the verifier passes it; 0 (default) turns the retry off. A
+            detector box that cuts the ledge or frames its wall rather than its top gives
+            the geometry stage a second look. It needs the verifier to score (a camera and
+            an altitude); ``all=True`` does not retry. Measured with the first detection
+            only on 300 + 300 rendered tuning frames (seed 800000): right poses returned
+            129 -> 137 of 300 with 0.3 (0.15: 134, 0.6: 134), poses on frames without a
+            ledge 9 -> 10 of 300; on the pipeline bench (``ledgepose bench pipeline``, one
+            process) 45.7 -> 49.7 % success, 4 -> 5 % false poses, but 17.0 -> 12.7
+            frames/s and p99 127 -> 231 ms: one more geometry pass on every frame it
+            retries (about half). Off by default for the latency; 0.3 for more poses.
     """
 
     max_candidates: int = 3
@@ -94,8 +107,11 @@ class PipelineConfig:
     use_angle_prior: bool = True
     dedup_angle_deg: float = 8.0
     dedup_offset_frac: float = 1.0
+    retry_growth: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.retry_growth, (int, float)) and 0.0 <= self.retry_growth <= 4.0):
+            raise ValueError(f"retry_growth must lie in [0, 4], got {self.retry_growth!r}")
         if not (isinstance(self.max_candidates, int) and self.max_candidates >= 1):
             raise ValueError(f"max_candidates must be an integer >= 1, got {self.max_candidates!r}")
         for key in ("min_detection_score", "min_score"):
@@ -129,6 +145,10 @@ class PipelineDebug:
             geometry found nothing): what ranks the poses.
         verified: the pose verifier's probability per candidate it scored (``None`` for
             the others).
+
+    When the pipeline retried a grown box (:attr:`PipelineConfig.retry_growth`), it is one
+    more candidate at the end of ``refined``, ``crops``, ``geometry``, ``poses``,
+    ``raw_scores`` and ``verified``.
     """
 
     frame: np.ndarray
@@ -428,6 +448,10 @@ class LedgePoseEstimator:
         found = [i for i in order if debug.poses[i] is not None]
         debug.chosen = found[0] if found else None
         if not all:
+            if not found and candidates and cfg.retry_growth > 0 and self.verifier is not None \
+                    and camera is not None and altitude_m is not None:  # the verifier decides
+                return self._retry(frame, candidates, order[0] if order else 0, camera,
+                                   altitude_m, attitude_deg, debug)
             return debug.poses[debug.chosen] if found else None
         kept: list[LedgePose] = []
         for i in found:
@@ -436,6 +460,42 @@ class LedgePoseEstimator:
                        for q in kept):
                 kept.append(p)
         return kept
+
+    def _retry(self, frame: np.ndarray, candidates: list[Detection], src: int,
+               camera: Camera | None, altitude_m: float | None, attitude_deg: Any,
+               debug: PipelineDebug) -> LedgePose | None:
+        """The geometry stage once more in candidate ``src``'s box grown by
+        ``config.retry_growth`` (see :class:`PipelineConfig`); the grown box is appended to
+        ``debug``'s per-candidate lists. Its pose if the verifier passes it, else None."""
+        from ledgepose.geometry import estimate
+
+        det = candidates[src]
+        x0, y0, x1, y1 = det.box
+        g = 0.5 * self.config.retry_growth
+        h, w = frame.shape[:2]
+        box = (max(x0 - g * (x1 - x0), -0.5), max(y0 - g * (y1 - y0), -0.5),
+               min(x1 + g * (x1 - x0), w - 0.5), min(y1 + g * (y1 - y0), h - 0.5))
+        grown = replace(det, box=tuple(float(v) for v in box))
+        prior = det.angle_deg if self.config.use_angle_prior else None
+        pose, gdebug = estimate(frame, grown.box, camera=camera, altitude_m=altitude_m,
+                                attitude_deg=attitude_deg, config=self.geometry_config,
+                                prior_deg=prior, return_debug=True)
+        debug.refined.append(grown)
+        debug.crops.append(gdebug.get("crop_box") if isinstance(gdebug, dict) else None)
+        debug.geometry.append(gdebug)
+        final = None
+        verified = None
+        if pose is not None:
+            pose = replace(pose, score=float(det.score) * float(pose.score))
+            scored, thr = self._final_score(pose, grown, gdebug, src, frame, camera)
+            verified = float(scored.score) if scored is not pose else None
+            final = scored if scored.score >= thr else None
+        debug.raw_scores.append(None if pose is None else float(pose.score))
+        debug.verified.append(verified)
+        debug.poses.append(final)
+        if final is not None:
+            debug.chosen = len(debug.poses) - 1
+        return final
 
     def _final_score(self, pose: LedgePose, det: Detection, gdebug: Any, rank: int,
                      frame: np.ndarray, camera: Camera | None) -> tuple[LedgePose, float]:

@@ -199,12 +199,62 @@ def test_pipeline_rescores_with_the_verifier(scene, prob, found):
     if found:
         assert pose.score == pytest.approx(prob) and dbg.chosen == 0
     else:
-        assert pose is None and dbg.chosen is None
+        assert pose is None and dbg.chosen is None and dbg.poses == [None]
     # min_score overrides the verifier's own threshold
     low = LedgePoseEstimator(_oracle(scene), verifier=_Recording(prob),
                              config=PipelineConfig(min_score=0.1))
     assert low(scene.frame, camera=scene.camera, altitude_m=scene.altitude_m).score \
         == pytest.approx(prob)
+
+
+class _Sequence(_Recording):
+    """A verifier double giving the probabilities ``probs`` in turn."""
+
+    def __init__(self, probs):
+        super().__init__(0.0)
+        self.probs = list(probs)
+
+    def __call__(self, x):
+        self.seen.append(np.asarray(x))
+        return np.array([self.probs[len(self.seen) - 1]])
+
+
+def test_a_withheld_pose_is_searched_again_in_the_grown_box(scene):
+    rec = _Sequence([0.2, 0.9])
+    cfg = PipelineConfig(retry_growth=0.3)
+    est = LedgePoseEstimator(_oracle(scene), verifier=rec, config=cfg)
+    pose, dbg = est(scene.frame, camera=scene.camera, altitude_m=scene.altitude_m,
+                    return_debug=True)
+    assert len(rec.seen) == 2 and pose is not None and pose.score == pytest.approx(0.9)
+    assert dbg.chosen == 1 and dbg.verified == pytest.approx([0.2, 0.9])
+    assert len(dbg.refined) == len(dbg.geometry) == len(dbg.crops) == len(dbg.poses) == 2
+    assert dbg.poses[0] is None and dbg.poses[1] is pose
+    x0, y0, x1, y1 = dbg.refined[0].box
+    h, w = scene.frame.shape
+    g = 0.5 * cfg.retry_growth
+    want = (max(x0 - g * (x1 - x0), -0.5), max(y0 - g * (y1 - y0), -0.5),
+            min(x1 + g * (x1 - x0), w - 0.5), min(y1 + g * (y1 - y0), h - 0.5))
+    assert dbg.refined[1].box == pytest.approx(want)
+    assert dbg.refined[1].score == dbg.refined[0].score
+    # the verifier withholds the grown box's pose too: None, both looks in the debug
+    rec2 = _Sequence([0.2, 0.3])
+    pose2, dbg2 = LedgePoseEstimator(_oracle(scene), verifier=rec2, config=cfg)(
+        scene.frame, camera=scene.camera, altitude_m=scene.altitude_m, return_debug=True)
+    assert pose2 is None and dbg2.chosen is None and dbg2.poses == [None, None]
+    assert dbg2.verified == pytest.approx([0.2, 0.3])
+    # retry_growth 0 (the default): no second look
+    rec0 = _Sequence([0.2, 0.9])
+    off = LedgePoseEstimator(_oracle(scene), verifier=rec0)
+    assert off(scene.frame, camera=scene.camera, altitude_m=scene.altitude_m) is None
+    assert len(rec0.seen) == 1
+    # no altitude: the verifier cannot score, so there is nothing to retry for
+    rec1 = _Sequence([0.2, 0.9])
+    LedgePoseEstimator(_oracle(scene), verifier=rec1, config=cfg)(scene.frame,
+                                                                   camera=scene.camera)
+    assert rec1.seen == []
+    for bad in (-0.1, 5.0, "0.3"):
+        with pytest.raises(ValueError, match="retry_growth"):
+            PipelineConfig(retry_growth=bad)
 
 
 def test_pipeline_keeps_its_own_score_without_a_camera(scene):
