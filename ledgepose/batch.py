@@ -295,24 +295,30 @@ class _Job:
     runtime: str
     threads: int
     min_score: float | None = None
+    retry_growth: float | None = None
 
 
 _WORKER: dict[str, Any] = {}
 
 
-def with_min_score(est: Any, min_score: float | None) -> Any:
-    """``est`` with ``config.min_score`` replaced (``None``: left as it is).
+def with_overrides(est: Any, min_score: float | None = None,
+                   retry_growth: float | None = None) -> Any:
+    """``est`` with ``config.min_score`` / ``config.retry_growth`` replaced (``None``: left
+    as it is; see :class:`ledgepose.pipeline.PipelineConfig`).
 
     Raises:
-        UsageError: the estimator has no ``config.min_score`` to replace.
+        UsageError: the estimator has no such ``config`` field to replace.
     """
-    if min_score is None:
+    changes = {k: float(v) for k, v in (("min_score", min_score),
+                                         ("retry_growth", retry_growth)) if v is not None}
+    if not changes:
         return est
     cfg = getattr(est, "config", None)
-    if cfg is None or not hasattr(cfg, "min_score"):
-        raise UsageError(f"--min-score: the estimator ({describe(est)}) has no "
-                         f"config.min_score")
-    est.config = replace(cfg, min_score=float(min_score))
+    for key in changes:
+        if cfg is None or not hasattr(cfg, key):
+            raise UsageError(f"--{key.replace('_', '-')}: the estimator ({describe(est)}) "
+                             f"has no config.{key}")
+    est.config = replace(cfg, **changes)
     return est
 
 
@@ -329,9 +335,9 @@ def _init_worker(job: _Job) -> None:
     cv2.setNumThreads(job.threads)
     _WORKER["job"] = job
     try:
-        _WORKER["est"] = with_min_score(
+        _WORKER["est"] = with_overrides(
             _load_factory(job.factory)(runtime=job.runtime, threads=job.threads),
-            job.min_score)
+            job.min_score, job.retry_growth)
     except (ValueError, OSError) as exc:  # missing / corrupt weights: say so, no traceback
         raise UsageError(f"could not load the estimator: {exc}") from None
 
@@ -427,9 +433,11 @@ def run_batch(root: str | Path, out: str | Path, *, csv_path: str | Path | None 
               altitude_m: float | None = None, altitude_table: dict[str, float] | None = None,
               workers: int = 1, resume: bool = False, overwrite: bool = False,
               factory: str = DEFAULT_FACTORY, runtime: str = "onnx",
-              min_score: float | None = None, progress: bool = True) -> BatchSummary:
+              min_score: float | None = None, retry_growth: float | None = None,
+              progress: bool = True) -> BatchSummary:
     """Library form of ``ledgepose batch`` (see the module docstring for the guarantees).
-    ``min_score`` replaces the estimator's ``config.min_score`` (``None``: its default).
+    ``min_score`` and ``retry_growth`` replace the estimator's ``config`` fields of those
+    names (``None``: its defaults).
 
     Raises:
         UsageError: ``root`` is not a folder, or ``out`` holds rows and neither ``resume``
@@ -456,7 +464,7 @@ def run_batch(root: str | Path, out: str | Path, *, csv_path: str | Path | None 
     summary.no_altitude = sum(a is None for _, a in items) if table else 0
     threads = max(1, (os.cpu_count() or 2) // max(1, workers))
     job = _Job(str(root), camera, None if overlays is None else str(overlays), factory,
-               runtime, threads, min_score)
+               runtime, threads, min_score, retry_growth)
     t0 = time.perf_counter()
     with RowWriter(out) as writer, _progress(len(items), progress) as bar:
         for row in _results(job, items, workers):
@@ -479,6 +487,16 @@ def _unit(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not 0.0 <= v <= 1.0:
         raise argparse.ArgumentTypeError(f"must lie in [0, 1], got {text!r}")
+    return v
+
+
+def _growth(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= v <= 4.0:
+        raise argparse.ArgumentTypeError(f"must lie in [0, 4], got {text!r}")
     return v
 
 
@@ -520,6 +538,10 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                    help="report poses scoring at least S in [0, 1] (default: the shipped "
                         "pose verifier's threshold, chosen for <= 2 %% false poses on "
                         "rendered frames; lower finds more ledges and more false ones)")
+    p.add_argument("--retry-growth", type=_growth, default=None, metavar="G",
+                   help="when the verifier withholds a pose, search its box grown by G (a "
+                        "fraction of its size) once more (default 0: off; 0.3 found about 4 "
+                        "%% more right poses on rendered frames, at ~25 %% less throughput)")
     p.add_argument("--estimator", default=DEFAULT_FACTORY, metavar="MODULE:FACTORY",
                    help="advanced: a callable (runtime=..., threads=...) -> estimator; "
                         "default: the shipped model")
@@ -558,7 +580,8 @@ def cli_batch(argv: list[str]) -> int:
             args.dir, args.out, csv_path=args.csv, overlays=args.overlays, camera=camera,
             altitude_m=args.altitude, altitude_table=table, workers=args.workers,
             resume=args.resume, overwrite=args.overwrite, factory=args.estimator,
-            runtime=args.runtime, min_score=args.min_score, progress=not args.quiet)
+            runtime=args.runtime, min_score=args.min_score, retry_growth=args.retry_growth,
+            progress=not args.quiet)
     except UsageError as exc:
         print(f"ledgepose batch: error: {exc}", file=sys.stderr)
         return 2
@@ -588,7 +611,8 @@ def cli_detect(argv: list[str]) -> int:
         return 2
     try:
         frame = read_frame(args.frame)
-        est = with_min_score(factory(runtime=args.runtime, threads=None), args.min_score)
+        est = with_overrides(factory(runtime=args.runtime, threads=None), args.min_score,
+                             args.retry_growth)
         result, debug = est(frame, camera=camera, altitude_m=args.altitude, all=args.all,
                             return_debug=True)
     except UsageError as exc:
@@ -662,7 +686,7 @@ def cli_demo(argv: list[str]) -> int:
         summary = run_batch(sample, out / "results.jsonl", csv_path=out / "results.csv",
                             overlays=out / "overlays", camera=camera, altitude_table=table,
                             overwrite=True, factory=args.estimator, runtime=args.runtime,
-                            min_score=args.min_score,
+                            min_score=args.min_score, retry_growth=args.retry_growth,
                             progress=not args.quiet)
     except UsageError as exc:
         print(f"ledgepose demo: error: {exc}", file=sys.stderr)

@@ -98,7 +98,8 @@ class PipelineConfig:
             ledge 9 -> 10 of 300; on the pipeline bench (``ledgepose bench pipeline``, one
             process) 45.7 -> 49.7 % success, 4 -> 5 % false poses, but 17.0 -> 12.7
             frames/s and p99 127 -> 231 ms: one more geometry pass on every frame it
-            retries (about half). Off by default for the latency; 0.3 for more poses.
+            retries (about half). Off by default for the latency; 0.3 for more poses
+            (``--retry-growth`` on ``ledgepose detect``, ``batch`` and ``demo``).
     """
 
     max_candidates: int = 3

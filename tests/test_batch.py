@@ -357,7 +357,7 @@ def test_detect_with_int8_runtime(capsys):
 def test_min_score_option(capsys):
     """``--min-score`` replaces the estimator's threshold; bad values and estimators without
     one are usage errors (2)."""
-    from ledgepose.batch import UsageError, with_min_score
+    from ledgepose.batch import UsageError, with_overrides
 
     frame = sorted(sample_dir().glob("frame_*.png"))[0]
     truth = json.loads(frame.with_suffix(".json").read_text())
@@ -376,9 +376,21 @@ def test_min_score_option(capsys):
             return None
 
     with pytest.raises(UsageError, match="min-score"):
-        with_min_score(NoConfig(), 0.3)
+        with_overrides(NoConfig(), 0.3)
+    with pytest.raises(UsageError, match="retry-growth"):
+        with_overrides(NoConfig(), retry_growth=0.3)
     est = NoConfig()
-    assert with_min_score(est, None) is est
+    assert with_overrides(est, None) is est
+    # --retry-growth: bad values are usage errors; a good one reaches the estimator
+    assert cli_detect(args + ["--retry-growth", "-1"]) == 2
+    assert cli_detect(args + ["--retry-growth", "x"]) == 2
+    assert cli_detect(args + ["--retry-growth", "0.3"]) == 0
+    capsys.readouterr()
+    from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
+
+    shipped = LedgePoseEstimator(lambda f: [], config=PipelineConfig(min_score=0.2))
+    got = with_overrides(shipped, retry_growth=0.3)
+    assert got.config.retry_growth == 0.3 and got.config.min_score == 0.2
 
 
 def test_run_batch_min_score_reaches_the_workers(tmp_path):
@@ -397,3 +409,25 @@ def test_run_batch_min_score_reaches_the_workers(tmp_path):
     assert every.poses >= default.poses >= none.poses and every.poses > none.poses
     rows = load_rows(tmp_path / "e.jsonl")
     assert all(0.0 <= r["pose"]["score"] <= 1.0 for r in rows if r["pose"])
+
+
+def test_the_workers_estimator_gets_the_overrides():
+    """What ``batch --min-score S --retry-growth G`` hands each worker: the shipped estimator
+    with those ``config`` fields replaced (the rest left as they are)."""
+    import cv2
+    import torch
+
+    from ledgepose.batch import _WORKER, DEFAULT_FACTORY, _init_worker, _Job
+
+    threads = torch.get_num_threads(), cv2.getNumThreads()  # _init_worker sets them
+    try:
+        _init_worker(_Job("/nonexistent", None, None, DEFAULT_FACTORY, "onnx", 1, 0.25, 0.3))
+        cfg = _WORKER["est"].config
+        assert cfg.min_score == 0.25 and cfg.retry_growth == 0.3 and cfg.max_candidates == 3
+        _init_worker(_Job("/nonexistent", None, None, DEFAULT_FACTORY, "onnx", 1))
+        assert _WORKER["est"].config.retry_growth == 0.0 and _WORKER["est"].config.min_score \
+            is None
+    finally:
+        _WORKER.clear()
+        torch.set_num_threads(threads[0])
+        cv2.setNumThreads(threads[1])
