@@ -540,8 +540,9 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                         "rendered frames; lower finds more ledges and more false ones)")
     p.add_argument("--retry-growth", type=_growth, default=None, metavar="G",
                    help="when the verifier withholds a pose, search its box grown by G (a "
-                        "fraction of its size) once more (default 0: off; 0.3 found about 4 "
-                        "%% more right poses on rendered frames, at ~25 %% less throughput)")
+                        "fraction of its size) once more (default 0: off; 0.3 raised success "
+                        "from 45.7 to 49.7 %% on the rendered pipeline bench, at ~25 %% less "
+                        "throughput)")
     p.add_argument("--estimator", default=DEFAULT_FACTORY, metavar="MODULE:FACTORY",
                    help="advanced: a callable (runtime=..., threads=...) -> estimator; "
                         "default: the shipped model")
