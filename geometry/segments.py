@@ -106,6 +106,18 @@ def normalize_roi(roi: Any, name: str = "roi") -> tuple[float, float, float, flo
     return tuple(float(a) for a in arr)  # type: ignore[return-value]
 
 
+def grow_box(box: tuple[float, ...], grow: Any, shape: tuple[int, ...]
+             ) -> tuple[float, float, float, float]:
+    """``box`` ``(x1, y1, x2, y2)`` with each side moved out by ``grow`` (one fraction, or
+    four, one per side in that order) of the box's width / height, clipped to the pixel
+    edges of a frame of ``shape`` (``-0.5 .. W - 0.5``; pixel centres at integers)."""
+    w, h = box[2] - box[0], box[3] - box[1]
+    g = np.broadcast_to(np.asarray(grow, np.float64), (4,)) * np.array([w, h, w, h])
+    out = np.asarray(box, np.float64) + g * np.array([-1.0, -1.0, 1.0, 1.0])
+    return (float(max(out[0], -0.5)), float(max(out[1], -0.5)),
+            float(min(out[2], shape[1] - 0.5)), float(min(out[3], shape[0] - 0.5)))
+
+
 def roi_bounds(roi: tuple[float, float, float, float] | None, shape: tuple[int, ...]
                ) -> tuple[int, int, int, int]:
     """Integer slice bounds ``(x0, y0, x1, y1)`` (exclusive end) of ``roi`` clipped to ``shape``."""

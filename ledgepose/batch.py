@@ -40,6 +40,7 @@ import numpy as np
 from ledgepose.camera import Camera
 from ledgepose.checks import describe
 from ledgepose.io import IMAGE_SUFFIXES, read_frame
+from ledgepose.pipeline import MAX_RETRY_GROWTH
 from ledgepose.types import RUNTIMES
 
 __all__ = [
@@ -480,24 +481,22 @@ def run_batch(root: str | Path, out: str | Path, *, csv_path: str | Path | None 
     return summary
 
 
-def _unit(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0.0 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"must lie in [0, 1], got {text!r}")
-    return v
+def _in_range(lo: float, hi: float) -> Any:
+    """An argparse ``type``: a number in ``[lo, hi]``, else a usage error naming the text."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"must lie in [{lo:g}, {hi:g}], got {text!r}")
+        return v
+
+    return parse
 
 
-def _growth(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0.0 <= v <= 4.0:
-        raise argparse.ArgumentTypeError(f"must lie in [0, 4], got {text!r}")
-    return v
+_unit = _in_range(0.0, 1.0)
+_growth = _in_range(0.0, MAX_RETRY_GROWTH)
 
 
 def _positive(text: str) -> float:

@@ -64,6 +64,9 @@ class _Detector(Protocol):
 #: 0 % false poses on the negatives.
 UNVERIFIED_MIN_SCORE = 0.05
 
+#: Largest :attr:`PipelineConfig.retry_growth` (a box grown by 4 x its size on all sides).
+MAX_RETRY_GROWTH = 4.0
+
 
 @dataclass(frozen=True)
 class PipelineConfig:
@@ -111,8 +114,10 @@ class PipelineConfig:
     retry_growth: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.retry_growth, (int, float)) and 0.0 <= self.retry_growth <= 4.0):
-            raise ValueError(f"retry_growth must lie in [0, 4], got {self.retry_growth!r}")
+        if not (isinstance(self.retry_growth, (int, float))
+                and 0.0 <= self.retry_growth <= MAX_RETRY_GROWTH):
+            raise ValueError(f"retry_growth must lie in [0, {MAX_RETRY_GROWTH:g}], got "
+                             f"{self.retry_growth!r}")
         if not (isinstance(self.max_candidates, int) and self.max_candidates >= 1):
             raise ValueError(f"max_candidates must be an integer >= 1, got {self.max_candidates!r}")
         for key in ("min_detection_score", "min_score"):
@@ -402,8 +407,6 @@ class LedgePoseEstimator:
     def _geometry(self, frame: np.ndarray, detections: list[Detection], camera: Camera | None,
                   altitude_m: float | None, attitude_deg: Any, all: bool,
                   debug: PipelineDebug) -> Any:
-        from ledgepose.geometry import estimate
-
         cfg = self.config
         candidates = [d for d in detections if d.score >= cfg.min_detection_score]
         if not all:
@@ -421,15 +424,9 @@ class LedgePoseEstimator:
         for det in candidates:
             if not all and best >= float(det.score):
                 break  # geometry scores lie in [0, 1]: this box cannot beat the best pose
-            prior = det.angle_deg if cfg.use_angle_prior else None
-            pose, gdebug = estimate(frame, det.box, camera=camera, altitude_m=altitude_m,
-                                    attitude_deg=attitude_deg, config=self.geometry_config,
-                                    prior_deg=prior, return_debug=True)
+            pose = self._look(frame, det, camera, altitude_m, attitude_deg, debug)
             if pose is not None:
-                pose = replace(pose, score=float(det.score) * float(pose.score))
                 best = max(best, pose.score)
-            debug.crops.append(gdebug.get("crop_box") if isinstance(gdebug, dict) else None)
-            debug.geometry.append(gdebug)
             raw.append(pose)
         debug.raw_scores = [None if p is None else float(p.score) for p in raw]
         # the detector x geometry score ranks; the verifier (when it can) re-scores what is
@@ -462,33 +459,39 @@ class LedgePoseEstimator:
                 kept.append(p)
         return kept
 
+    def _look(self, frame: np.ndarray, det: Detection, camera: Camera | None,
+              altitude_m: float | None, attitude_deg: Any, debug: PipelineDebug
+              ) -> LedgePose | None:
+        """The geometry stage in ``det``'s box (with its angle prior): the pose scored
+        detector x geometry, or None; its crop and geometry debug appended to ``debug``."""
+        from ledgepose.geometry import estimate
+
+        prior = det.angle_deg if self.config.use_angle_prior else None
+        pose, gdebug = estimate(frame, det.box, camera=camera, altitude_m=altitude_m,
+                                attitude_deg=attitude_deg, config=self.geometry_config,
+                                prior_deg=prior, return_debug=True)
+        debug.crops.append(gdebug.get("crop_box") if isinstance(gdebug, dict) else None)
+        debug.geometry.append(gdebug)
+        return None if pose is None else replace(pose, score=float(det.score) * float(pose.score))
+
     def _retry(self, frame: np.ndarray, candidates: list[Detection], src: int,
                camera: Camera | None, altitude_m: float | None, attitude_deg: Any,
                debug: PipelineDebug) -> LedgePose | None:
         """The geometry stage once more in candidate ``src``'s box grown by
         ``config.retry_growth`` (see :class:`PipelineConfig`); the grown box is appended to
         ``debug``'s per-candidate lists. Its pose if the verifier passes it, else None."""
-        from ledgepose.geometry import estimate
+        from ledgepose.geometry.segments import grow_box
 
-        det = candidates[src]
-        x0, y0, x1, y1 = det.box
-        g = 0.5 * self.config.retry_growth
-        h, w = frame.shape[:2]
-        box = (max(x0 - g * (x1 - x0), -0.5), max(y0 - g * (y1 - y0), -0.5),
-               min(x1 + g * (x1 - x0), w - 0.5), min(y1 + g * (y1 - y0), h - 0.5))
-        grown = replace(det, box=tuple(float(v) for v in box))
-        prior = det.angle_deg if self.config.use_angle_prior else None
-        pose, gdebug = estimate(frame, grown.box, camera=camera, altitude_m=altitude_m,
-                                attitude_deg=attitude_deg, config=self.geometry_config,
-                                prior_deg=prior, return_debug=True)
+        grown = replace(candidates[src], box=grow_box(candidates[src].box,
+                                                      0.5 * self.config.retry_growth,
+                                                      frame.shape))
         debug.refined.append(grown)
-        debug.crops.append(gdebug.get("crop_box") if isinstance(gdebug, dict) else None)
-        debug.geometry.append(gdebug)
+        pose = self._look(frame, grown, camera, altitude_m, attitude_deg, debug)
         final = None
         verified = None
         if pose is not None:
-            pose = replace(pose, score=float(det.score) * float(pose.score))
-            scored, thr = self._final_score(pose, grown, gdebug, src, frame, camera)
+            scored, thr = self._final_score(pose, grown, debug.geometry[-1], src, frame,
+                                            camera)
             verified = float(scored.score) if scored is not pose else None
             final = scored if scored.score >= thr else None
         debug.raw_scores.append(None if pose is None else float(pose.score))
@@ -510,12 +513,13 @@ class LedgePoseEstimator:
             feats = pose_features(det, pose, gdebug.get("pair"), gdebug["width_range_px"],
                                   rank, frame.shape[:2])
         edges = gdebug.get("edges_raw") if isinstance(gdebug, dict) else None
-        if getattr(self.verifier, "needs_patch", False) and (edges is None or camera is None):
+        needs_patch = getattr(self.verifier, "needs_patch", False)
+        if needs_patch and (edges is None or camera is None):
             feats = None
         if feats is None:
             thr = UNVERIFIED_MIN_SCORE if cfg.min_score is None else cfg.min_score
             return pose, thr
-        if getattr(self.verifier, "needs_patch", False):
+        if needs_patch:
             # the nadir side orders the patch's rows: the principal point, as in training
             patch = strip_patch(frame, edges, (camera.cx, camera.cy))
             prob = float(np.asarray(self.verifier(feats, patch)).reshape(-1)[0])

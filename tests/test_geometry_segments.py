@@ -89,3 +89,14 @@ def test_bad_roi(roi: object, exc: type) -> None:
 def test_bad_detector_name() -> None:
     with pytest.raises(ValueError, match="detector"):
         SegmentConfig(detector="hough")
+
+
+def test_grow_box_per_side_and_clipped_to_the_frame():
+    from ledgepose.geometry.segments import grow_box
+
+    box = (10.0, 20.0, 30.0, 60.0)   # 20 wide, 40 high
+    assert grow_box(box, 0.5, (100, 100)) == (0.0, 0.0, 40.0, 80.0)
+    assert grow_box(box, (0.5, 0.25, 0.0, 1.0), (100, 100)) == (0.0, 10.0, 30.0, 99.5)
+    # clipped to the pixel edges of a 50 x 35 (W x H) frame
+    assert grow_box(box, 1.0, (35, 50)) == (-0.5, -0.5, 49.5, 34.5)
+    assert grow_box(box, 0.0, (100, 100)) == box

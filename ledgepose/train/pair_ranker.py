@@ -51,18 +51,6 @@ def _labels(cands: dict[str, Any], orientation_deg: float, width_px: float) -> n
                                     < _WIDTH_TOL * width_px)
 
 
-def _loose(box: tuple[float, ...], shape: tuple[int, ...], grow: np.ndarray
-           ) -> tuple[float, ...]:
-    """The true box grown by ``grow`` (4 fractions in 0.1-0.6, one per side) of its size on
-    each side (clipped to the frame): a box that is not tight, so that the ranker learns to
-    do without the box fit."""
-    w, h = box[2] - box[0], box[3] - box[1]
-    g = np.asarray(grow) * np.array([w, h, w, h])
-    out = np.array(box) + g * np.array([-1, -1, 1, 1])
-    return (max(out[0], -0.5), max(out[1], -0.5), min(out[2], shape[1] - 0.5),
-            min(out[3], shape[0] - 0.5))
-
-
 def _draws(n: int, seed: int, with_prior: bool) -> list[tuple[float | None, np.ndarray]]:
     """Per scene the random draws of :func:`collect` (prior noise, loose-box growth), in the
     order one generator seeded with ``seed`` gives them, so workers give the same crops."""
@@ -80,6 +68,7 @@ def _scene_crops(ks: list[int], seed: int, detector: Any, patches: bool,
     ``(features, label, hand, kind, patches | None)`` each. ``detector == "shipped"``: load
     the shipped detector here (a worker process)."""
     from ledgepose.geometry import GeometryConfig, estimate
+    from ledgepose.geometry.segments import grow_box
     from ledgepose.pipeline import default_geometry_config
     from ledgepose.synth.thermal import render_scene
 
@@ -101,7 +90,9 @@ def _scene_crops(ks: list[int], seed: int, detector: Any, patches: bool,
         jobs = [(led.box, g_true, None, 0)]
         if noise is not None:
             jobs.append((led.box, g_true, float(led.orientation_deg + noise) % 180.0, 3))
-        jobs.append((_loose(led.box, sc.frame.shape, grow), g_det, None, 2))
+        # a box that is not tight (grow: 4 fractions in 0.1-0.6, one per side), so that
+        # the ranker learns to do without the box fit
+        jobs.append((grow_box(led.box, grow, sc.frame.shape), g_det, None, 2))
         if detector is not None:
             jobs += [(d.box, g_det, d.angle_deg, 1) for d in detector(sc.frame)[:3]]
         crops = []
