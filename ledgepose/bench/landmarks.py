@@ -28,6 +28,7 @@ import json
 import multiprocessing as mp
 import os
 import queue as queue_module
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -170,7 +171,10 @@ def _stream_child(k: int, processes: int, threads: int, frames: list[np.ndarray]
         queue.put((k, starts, ends, found))
     except BaseException as exc:  # the parent reports it instead of waiting for ever
         barrier.abort()
-        queue.put((k, None, None, f"{type(exc).__name__}: {exc}"))
+        # a broken barrier is only the echo of another process's failure: flagged so that
+        # the parent names the process that failed first, whichever message arrives first
+        echo = isinstance(exc, threading.BrokenBarrierError)
+        queue.put((k, None, echo, f"{type(exc).__name__}: {exc}"))
 
 
 def _as_row(lm: Any) -> list[Any] | None:
@@ -203,12 +207,13 @@ def time_processes(frames: list[np.ndarray], processes: int = 2, threads: int = 
     for pr in procs:
         pr.start()
     parts: dict[int, tuple[list[float], list[float], list[Any]]] = {}
+    failed: dict[int, tuple[bool, str]] = {}  # process -> (a broken-barrier echo?, its error)
     try:
-        while len(parts) < processes:
+        while len(parts) + len(failed) < processes:
             try:
                 k, starts, ends, rows = queue.get(timeout=1.0)
             except queue_module.Empty:  # a process that died before reporting is an error
-                dead = [k for k, pr in enumerate(procs) if k not in parts
+                dead = [k for k, pr in enumerate(procs) if k not in parts and k not in failed
                         and pr.exitcode is not None]
                 if dead:
                     barrier.abort()
@@ -216,8 +221,12 @@ def time_processes(frames: list[np.ndarray], processes: int = 2, threads: int = 
                                        f"{procs[dead[0]].exitcode} before reporting") from None
                 continue
             if starts is None:
-                raise RuntimeError(f"bench process {k} failed: {rows}")
-            parts[k] = (starts, ends, rows)
+                failed[k] = (ends, rows)
+            else:
+                parts[k] = (starts, ends, rows)
+        if failed:  # a process whose own error broke the barrier, not one of its echoes
+            k = min(failed, key=lambda j: (failed[j][0], j))
+            raise RuntimeError(f"bench process {k} failed: {failed[k][1]}")
     finally:
         for pr in procs:
             pr.join(timeout=30)
