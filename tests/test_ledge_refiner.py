@@ -108,6 +108,27 @@ def test_build_samples_labels(tmp_path):
     assert np.allclose(from_crop(s["true_frac"][pos], reg)[:, 1], s["true_box"][pos][:, 1])
 
 
+def test_build_samples_takes_detector_boxes(tmp_path):
+    """A detector box on the one labelled ledge learns that ledge; one elsewhere, 'no ledge'."""
+    from ledgepose.types import Detection
+
+    root = _write_folder(tmp_path / "d", 3)
+
+    def detector(frame):
+        rows = np.nonzero(frame.mean(1) > 2700)[0]
+        hit = (4.0, rows.min() - 3.0, 120.0, rows.max() + 2.0)
+        # the strips end above row 83: the second box misses every ledge
+        return [Detection(box=hit, score=0.9, label="ledge"),
+                Detection(box=(0.0, 88.0, 12.0, 95.0), score=0.5, label="ledge")]
+
+    s = build_samples(root, CFG, per_ledge=2, negatives=0, progress=False, detector=detector)
+    det = s["source"] == 2
+    assert det.sum() == 6
+    assert s["is_ledge"][det].tolist() == [1.0, 0.0] * 3
+    hit = det & (s["is_ledge"] > 0)
+    assert np.allclose(s["true_box"][hit], s["true_box"][(s["source"] == 0)][::2])
+
+
 def test_training_tightens_boxes_and_ships(tmp_path):
     torch.manual_seed(0)
     data = _write_folder(tmp_path / "d", 48)

@@ -128,7 +128,9 @@ def build_samples(root: str | Path, cfg: LedgeRefinerConfig, per_ledge: int = 6,
         if detector is not None:
             for d in detector(frame):
                 db = _clip(np.asarray(d.box, np.float64), w, h)
-                iou = box_iou(db[None], boxes)[0] if len(boxes) else np.zeros(1)
+                # against every labelled box (box_iou pairs element-wise when the counts match)
+                iou = box_iou(np.repeat(db[None], len(boxes), 0), boxes) if len(boxes) \
+                    else np.zeros(1)
                 m = int(np.argmax(iou))
                 if len(boxes) and iou[m] >= match_iou:
                     items.append((db, boxes[m], 1.0, 2))
