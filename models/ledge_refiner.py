@@ -13,10 +13,16 @@ readable across the ledge) and predicts the tight box and whether a ledge is the
 samples from 9,000 rendered frames, 5 epochs), it tightened jittered validation boxes (mean
 IoU 0.595 -> 0.711) but not the detector's own (0.701 -> 0.708 on 150 rendered frames,
 seeds 800000..800149), and the geometry stage found the right pair less often in its boxes
-(50.0 -> 47.3 %). The detector errs differently from the jitter; ``ledgepose train
-ledge-refiner --extra-data DIR --detector-boxes`` learns from the detector's boxes on frames
-it never saw (not yet measured). :class:`ledgepose.LedgePoseEstimator` runs a refiner only
-when the manifest lists one (``box_refiner``), so none runs today.
+(50.0 -> 47.3 %). The detector errs differently from the jitter, so the sixteenth session
+trained it on the detector's own boxes as well: ``ledgepose train ledge-refiner --data
+<6,000 frames, seed 1300> --extra-data <8,000 frames, seed 1301> --val-data <600, seed 1302>
+--detector-boxes --threads 2 --max-minutes 30 --seed 16`` (136,529 samples, 15 epochs). On
+the validation frames' detector boxes the mean IoU went 0.716 -> 0.746 (median 0.816, IoU >
+0.85: 32 -> 42 %). Through the pipeline on 300 + 300 tuning frames (seed 800000, the shipped
+verifier): the top box's median IoU 0.783 -> 0.828, but IoU >= 0.5 only 81.3 -> 81.7 %, right
+poses before the verifier 180 -> 185 of 300, after it 131 -> 130, false poses 9 -> 8 of 300:
+no gain beyond noise, so still not shipped. :class:`ledgepose.LedgePoseEstimator` runs a
+refiner only when the manifest lists one (``box_refiner``), so none runs today.
 
 Layout (``input_hw = (64, 64)``, ``channels = (16, 32, 64, 128)``):
 
