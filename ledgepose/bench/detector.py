@@ -31,7 +31,8 @@ from ledgepose.detector import DetectorConfig, LedgeDetector
 from ledgepose.models.yolov2 import YOLOv2, YOLOv2Config
 from ledgepose.train.det_metrics import detection_metrics
 
-__all__ = ["Sample", "render_samples", "evaluate_samples", "measure_latency", "run", "cli"]
+__all__ = ["Sample", "axis_group", "render_samples", "evaluate_samples", "measure_latency",
+           "run", "cli"]
 
 BENCH_SEED = 777
 
@@ -55,6 +56,23 @@ def _scene_sample(scene: Any, source: str) -> Sample:
         boxes = np.asarray([scene.ledge.box], np.float64)
         angles = np.asarray([scene.ledge.orientation_deg])
     return Sample(scene.frame, boxes, angles, scene.params["preset"], scene.family, source)
+
+
+AXIS_BINS_DEG = (5.0, 15.0, 30.0)  # bounds of the axis-deviation groups, up to 45 deg
+
+
+def axis_group(angle_deg: float) -> str:
+    """The group ``axis:LO-HI`` of a ledge whose long axis lies ``min(a mod 90, 90 - a mod 90)``
+    degrees from the nearest image axis (bins of :data:`AXIS_BINS_DEG`, then up to 45): a
+    ledge near an image axis has a thin box, so a few pixels across cost much IoU."""
+    a = float(angle_deg) % 90.0
+    dev = min(a, 90.0 - a)
+    lo = 0.0
+    for hi in AXIS_BINS_DEG:
+        if dev < hi:
+            return f"axis:{lo:g}-{hi:g}"
+        lo = hi
+    return f"axis:{lo:g}-45"
 
 
 def _negative(i: int, n_presets: int) -> bool:
@@ -90,7 +108,9 @@ def render_samples(n: int, n_clutter: int, n_alt: int, seed: int = BENCH_SEED) -
 
 
 def evaluate_samples(det: LedgeDetector, samples: list[Sample]) -> dict[str, Any]:
-    """Metrics overall (main set), per preset, per family and per source."""
+    """Metrics overall (main set), per preset, per family and per source, and per axis
+    deviation (:func:`axis_group`) of the main set's ledges (no negatives there, so no
+    false-positive rate)."""
     low = LedgeDetector(det.model, det.input_hw, det.runtime,
                         DetectorConfig(score_threshold=0.005, threads=det.threads),
                         onnx_path=det._runner.path if det._runner is not None else None)
@@ -106,6 +126,8 @@ def evaluate_samples(det: LedgeDetector, samples: list[Sample]) -> dict[str, Any
         if s.source == "main":
             groups[f"preset:{s.preset}"].append(k)
             groups[f"family:{s.family}"].append(k)
+            if len(s.angles):
+                groups[axis_group(s.angles[0])].append(k)
     thr = det.config.score_threshold
     report = {}
     for name, idx in sorted(groups.items()):
