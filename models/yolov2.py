@@ -260,6 +260,10 @@ class LossConfig:
             ``prior_scale``.
         rescore: objectness target is the IoU of the prediction with its truth (darknet's
             ``rescore=1``) instead of 1.
+        giou_scale: weight of ``1 - GIoU`` between each responsible prediction and its truth
+            (beyond darknet, 0 = off): the squared errors of offsets and log sizes weigh a
+            few pixels across a thin box as little as along it, where IoU is far less
+            sensitive; this term pays for what IoU loses.
     """
 
     coord_scale: float = 1.0
@@ -271,6 +275,23 @@ class LossConfig:
     prior_images: int = 12800
     prior_scale: float = 0.01
     rescore: bool = True
+    giou_scale: float = 0.0
+
+
+def generalized_iou(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Element-wise generalised IoU of xyxy boxes (IoU minus the share of the enclosing box
+    that neither covers), differentiable; in [-1, 1].
+
+    Shape: a, b ``(N, 4)`` -> ``(N,)``.
+    """
+    lt = torch.maximum(a[:, :2], b[:, :2])
+    rb = torch.minimum(a[:, 2:], b[:, 2:])
+    inter = (rb - lt).clamp(min=0).prod(-1)
+    area_a = (a[:, 2:] - a[:, :2]).clamp(min=0).prod(-1)
+    area_b = (b[:, 2:] - b[:, :2]).clamp(min=0).prod(-1)
+    union = (area_a + area_b - inter).clamp(min=1e-9)
+    hull = (torch.maximum(a[:, 2:], b[:, 2:]) - torch.minimum(a[:, :2], b[:, :2])).prod(-1)
+    return inter / union - (hull - union) / hull.clamp(min=1e-9)
 
 
 def encode_targets(targets: torch.Tensor, anchors: torch.Tensor, grid_hw: tuple[int, int],
@@ -326,8 +347,9 @@ def yolo_loss(raw: torch.Tensor, targets: torch.Tensor, anchors: torch.Tensor,
               angle: bool = True) -> tuple[torch.Tensor, dict[str, float]]:
     """The YOLOv2 region loss (sum of squared errors as darknet, mean over the batch).
 
-    Terms: coordinates (sigmoid offsets and log sizes, weighted ``2 - w*h``) and objectness
-    at the responsible anchor of each truth; no-object for predictions whose best IoU with
+    Terms: coordinates (sigmoid offsets and log sizes, weighted ``2 - w*h``; optionally
+    ``1 - GIoU``, see :class:`LossConfig`) and objectness at the responsible anchor of each
+    truth; no-object for predictions whose best IoU with
     every truth is <= ``ignore_threshold``; class (cross-entropy of the softmax, darknet's
     gradient); prior warm-up toward the anchors for the first ``prior_images``; the
     ledge-axis term (sin 2t, cos 2t).
@@ -371,6 +393,10 @@ def yolo_loss(raw: torch.Tensor, targets: torch.Tensor, anchors: torch.Tensor,
     else:
         target_obj = torch.ones_like(conf[idx])
     terms["obj"] = config.object_scale * ((conf[idx] - target_obj) ** 2).sum()
+    terms["giou"] = zero
+    if config.giou_scale > 0 and pr.shape[0]:
+        terms["giou"] = config.giou_scale * (1.0 - generalized_iou(pboxes[idx],
+                                                                   enc["box"])).sum()
     if num_classes > 1 and pr.shape[0]:
         ce = F.cross_entropy(pr[:, 5:5 + num_classes], enc["cls"], reduction="sum")
         terms["cls"] = config.class_scale * ce

@@ -23,6 +23,8 @@ def test_evaluate_samples_reports_axis_groups_of_main_ledges():
     samples = render_samples(50, 0, 0)[38:]  # frames 45..49 are the negatives
     rep = evaluate_samples(LedgeDetector.from_pretrained(runtime="onnx", threads=1), samples)
     axis = {k: v for k, v in rep.items() if k.startswith("axis:")}
+    bins = ["axis:0-5", "axis:5-15", "axis:15-30", "axis:30-45"]
+    assert list(axis) == [b for b in bins if b in axis]  # in the order of their bounds
     ledges = [s for s in samples if len(s.boxes)]
     assert sum(v["n_frames"] for v in axis.values()) == len(ledges) < len(samples)
     for name, m in axis.items():

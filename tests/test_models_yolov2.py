@@ -17,6 +17,7 @@ from ledgepose.models.yolov2 import (
     box_iou,
     decode,
     encode_targets,
+    generalized_iou,
     nms,
     postprocess,
     reorg,
@@ -231,6 +232,31 @@ def test_loss_skips_unknown_angles_and_handles_negatives():
     neg = torch.full((2, 1, 6), -1.0)
     loss, parts = yolo_loss(raw, neg, anchors, 1)
     assert torch.isfinite(loss) and parts["coord"] == 0 and parts["noobj"] > 0
+
+
+def test_generalized_iou_hand_values():
+    a = torch.tensor([[0.0, 0.0, 2.0, 2.0], [0.0, 0.0, 2.0, 2.0], [0.0, 0.0, 1.0, 1.0]])
+    b = torch.tensor([[0.0, 0.0, 2.0, 2.0], [1.0, 0.0, 3.0, 2.0], [2.0, 0.0, 3.0, 1.0]])
+    # identical: 1; half overlap: IoU 2/6, hull 6 = union; disjoint: 0 - (3 - 2) / 3
+    assert torch.allclose(generalized_iou(a, b), torch.tensor([1.0, 1 / 3, -1 / 3]))
+    assert torch.allclose(generalized_iou(a, b)[:2], box_iou(a, b).diagonal()[:2])
+
+
+def test_loss_giou_term_only_when_asked_and_it_pulls_a_thin_box_across():
+    anchors, targets = _loss_case()
+    targets = torch.tensor([[[0, 8.0, 40.0, 120.0, 48.0, 0.0]]])  # 112 x 8 px, horizontal
+    raw = _raw_for(targets, anchors, (4, 4)).reshape(1, 2, 8, 4, 4)
+    enc = encode_targets(targets, anchors, (4, 4))
+    a, j, i = int(enc["a"][0]), int(enc["j"][0]), int(enc["i"][0])
+    raw[0, a, 1, j, i] += 0.3  # the centre a few pixels off across the box
+    raw = raw.reshape(1, 16, 4, 4).requires_grad_(True)
+    off_loss, off = yolo_loss(raw, targets, anchors, 1, 10**6)
+    on_loss, on = yolo_loss(raw, targets, anchors, 1, 10**6, LossConfig(giou_scale=2.0))
+    assert off["giou"] == 0 and on["giou"] > 0.1
+    assert float(on_loss - off_loss) == pytest.approx(on["giou"], rel=1e-5)
+    (grad,) = torch.autograd.grad(on_loss - off_loss, raw)
+    ty = grad.reshape(1, 2, 8, 4, 4)[0, a, 1, j, i]
+    assert ty > 0  # descending moves the centre back toward the truth
 
 
 def test_loss_falls_on_tiny_overfit_batch():

@@ -130,7 +130,11 @@ def evaluate_samples(det: LedgeDetector, samples: list[Sample]) -> dict[str, Any
                 groups[axis_group(s.angles[0])].append(k)
     thr = det.config.score_threshold
     report = {}
-    for name, idx in sorted(groups.items()):
+    def order(name: str) -> tuple[str, Any]:  # axis bins by their lower bound, not as text
+        kind, _, rest = name.partition(":")
+        return kind, float(rest.split("-")[0]) if kind == "axis" else rest
+
+    for name, idx in sorted(groups.items(), key=lambda kv: order(kv[0])):
         report[name] = detection_metrics([preds[k] for k in idx],
                                          [samples[k].boxes for k in idx],
                                          [samples[k].angles for k in idx], score_threshold=thr)

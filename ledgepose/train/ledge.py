@@ -460,6 +460,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="weights to fine-tune from (best.pt or models/weights/*.pt)")
     p.add_argument("--cache", type=Path, default=None,
                    help="save the decoded training frames here / load them from here")
+    p.add_argument("--giou-scale", type=float, default=LossConfig.giou_scale,
+                   help="weight of the 1 - GIoU box term (0: darknet's loss alone)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -499,7 +501,8 @@ def cli(argv: list[str]) -> int:
     cfg = replace(TrainConfig(), width=a.width, input_hw=a.input, epochs=a.epochs,
                   epoch_size=a.epoch_size,
                   batch_size=a.batch, lr=a.lr, warmup_steps=a.warmup, max_minutes=a.max_minutes,
-                  bf16=a.bf16, threads=threads, seed=a.seed)
+                  bf16=a.bf16, threads=threads, seed=a.seed,
+                  loss=replace(LossConfig(), giou_scale=a.giou_scale))
     try:
         init = load_init(a.init, cfg) if a.init is not None else None
         train_set, val_set = _load_sets(a, PreprocessConfig(input_hw=a.input), log)
