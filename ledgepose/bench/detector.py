@@ -75,6 +75,13 @@ def axis_group(angle_deg: float) -> str:
     return f"axis:{lo:g}-45"
 
 
+def _group_order(name: str) -> tuple[str, Any]:
+    """Sort key of a report group: by kind, then axis bins by their lower bound (not as
+    text, which puts 15-30 before 5-15), other groups by name."""
+    kind, _, rest = name.partition(":")
+    return kind, float(rest.split("-")[0]) if kind == "axis" else rest
+
+
 def _negative(i: int, n_presets: int) -> bool:
     """Every tenth frame of each preset's turn is a negative (10 %, spread over presets)."""
     return (i // n_presets) % 10 == 9
@@ -130,11 +137,7 @@ def evaluate_samples(det: LedgeDetector, samples: list[Sample]) -> dict[str, Any
                 groups[axis_group(s.angles[0])].append(k)
     thr = det.config.score_threshold
     report = {}
-    def order(name: str) -> tuple[str, Any]:  # axis bins by their lower bound, not as text
-        kind, _, rest = name.partition(":")
-        return kind, float(rest.split("-")[0]) if kind == "axis" else rest
-
-    for name, idx in sorted(groups.items(), key=lambda kv: order(kv[0])):
+    for name, idx in sorted(groups.items(), key=lambda kv: _group_order(kv[0])):
         report[name] = detection_metrics([preds[k] for k in idx],
                                          [samples[k].boxes for k in idx],
                                          [samples[k].angles for k in idx], score_threshold=thr)

@@ -172,7 +172,7 @@ def _stream_child(k: int, processes: int, threads: int, frames: list[np.ndarray]
     except BaseException as exc:  # the parent reports it instead of waiting for ever
         barrier.abort()
         # a broken barrier is only the echo of another process's failure: flagged so that
-        # the parent names the process that failed first, whichever message arrives first
+        # the parent names a process that failed on its own, whichever message came first
         echo = isinstance(exc, threading.BrokenBarrierError)
         queue.put((k, None, echo, f"{type(exc).__name__}: {exc}"))
 
