@@ -253,7 +253,7 @@ def test_loss_giou_term_only_when_asked_and_it_pulls_a_thin_box_across():
     off_loss, off = yolo_loss(raw, targets, anchors, 1, 10**6)
     on_loss, on = yolo_loss(raw, targets, anchors, 1, 10**6, LossConfig(giou_scale=2.0))
     assert off["giou"] == 0 and on["giou"] > 0.1
-    assert float(on_loss - off_loss) == pytest.approx(on["giou"], rel=1e-5)
+    assert float((on_loss - off_loss).detach()) == pytest.approx(on["giou"], rel=1e-5)
     (grad,) = torch.autograd.grad(on_loss - off_loss, raw)
     ty = grad.reshape(1, 2, 8, 4, 4)[0, a, 1, j, i]
     assert ty > 0  # descending moves the centre back toward the truth
