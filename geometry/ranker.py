@@ -301,11 +301,7 @@ class PatchRanker:
 
         from ledgepose.weights import read_torch_kind
 
-        d = read_torch_kind(path, "pair_patch_ranker", "patch ranker")
-        if tuple(d["features"]) != FEATURES or tuple(d["patch_hw"]) != PATCH_HW:
-            raise ValueError(f"patch ranker {path} was trained on features {d['features']} "
-                             f"and {tuple(d['patch_hw'])} patches; this version computes "
-                             f"{list(FEATURES)} and {PATCH_HW}")
+        d = read_torch_kind(path, "pair_patch_ranker", "patch ranker", FEATURES, PATCH_HW)
         cfg = d["config"]
         net = PairPatchNet(cfg["n_features"], tuple(cfg["patch_hw"]), tuple(cfg["channels"]),
                            cfg["hidden"])

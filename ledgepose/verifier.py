@@ -376,11 +376,8 @@ class PatchPoseVerifier:
         from ledgepose.models.pose_verifier import PoseVerifierNet
         from ledgepose.weights import read_torch_kind
 
-        d = read_torch_kind(path, "pose_patch_verifier", "patch pose verifier")
-        if tuple(d["features"]) != FEATURES or tuple(d["patch_hw"]) != PATCH_HW:
-            raise ValueError(f"patch pose verifier {path} was trained on features "
-                             f"{d['features']} and {tuple(d['patch_hw'])} patches; this "
-                             f"version computes {list(FEATURES)} and {PATCH_HW}")
+        d = read_torch_kind(path, "pose_patch_verifier", "patch pose verifier", FEATURES,
+                            PATCH_HW)
         cfg = d["config"]
         nets = []
         for sd in d["state_dicts"]:

@@ -136,11 +136,14 @@ def save_or_ship(save: Any, out: str | Path | None, name: str, ship: Any) -> Pat
         return Path(ship(Path(tmp) / name))
 
 
-def read_torch_kind(path: str | Path, kind: str, what: str) -> dict[str, Any]:
+def read_torch_kind(path: str | Path, kind: str, what: str,
+                    features: tuple[str, ...] | None = None,
+                    patch_hw: tuple[int, int] | None = None) -> dict[str, Any]:
     """The dict a torch file of ``kind`` holds (``torch.load(..., weights_only=True)``, so no
     code in it runs), for the side files that are torch files (the patch ranker, the patch
     pose verifier); ``ValueError`` naming ``what`` and the file when it is missing, cannot be
-    read, or is not a dict whose ``"kind"`` is ``kind``."""
+    read, or is not a dict whose ``"kind"`` is ``kind``; with ``features`` and ``patch_hw``
+    (what this version computes), also when the file was trained on others."""
     import torch
 
     path = Path(path)
@@ -152,4 +155,9 @@ def read_torch_kind(path: str | Path, kind: str, what: str) -> dict[str, Any]:
         raise ValueError(f"{what} file {path} cannot be read: {exc}") from None
     if not isinstance(d, dict) or d.get("kind") != kind:
         raise ValueError(f"{path} is not a {what} file")
+    if features is not None and (tuple(d["features"]) != tuple(features)
+                                 or tuple(d["patch_hw"]) != tuple(patch_hw)):
+        raise ValueError(f"{what} {path} was trained on features {d['features']} and "
+                         f"{tuple(d['patch_hw'])} patches; this version computes "
+                         f"{list(features)} and {tuple(patch_hw)}")
     return d
