@@ -74,6 +74,49 @@ def test_cli_trains_checkpoints_and_resumes(tmp_path):
     assert [h["epoch"] for h in hist] == [1, 2] and hist[1]["seen"] > hist[0]["seen"]
 
 
+def test_time_budget_spent_in_validation_adds_no_empty_epoch(tmp_path, monkeypatch, capsys):
+    """The budget runs out while epoch 1 is validated: epoch 2 takes no step, so it is not
+    validated, recorded or checkpointed (it used to be logged as ``loss=nan img_s=0``)."""
+    import ledgepose.train.ledge as tl
+
+    real_end = tl._end_epoch
+
+    def slow_validation(ctx, epoch, loss, img_s):
+        real_end(ctx, epoch, loss, img_s)
+        ctx["state"]["elapsed_s"] += 3600.0  # as if validating took an hour
+
+    monkeypatch.setattr(tl, "_end_epoch", slow_validation)
+    data = _write_folder(tmp_path / "d")
+    out = tmp_path / "run"
+    args = [a if a != "1" else "3" for a in TINY]  # --epochs 3
+    assert cli(["--data", str(data), "--out", str(out), *args, "--max-minutes", "30"]) == 0
+    hist = json.loads((out / "history.json").read_text())
+    assert [h["epoch"] for h in hist] == [1] and np.isfinite(hist[0]["loss"])
+    assert "time budget of 30.0 min reached after epoch 1" in capsys.readouterr().out
+    assert torch.load(out / "last.ckpt", weights_only=False)["state"]["epoch"] == 1
+
+
+def test_cache_is_reused_only_for_its_own_frames(tmp_path, capsys):
+    data, other = _write_folder(tmp_path / "d"), _write_folder(tmp_path / "e", n=4)
+    cache = tmp_path / "frames.pt"
+    run = ["--out", str(tmp_path / "run"), "--cache", str(cache), *TINY]
+    assert cli(["--data", str(data), *run]) == 0 and cache.is_file()
+    assert cli(["--data", str(data), *run]) == 0  # same folder and size: loaded from the cache
+    capsys.readouterr()
+    assert cli(["--data", str(other), *run]) == 2
+    msg = capsys.readouterr().out
+    assert f"--cache {cache} holds folder {data.resolve()} at 64x96" in msg
+    assert f"not folder {other.resolve()} at 64x96" in msg
+    small = [a if a != "64x96" else "32x64" for a in run]
+    assert cli(["--data", str(data), *small]) == 2
+    assert "at 32x64: delete it or name another file" in capsys.readouterr().out
+    d = torch.load(cache, weights_only=True)
+    del d["source"]  # a cache from before the check
+    torch.save(d, cache)
+    assert cli(["--data", str(data), *run]) == 2
+    assert "holds frames of unknown origin" in capsys.readouterr().out
+
+
 def test_cli_usage_errors(tmp_path):
     assert cli(["--data", str(tmp_path / "missing"), "--out", str(tmp_path / "o"), *TINY]) == 2
     data = _write_folder(tmp_path / "d")

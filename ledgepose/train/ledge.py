@@ -252,8 +252,10 @@ def _train_step(model: YOLOv2, net: torch.nn.Module, opt: torch.optim.Optimizer,
     return float(loss.detach())
 
 
-def _run_epoch(ctx: dict[str, Any], epoch: int) -> tuple[float, float, bool]:
-    """One epoch; returns (mean loss, images/s on this rank, stop: time budget reached)."""
+def _run_epoch(ctx: dict[str, Any], epoch: int) -> tuple[float, float, bool, int]:
+    """One epoch; returns (mean loss, images/s on this rank, stop: time budget reached,
+    steps taken). The steps are 0 when the budget ran out before the epoch began (during
+    the previous epoch's validation)."""
     cfg, st, ds = ctx["cfg"], ctx["state"], ctx["train_set"]
     batches = _epoch_batches(len(ds), cfg.batch_size, cfg.seed, epoch, ctx["rank"], ctx["world"],
                              cfg.epoch_size)
@@ -290,7 +292,7 @@ def _run_epoch(ctx: dict[str, Any], epoch: int) -> tuple[float, float, bool]:
     if bar is not None:
         bar.close()
     return float(np.mean(losses)) if losses else float("nan"), n_img / max(
-        time.perf_counter() - t_ep, 1e-9), stop
+        time.perf_counter() - t_ep, 1e-9), stop, len(losses)
 
 
 def load_init(path: Path, cfg: TrainConfig) -> dict[str, Any]:
@@ -410,7 +412,10 @@ def train(train_set: DetectionSet, val_set: DetectionSet | None, cfg: TrainConfi
                                                          cfg.seed, 0, rank, world, cfg.epoch_size))
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1, default=str))
     for epoch in range(state["epoch"], cfg.epochs):
-        loss, img_s, stop = _run_epoch(ctx, epoch)
+        loss, img_s, stop, steps = _run_epoch(ctx, epoch)
+        if stop and not steps:  # nothing trained: no epoch to validate, record or save
+            log(f"time budget of {cfg.max_minutes} min reached after epoch {epoch}")
+            break
         _end_epoch(ctx, epoch, loss, img_s)
         if world > 1:
             torch.distributed.barrier()
@@ -459,7 +464,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--init", type=Path, default=None,
                    help="weights to fine-tune from (best.pt or models/weights/*.pt)")
     p.add_argument("--cache", type=Path, default=None,
-                   help="save the decoded training frames here / load them from here")
+                   help="save the decoded training frames here / load them from here (it "
+                        "must have been made from the same --data or --synth and --input)")
     p.add_argument("--giou-scale", type=float, default=LossConfig.giou_scale,
                    help="weight of the 1 - GIoU box term (0: darknet's loss alone)")
     p.add_argument("--no-progress", action="store_true")
@@ -469,8 +475,15 @@ def _parser() -> argparse.ArgumentParser:
 def _load_sets(a: argparse.Namespace, pre: PreprocessConfig, log: Callable[[str], None],
                ) -> tuple[DetectionSet, DetectionSet | None]:
     t0 = time.perf_counter()
+    source = (f"folder {a.data.resolve()}" if a.data is not None
+              else f"render seeds {a.synth_seed}..{a.synth_seed + a.synth - 1}")
+    source += f" at {pre.input_hw[0]}x{pre.input_hw[1]}"
     if a.cache is not None and a.cache.is_file():
         d = torch.load(a.cache, weights_only=True)
+        if d.get("source") != source:  # caches written before the key have none
+            held = d.get("source", "frames of unknown origin")
+            raise ValueError(f"--cache {a.cache} holds {held}, not {source}: delete it or "
+                             "name another file")
         ds = DetectionSet(d["images"], d["targets"], d["families"], d["names"])
     elif a.data is not None:
         ds = load_folder(a.data, pre)
@@ -478,7 +491,7 @@ def _load_sets(a: argparse.Namespace, pre: PreprocessConfig, log: Callable[[str]
         ds = render_set(range(a.synth_seed, a.synth_seed + a.synth), pre, workers=a.workers)
     if a.cache is not None and not a.cache.is_file():
         torch.save({"images": ds.images, "targets": ds.targets, "families": ds.families,
-                    "names": ds.names}, a.cache)
+                    "names": ds.names, "source": source}, a.cache)
     log(f"loaded {len(ds)} frames in {time.perf_counter() - t0:.1f} s")
     if a.val_data is not None:
         return ds, load_folder(a.val_data, pre)
