@@ -1,13 +1,15 @@
-"""The detector bench's groups: axis deviation bins, and evaluate_samples reporting them."""
+"""The detector bench's groups: axis deviation bins, and evaluate_samples reporting them; the
+command's score threshold."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
 
 from ledgepose.bench.detector import axis_group, evaluate_samples, render_samples
-from ledgepose.detector import LedgeDetector
+from ledgepose.detector import LedgeDetector, weights_dir
 
 
 @pytest.mark.parametrize("angle, group", [
@@ -31,3 +33,22 @@ def test_evaluate_samples_reports_axis_groups_of_main_ledges():
         want = sum(axis_group(s.angles[0]) == name for s in ledges)
         assert m["n_frames"] == m["n_gt"] == want and m["n_negative"] == 0
         assert math.isnan(m["fp_per_negative"]) and 0.0 <= m["recall"] <= 1.0
+
+
+def test_cli_threshold_defaults_to_the_shipped_manifests_also_for_weights(tmp_path, capsys):
+    """A training run's ``--weights`` is benched at the shipped threshold unless
+    ``--threshold`` names another, so its recall and FP rows compare with the shipped row."""
+    from ledgepose.bench.detector import cli
+
+    shipped_thr = LedgeDetector.from_pretrained(runtime="torch").config.score_threshold
+    tiny = ["--n", "2", "--clutter", "0", "--alt", "0", "--reps", "1", "--no-full-width",
+            "--no-int8", "--threads", "1", "--json", str(tmp_path / "r.json")]
+    weights = str(weights_dir() / "ledge_yolov2_w0.25.pt")
+    for extra, thr in ((["--weights", weights], shipped_thr), (["--threshold", "0.6"], 0.6)):
+        assert cli([*tiny, *extra]) == 0
+        rep = json.loads((tmp_path / "r.json").read_text())
+        assert rep["score_threshold"] == pytest.approx(thr)
+        assert f"threshold {thr})" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        cli([*tiny, "--threshold", "1.5"])
+    assert "--threshold must lie in (0, 1), got 1.5" in capsys.readouterr().err

@@ -252,7 +252,8 @@ def format_report(rep: dict[str, Any]) -> str:
 
 
 def cli(argv: list[str]) -> int:
-    """``ledgepose bench detector [--n 550] [--json out.json] [--weights best.pt]``."""
+    """``ledgepose bench detector [--n 550] [--json out.json] [--weights best.pt]
+    [--threshold T]``."""
     ap = argparse.ArgumentParser(prog="ledgepose bench detector", description=__doc__.split(
         "\n")[0])
     ap.add_argument("--n", type=int, default=550, help="main frames (>= 500 for the report)")
@@ -265,19 +266,26 @@ def cli(argv: list[str]) -> int:
     ap.add_argument("--no-full-width", action="store_true", help="skip width 1.0 timings")
     ap.add_argument("--no-int8", action="store_true",
                     help="skip the shipped INT8 model (measured by default when shipped)")
+    ap.add_argument("--threshold", type=float, default=None,
+                    help="score threshold for recall and false positives (default: the shipped "
+                         "manifest's, with --weights too, so that the rows compare)")
     ap.add_argument("--json", type=Path, default=None, help="write the report here")
     a = ap.parse_args(argv)
-    cfg = DetectorConfig(threads=a.threads)
+    if a.threshold is not None and not 0.0 < a.threshold < 1.0:
+        ap.error(f"--threshold must lie in (0, 1), got {a.threshold}")
     try:
+        shipped = LedgeDetector.from_pretrained(runtime="torch")
+        cfg = DetectorConfig(threads=a.threads, score_threshold=shipped.config.score_threshold
+                             if a.threshold is None else a.threshold)
         det = (LedgeDetector.from_weights(a.weights, runtime="onnx", config=cfg) if a.weights
-               else LedgeDetector.from_pretrained(runtime="onnx", threads=a.threads))
+               else LedgeDetector.from_pretrained(runtime="onnx", config=cfg))
     except ValueError as exc:
         print(f"ledgepose bench detector: {exc}")
         return 1
     int8 = None
     if not (a.weights or a.no_int8):
         try:
-            int8 = LedgeDetector.from_pretrained(runtime="onnx-int8", threads=a.threads)
+            int8 = LedgeDetector.from_pretrained(runtime="onnx-int8", config=cfg)
         except ValueError as exc:
             print(f"no INT8 rows: {exc}")
     rep = run(det, a.n, a.clutter, a.alt, a.reps, not a.no_full_width, a.seed, int8=int8)
