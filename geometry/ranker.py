@@ -128,6 +128,34 @@ def pair_features(lines: np.ndarray, i: np.ndarray, j: np.ndarray, width: np.nda
 PATCH_HW: tuple[int, int] = (24, 32)
 
 
+def sample_strips(image: np.ndarray, t: np.ndarray, along: np.ndarray,
+                  across: np.ndarray) -> np.ndarray:
+    """``(C, rows, cols)`` float32: ``image`` sampled (bilinear, border replicated) on each
+    strip's own grid, pixel ``(i, j)`` of strip ``c`` at ``along[c, j] t_c + across[c, i] n_c``
+    with ``n = (-t_y, t_x)``.
+
+    The resampler behind the pair ranker's patches (:func:`pair_patches`) and the pose
+    verifier's (:func:`ledgepose.verifier.strip_patch`); each chooses its own positions.
+
+    Args:
+        image: ``(H, W)`` scalar image.
+        t: ``(C, 2)`` unit directions; ``along``: ``(C, cols)`` positions along ``t``;
+            ``across``: ``(C, rows)`` positions along ``n`` (image pixels, centres at
+            integers).
+    """
+    import cv2
+
+    t = np.asarray(t, np.float64).reshape(-1, 2)
+    n = np.stack([-t[:, 1], t[:, 0]], 1)
+    c_n, rows, cols = len(t), across.shape[1], along.shape[1]
+    x = along[:, None, :] * t[:, None, None, 0] + across[:, :, None] * n[:, None, None, 0]
+    y = along[:, None, :] * t[:, None, None, 1] + across[:, :, None] * n[:, None, None, 1]
+    return cv2.remap(np.ascontiguousarray(image, np.float32),
+                     x.reshape(c_n * rows, cols).astype(np.float32),
+                     y.reshape(c_n * rows, cols).astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE).reshape(c_n, rows, cols)
+
+
 def pair_patches(image: np.ndarray, t: np.ndarray, s0: np.ndarray, s1: np.ndarray,
                  rho_a: np.ndarray, rho_b: np.ndarray, nadir_px: Any = None,
                  hw: tuple[int, int] = PATCH_HW) -> np.ndarray:
@@ -148,29 +176,21 @@ def pair_patches(image: np.ndarray, t: np.ndarray, s0: np.ndarray, s1: np.ndarra
             (all in ``image`` pixels, centres at integers).
         nadir_px: ``(u, v)`` of the nadir point in the same frame, or ``None``.
     """
-    import cv2
-
     rows, cols = hw
     c_n = len(s0)
     if c_n == 0:
         return np.zeros((0, rows, cols), np.float32)
     t = np.asarray(t, np.float64).reshape(c_n, 2)
-    n = np.stack([-t[:, 1], t[:, 0]], 1)
     lo, hi = np.minimum(rho_a, rho_b), np.maximum(rho_a, rho_b)
     w = np.maximum(hi - lo, 1e-3)
     across = (np.arange(rows) + 0.5) / rows * 3.0 - 1.0          # -1 .. 2 widths from lo
     r = lo[:, None] + w[:, None] * across[None, :]                # (C, rows)
     if nadir_px is not None:
-        rho_nadir = n @ np.asarray(nadir_px, np.float64).reshape(2)
+        rho_nadir = np.stack([-t[:, 1], t[:, 0]], 1) @ np.asarray(nadir_px, np.float64).reshape(2)
         far = rho_nadir > 0.5 * (lo + hi)   # nadir on the high side: run rows high -> low
         r = np.where(far[:, None], (lo + hi)[:, None] - r, r)
     s = s0[:, None] + (s1 - s0)[:, None] * ((np.arange(cols) + 0.5) / cols)[None, :]
-    x = s[:, None, :] * t[:, None, None, 0] + r[:, :, None] * n[:, None, None, 0]
-    y = s[:, None, :] * t[:, None, None, 1] + r[:, :, None] * n[:, None, None, 1]
-    img = np.ascontiguousarray(image, np.float32)
-    v = cv2.remap(img, x.reshape(c_n * rows, cols).astype(np.float32),
-                  y.reshape(c_n * rows, cols).astype(np.float32), cv2.INTER_LINEAR,
-                  borderMode=cv2.BORDER_REPLICATE).reshape(c_n, rows, cols)
+    v = sample_strips(image, t, s, r)
     v = v - v.mean(axis=(1, 2), keepdims=True)
     return (v / (v.std(axis=(1, 2), keepdims=True) + 0.02)).astype(np.float32)
 

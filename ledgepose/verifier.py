@@ -258,7 +258,7 @@ def strip_patch(frame: np.ndarray, edges: Any, nadir_px: Any,
         nadir_px: ``(u, v)`` of the nadir point in the same pixels (for a level camera the
             principal point).
     """
-    import cv2
+    from ledgepose.geometry.ranker import sample_strips
 
     rows, cols = hw
     e = np.asarray(edges, np.float64).reshape(2, 4)
@@ -279,11 +279,7 @@ def strip_patch(frame: np.ndarray, edges: Any, nadir_px: Any,
     r = np.linspace(lo - margin, hi + margin, rows)
     if n @ np.asarray(nadir_px, np.float64).reshape(2) > 0.5 * (lo + hi):
         r = r[::-1]
-    along = np.linspace(s0, s1, cols)
-    x = along[None, :] * t[0] + r[:, None] * n[0]
-    y = along[None, :] * t[1] + r[:, None] * n[1]
-    return cv2.remap(np.ascontiguousarray(frame, np.float32), x.astype(np.float32),
-                     y.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return sample_strips(frame, t[None], np.linspace(s0, s1, cols)[None], r[None])[0]
 
 
 def standardize_patches(patches: np.ndarray) -> np.ndarray:

@@ -162,6 +162,26 @@ def _strip_image(angle_deg: float = 30.0, lo: float = -6.0, hi: float = 6.0):
         np.array([off + lo]), np.array([off + hi])
 
 
+def test_sample_strips_samples_each_strip_on_its_own_grid():
+    """On an image linear in x and y bilinear sampling is exact, so every sample must equal
+    the image's value at ``along t + across n``."""
+    from ledgepose.geometry.ranker import sample_strips
+
+    yy, xx = np.mgrid[0:120, 0:160].astype(np.float64)
+    img = (2.0 * xx + 3.0 * yy).astype(np.float32)
+    ang = np.deg2rad([0.0, 33.0, 100.0])
+    t = np.stack([np.cos(ang), np.sin(ang)], 1)
+    along = np.stack([np.linspace(40, 90, 7), np.linspace(60, 80, 7), np.linspace(40, 80, 7)])
+    across = np.stack([np.linspace(30, 50, 5), np.linspace(-20, 10, 5), np.linspace(-80, -60, 5)])
+    got = sample_strips(img, t, along, across)
+    assert got.shape == (3, 5, 7) and got.dtype == np.float32
+    n = np.stack([-t[:, 1], t[:, 0]], 1)
+    x = along[:, None, :] * t[:, None, None, 0] + across[:, :, None] * n[:, None, None, 0]
+    y = along[:, None, :] * t[:, None, None, 1] + across[:, :, None] * n[:, None, None, 1]
+    assert x.min() > 0 and y.min() > 0 and x.max() < 159 and y.max() < 119  # inside the image
+    np.testing.assert_allclose(got, 2.0 * x + 3.0 * y, atol=0.02)
+
+
 def test_pair_patches_show_the_strip_between_the_edges():
     from ledgepose.geometry.ranker import PATCH_HW, pair_patches
 
