@@ -171,7 +171,7 @@ class PipelineDebug:
     verified: list[float | None] = field(default_factory=list)
 
 
-def default_geometry_config(margin_frac: float = 0.2, margin_px: float = 10.0,
+def default_geometry_config(margin_frac: float = 0.2, margin_px: float = 30.0,
                             fit_sigma_px: float = 20.0, fit_sigma_frac: float = 0.1) -> Any:
     """Geometry settings for *detector* boxes: geometry's defaults, tuned for tight (true)
     boxes, with a wider crop margin, a looser tight-box factor and no box-guided edge move.
@@ -185,6 +185,15 @@ def default_geometry_config(margin_frac: float = 0.2, margin_px: float = 10.0,
     ``min_score`` for each): at <= 10 % false poses, 4 px + 2 % gave 25 % success, 8 px + 4 %
     33 %, 12 px + 6 % 41 %, 20 px + 10 % 46 %, no box factor at all 44 %; at <= 20 %, 27, 40,
     43, 49 and 49 %.
+
+    The crop grows by ``margin_frac`` of the box's size on each side, and by at least
+    ``margin_px``: across a thin box (a ledge near an image axis) that floor is the whole
+    margin, and a detector's thin box often sits on the wall or a neighbouring band beside
+    the ledge. On 600 ledge and 400 empty tuning frames (seeds 800000 and 900000, the
+    shipped detector and verifier) a 30 px floor gave 371 right poses before the verifier
+    and 278 after it, against 363 and 268 with 10 px, with the same 13 false poses; on the
+    210 ledges within 15 deg of an image axis 137 and 97 against 128 and 88. (20 px gave 135
+    right before the verifier on those 210, 45 px 135.)
     """
     from ledgepose.geometry import GeometryConfig
 

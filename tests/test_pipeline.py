@@ -195,7 +195,9 @@ def test_frame_forms_agree(scenes):
         def __call__(self, frame):
             return [Detection(tuple(ref["box"]), 1.0, "ledge", ref["angle_deg"])]
 
-    est = LedgePoseEstimator(Box())
+    # every pose returned: this compares the forms' poses, not a threshold (the true box
+    # with the detector boxes' crop margin scores ~0.05 here, the unverified threshold)
+    est = LedgePoseEstimator(Box(), config=PipelineConfig(min_score=0.0))
     norm = lp.io.robust_normalize(s.frame)
     u8 = (norm * 255).astype(np.uint8)
     forms = {"uint16": s.frame, "degC": degc, "torch": torch.from_numpy(degc),
