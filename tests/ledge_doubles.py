@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ledgepose.pipeline import LedgePoseEstimator
+from ledgepose.pipeline import LedgePoseEstimator, default_geometry_config
 from ledgepose.types import Detection
 
 
@@ -84,9 +84,18 @@ def sample_scenes() -> list[Any]:
     return out
 
 
+def oracle_pipeline(detector: OracleDetector) -> LedgePoseEstimator:
+    """The estimator the batch tests run: ``detector`` + the real geometry stage, with the
+    crop margin's floor at 10 px (the detector boxes' floor before the seventeenth session).
+    The oracle's boxes are true boxes, which need no wider margin, and which of the sample
+    frames give a pose at the unverified threshold was set with it."""
+    return LedgePoseEstimator(detector, geometry_config=default_geometry_config(margin_px=10.0))
+
+
 def oracle_estimator(runtime: str = "onnx", threads: int | None = None) -> LedgePoseEstimator:
-    """Factory for ``ledgepose batch --estimator``: the oracle detector + real geometry."""
-    return LedgePoseEstimator(OracleDetector.from_env())
+    """Factory for ``ledgepose batch --estimator``: :func:`oracle_pipeline` on the table in
+    ``LEDGEPOSE_ORACLE``."""
+    return oracle_pipeline(OracleDetector.from_env())
 
 
 TINY_INPUT_HW = (64, 96)

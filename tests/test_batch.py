@@ -32,11 +32,16 @@ from ledgepose.batch import (
     sample_dir,
 )
 from ledgepose.io import counts_to_celsius, read_frame
-from ledgepose.pipeline import LedgePoseEstimator
 
 TESTS = Path(__file__).resolve().parent
 sys.path.insert(0, str(TESTS))
-from ledge_doubles import OracleDetector, frame_key, oracle_entry, sample_scenes  # noqa: E402
+from ledge_doubles import (  # noqa: E402
+    OracleDetector,
+    frame_key,
+    oracle_entry,
+    oracle_pipeline,
+    sample_scenes,
+)
 
 ORACLE = "ledge_doubles:oracle_estimator"
 PRESET = "optris-pi450-o53"
@@ -80,7 +85,7 @@ def flight(tmp_path_factory) -> dict:
     (root / "readme.txt").write_text("not a frame: ignored\n")
     oracle = root.parent / f"{root.name}_oracle.json"
     oracle.write_text(json.dumps(table))
-    est = LedgePoseEstimator(OracleDetector(table))
+    est = oracle_pipeline(OracleDetector(table))
     expected = {rel: est(read_frame(root / rel)) for rel in truth}
     assert expected[NEG] is None and sum(p is not None for p in expected.values()) >= 6
     return {"root": root, "oracle": oracle, "truth": truth, "expected": expected}
@@ -145,7 +150,8 @@ def test_batch_rows_errors_and_exit_code(oracle_env, tmp_path, capsys):
     _check_rows(rows, oracle_env)
     err = capsys.readouterr().err
     assert f"done {len(rows)} files" in err and f"{len(BAD)} failed" in err
-    assert "1 no ledge" in err and "frames/s" in err
+    no_ledge = sum(p is None for p in oracle_env["expected"].values())  # NEG, and any other
+    assert f" {no_ledge} no ledge" in err and "frames/s" in err
 
 
 def test_batch_all_good_exits_zero_and_refuses_to_clobber(oracle_env, tmp_path):
@@ -242,7 +248,7 @@ def test_csv_altitude_file_and_camera(oracle_env, tmp_path, capsys):
                       "--quiet"])
     assert code == 1
     rows = {r["path"]: r for r in _lines_are_json(out)}
-    est = LedgePoseEstimator(OracleDetector(json.loads(oracle_env["oracle"].read_text())))
+    est = oracle_pipeline(OracleDetector(json.loads(oracle_env["oracle"].read_text())))
     cam = lp.Camera.preset(PRESET)
     for rel in with_alt:  # each frame got its own altitude
         want = est(read_frame(oracle_env["root"] / rel), camera=cam,
