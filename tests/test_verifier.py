@@ -19,7 +19,12 @@ from ledgepose.types import Detection
 from ledgepose.verifier import FEATURES, PoseVerifier, default_verifier, pose_features
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ledge_doubles import OracleDetector, frame_key, oracle_entry  # noqa: E402
+from ledge_doubles import (  # noqa: E402
+    OracleDetector,
+    frame_key,
+    oracle_entry,
+    ship_tiny_detector,
+)
 
 
 @pytest.fixture(scope="module")
@@ -280,6 +285,27 @@ def test_collect_with_two_workers_gives_what_one_process_gives(monkeypatch):
         np.testing.assert_array_equal(one[k], two[k], err_msg=k)
     with pytest.raises(ValueError, match="estimator=None"):
         collect(5, 5, 830100, estimator=object(), workers=2)
+
+
+def test_collect_with_a_candidate_detector(tmp_path, capsys):
+    """``detector=``: the shipped weights named as a file give the shipped poses (in one
+    process and in two); another detector's poses differ; the command's checks."""
+    from ledgepose.detector import weights_dir
+    from ledgepose.train.pose_verifier import cli, collect
+
+    shipped = weights_dir() / "ledge_yolov2_w0.25.pt"
+    one = collect(3, 3, 830100, progress=False)
+    for workers in (1, 2):
+        same = collect(3, 3, 830100, progress=False, detector=shipped, workers=workers)
+        for k in one:
+            np.testing.assert_array_equal(one[k], same[k], err_msg=k)
+    ship_tiny_detector(tmp_path)  # random weights that box the same spots in every frame
+    other = collect(3, 3, 830100, progress=False, detector=tmp_path / "best.pt")
+    assert len(other["raw"]) != len(one["raw"]) or not np.array_equal(other["raw"], one["raw"])
+    assert cli(["--detector", str(shipped)]) == 2
+    assert "--detector needs --out" in capsys.readouterr().out
+    assert cli(["--detector", str(tmp_path / "nope.pt"), "--out", str(tmp_path / "v.json")]) == 2
+    assert "nope.pt: no such file" in capsys.readouterr().out
 
 
 def test_train_cli_fits_reports_and_ships(tmp_path, capsys, monkeypatch):

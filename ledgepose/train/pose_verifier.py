@@ -53,7 +53,7 @@ PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80", "flir-lep
 
 def collect(n: int, negatives: int, seed: int, estimator: Any = None,
             presets: tuple[str, ...] = PRESETS, progress: bool = True, workers: int = 1,
-            patches: bool = False) -> dict[str, np.ndarray]:
+            patches: bool = False, detector: str | Path | None = None) -> dict[str, np.ndarray]:
     """Poses of rendered frames (``render_scene(seed + i, preset=presets[i % len(presets)],
     negative=i >= n)``): ``features (R, F)``, ``label (R,)`` (right pose), ``frame (R,)``,
     ``rank (R,)``, ``raw (R,)`` (detector x geometry score), with ``patches`` also
@@ -62,7 +62,9 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
 
     ``workers > 1`` splits the frames between that many spawned processes (each with its own
     shipped estimator on one thread; ``estimator`` must then be ``None``); the result is the
-    same as one process gives, in frame order.
+    same as one process gives, in frame order. ``detector``: a training weights file
+    (``best.pt``) whose detections the estimator uses instead of the shipped detector's
+    (:func:`candidate_estimator`), to fit a verifier for a detector not shipped yet.
     """
     total = n + negatives
     if workers > 1:
@@ -75,14 +77,15 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
         # worker loads the shipped estimator on one thread
         chunks = [list(range(a, min(a + _CHUNK, total))) for a in range(0, total, _CHUNK)]
         rows, t0 = [], time.time()
-        jobs = [(fs, n, seed, None, presets, False, patches) for fs in chunks]
+        jobs = [(fs, n, seed, None, presets, False, patches, detector) for fs in chunks]
         for k, part in enumerate(spawn_map(_collect_frames, jobs, workers), 1):
             rows += part
             if progress and (k % 5 == 0 or k == len(chunks)):
                 print(f"  {chunks[k - 1][-1] + 1}/{total} frames, {len(rows)} poses, "
                       f"{time.time() - t0:.0f} s", flush=True)
     else:
-        rows = _collect_frames(range(total), n, seed, estimator, presets, progress, patches)
+        rows = _collect_frames(range(total), n, seed, estimator, presets, progress, patches,
+                               detector)
     if not rows:
         raise ValueError("no poses were collected")
     feats, labels, frames, ranks, raws, strips = zip(*rows, strict=True)
@@ -93,19 +96,32 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
     return out
 
 
+def candidate_estimator(detector: str | Path | None = None, threads: int = 1) -> Any:
+    """The estimator poses are collected with: the shipped one (onnxruntime, every pose
+    returned, no verifier), with the detector of the weights file ``detector`` in place of
+    the shipped detector when given (at the shipped detector's score threshold)."""
+    from ledgepose.detector import DetectorConfig, LedgeDetector
+    from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
+
+    est = LedgePoseEstimator.from_pretrained(runtime="onnx", config=PipelineConfig(
+        min_score=0.0), verify_poses=False, threads=threads)
+    if detector is not None:
+        thr = est.detector.config.score_threshold
+        est.detector = LedgeDetector.from_weights(detector, runtime="onnx", config=DetectorConfig(
+            score_threshold=thr, threads=threads))
+    return est
+
+
 def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
-                    presets: tuple[str, ...], progress: bool, patches: bool = False
-                    ) -> list[tuple]:
+                    presets: tuple[str, ...], progress: bool, patches: bool = False,
+                    detector: str | Path | None = None) -> list[tuple]:
     """``(features, right, frame, rank, raw score, strip patch or None)`` of each pose of
     the frames ``frames``."""
-    from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
     from ledgepose.synth.thermal import render_scene
     from ledgepose.verifier import pose_features, strip_patch
 
     if estimator is None:
-        estimator = LedgePoseEstimator.from_pretrained(
-            runtime="onnx", config=PipelineConfig(min_score=0.0), verify_poses=False,
-            threads=1)
+        estimator = candidate_estimator(detector, threads=1)
     t0 = time.time()
     rows: list[tuple] = []
     frames = list(frames)
@@ -306,6 +322,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--workers", type=int, default=1,
                    help="processes rendering and running the pipeline (one thread each)")
+    p.add_argument("--detector", default=None, metavar="BEST.PT",
+                   help="collect the poses with this detector (a `train ledge` weights file) "
+                        "instead of the shipped one; needs --out (not shipped)")
     p.add_argument("--cache", default=None, metavar="F.npz",
                    help="keep the collected poses here (reused when present)")
     p.add_argument("--out", default=None,
@@ -322,26 +341,26 @@ def _collect_cached(args: argparse.Namespace) -> tuple[dict[str, np.ndarray], ..
     names = hashlib.sha256(",".join(FEATURES).encode()).hexdigest()[:12]  # other features
     key = (f"{args.n}-{args.negatives}-{args.seed}-{args.val_n}-{args.val_negatives}-"
            f"{args.val_seed}-{args.presets}-{names}" + ("-patch" if args.patch else ""))
+    if args.detector:  # poses of another detector
+        from ledgepose.weights import sha256_file
+
+        key += "-detector-" + sha256_file(args.detector)[:12]
     cache = Path(args.cache) if args.cache else None
     if cache is not None and cache.is_file():
         with np.load(cache) as z:
             if str(z["key"]) == key:
                 return ({k[3:]: z[k] for k in z.files if k.startswith("tr_")},
                         {k[3:]: z[k] for k in z.files if k.startswith("va_")})
-    est = None
-    if args.workers <= 1:
-        from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
-
-        est = LedgePoseEstimator.from_pretrained(runtime="onnx", config=PipelineConfig(
-            min_score=0.0), verify_poses=False, threads=args.threads)
+    est = candidate_estimator(args.detector, args.threads) if args.workers <= 1 else None
+    det = None if est is not None else args.detector  # the workers load it themselves
     print(f"collecting poses of {args.n} + {args.negatives} training frames", flush=True)
     presets = tuple(args.presets.split(","))
     tr = collect(args.n, args.negatives, args.seed, est, presets, workers=args.workers,
-                 patches=args.patch)
+                 patches=args.patch, detector=det)
     print(f"collecting poses of {args.val_n} + {args.val_negatives} validation frames",
           flush=True)
     va = collect(args.val_n, args.val_negatives, args.val_seed, est, presets,
-                 workers=args.workers, patches=args.patch)
+                 workers=args.workers, patches=args.patch, detector=det)
     if cache is not None:
         np.savez(cache, key=key, **{f"tr_{k}": v for k, v in tr.items()},
                  **{f"va_{k}": v for k, v in va.items()})
@@ -376,6 +395,13 @@ def cli(argv: list[str]) -> int:
         print(f"ledgepose train pose-verifier: --out {args.out}: the patch verifier is a torch "
               f"file (not .json), the feature verifier a .json file")
         return 2
+    if args.detector and not args.out:
+        print("ledgepose train pose-verifier: --detector needs --out: a verifier fitted to an "
+              "unshipped detector's poses is not shipped beside the shipped detector")
+        return 2
+    if args.detector and not Path(args.detector).is_file():
+        print(f"ledgepose train pose-verifier: --detector {args.detector}: no such file")
+        return 2
     if not 0.0 <= args.max_false < 1.0:
         print(f"ledgepose train pose-verifier: --max-false must lie in [0, 1), got "
               f"{args.max_false}")
@@ -388,6 +414,10 @@ def cli(argv: list[str]) -> int:
     meta = {"command": "ledgepose train pose-verifier " + " ".join(argv),
             "train_poses": len(tr["label"]), "train_right": int(tr["label"].sum()),
             "members": args.members}
+    if args.detector:
+        from ledgepose.weights import sha256_file
+
+        meta["detector_sha256"] = sha256_file(args.detector)
     ver = fit_verifier(tr, hidden=args.hidden, epochs=args.epochs, meta=meta,
                        members=args.members)
     if args.patch:
