@@ -181,12 +181,13 @@ def pair_patches(image: np.ndarray, t: np.ndarray, s0: np.ndarray, s1: np.ndarra
     if c_n == 0:
         return np.zeros((0, rows, cols), np.float32)
     t = np.asarray(t, np.float64).reshape(c_n, 2)
+    n = np.stack([-t[:, 1], t[:, 0]], 1)
     lo, hi = np.minimum(rho_a, rho_b), np.maximum(rho_a, rho_b)
     w = np.maximum(hi - lo, 1e-3)
     across = (np.arange(rows) + 0.5) / rows * 3.0 - 1.0          # -1 .. 2 widths from lo
     r = lo[:, None] + w[:, None] * across[None, :]                # (C, rows)
     if nadir_px is not None:
-        rho_nadir = np.stack([-t[:, 1], t[:, 0]], 1) @ np.asarray(nadir_px, np.float64).reshape(2)
+        rho_nadir = n @ np.asarray(nadir_px, np.float64).reshape(2)
         far = rho_nadir > 0.5 * (lo + hi)   # nadir on the high side: run rows high -> low
         r = np.where(far[:, None], (lo + hi)[:, None] - r, r)
     s = s0[:, None] + (s1 - s0)[:, None] * ((np.arange(cols) + 0.5) / cols)[None, :]
