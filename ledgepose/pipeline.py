@@ -61,7 +61,11 @@ class _Detector(Protocol):
 #: no camera / altitude): on 200 rendered tuning frames (``ledgepose bench pipeline --n 150
 #: --negatives 50 --seed 800000``, not the bench's seeds) with the shipped detector and pair
 #: ranker, 0.02 / 0.05 / 0.1 / 0.2 gave 49.3 / 45.3 / 38.0 / 19.3 % success and 12 / 6 / 2 /
-#: 0 % false poses on the negatives.
+#: 0 % false poses on the negatives. Measured again in the seventeenth session with the
+#: shipped models of then and the 30 px crop margin (``verify_poses=False`` on 300 + 300
+#: tuning frames of seed 800000, camera and altitude given; a proxy for poses without
+#: them): at 0.05, 158 right and 54 false poses of 300 (18 %); at 0.2, 82 and 20. Not
+#: re-chosen yet (that needs frames without a camera, and a held-out check).
 UNVERIFIED_MIN_SCORE = 0.05
 
 #: Largest :attr:`PipelineConfig.retry_growth` (a box grown by 4 x its size on all sides).
