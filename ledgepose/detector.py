@@ -42,7 +42,8 @@ from ledgepose.weights import read_manifest as _read_manifest
 
 __all__ = ["LedgeDetector", "DetectorConfig", "read_manifest", "sha256_file", "load_weights",
            "weights_dir", "write_shipped_weights", "cli_export", "MANIFEST", "OUTPUT_NAMES",
-           "RUNTIMES", "calibration_batches", "write_int8", "ship_int8"]
+           "RUNTIMES", "calibration_batches", "write_int8", "ship_int8",
+           "shipped_score_threshold"]
 
 MANIFEST = "manifest.json"
 OUTPUT_NAMES = ("boxes", "scores", "labels", "angles")
@@ -194,7 +195,7 @@ class LedgeDetector:
         base = Path(manifest).parent if manifest else weights_dir()
         name, entry, path = manifest_entry(man, name, base, "ledge detector")
         payload = load_weights(path, entry["sha256"])
-        cfg = config or DetectorConfig(score_threshold=float(entry.get("score_threshold", 0.25)))
+        cfg = config or DetectorConfig(score_threshold=_entry_threshold(entry))
         cfg = replace(cfg, **overrides) if overrides else cfg
         onnx_path = _shipped_int8(entry, base, name) if runtime == "onnx-int8" else None
         return cls(_model_from_payload(payload), tuple(entry["input_hw"]), runtime, cfg,
@@ -340,6 +341,20 @@ def _frame_hw(frame: Any) -> tuple[int, int]:
     if isinstance(frame, torch.Tensor) and len(shape) == 3 and shape[0] in (1, 3):
         return int(shape[1]), int(shape[2])
     return int(shape[0]), int(shape[1])
+
+
+def _entry_threshold(entry: dict[str, Any]) -> float:
+    """A manifest entry's score threshold (0.25 when it lists none)."""
+    return float(entry.get("score_threshold", 0.25))
+
+
+def shipped_score_threshold(name: str | None = None, manifest: str | Path | None = None
+                            ) -> float:
+    """The score threshold the manifest lists for detector ``name`` (default: the default
+    detector), the one :meth:`LedgeDetector.from_pretrained` applies; no weights are read."""
+    base = Path(manifest).parent if manifest else weights_dir()
+    _, entry, _ = manifest_entry(read_manifest(manifest), name, base, "ledge detector")
+    return _entry_threshold(entry)
 
 
 def _state_key(model: YOLOv2) -> str:

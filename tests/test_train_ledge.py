@@ -93,7 +93,7 @@ def test_time_budget_spent_in_validation_adds_no_empty_epoch(tmp_path, monkeypat
     hist = json.loads((out / "history.json").read_text())
     assert [h["epoch"] for h in hist] == [1] and np.isfinite(hist[0]["loss"])
     assert "time budget of 30.0 min reached after epoch 1" in capsys.readouterr().out
-    assert torch.load(out / "last.ckpt", weights_only=False)["state"]["epoch"] == 1
+    assert torch.load(out / "last.ckpt", weights_only=True)["state"]["epoch"] == 1
 
 
 def test_cache_is_reused_only_for_its_own_frames(tmp_path, capsys):

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ledgepose.detector import DetectorConfig, LedgeDetector
+from ledgepose.detector import DetectorConfig, LedgeDetector, shipped_score_threshold
 from ledgepose.models.yolov2 import YOLOv2, YOLOv2Config
 from ledgepose.train.det_metrics import detection_metrics
 
@@ -274,8 +274,7 @@ def cli(argv: list[str]) -> int:
     if a.threshold is not None and not 0.0 < a.threshold < 1.0:
         ap.error(f"--threshold must lie in (0, 1), got {a.threshold}")
     try:
-        shipped = LedgeDetector.from_pretrained(runtime="torch")
-        cfg = DetectorConfig(threads=a.threads, score_threshold=shipped.config.score_threshold
+        cfg = DetectorConfig(threads=a.threads, score_threshold=shipped_score_threshold()
                              if a.threshold is None else a.threshold)
         det = (LedgeDetector.from_weights(a.weights, runtime="onnx", config=cfg) if a.weights
                else LedgeDetector.from_pretrained(runtime="onnx", config=cfg))
