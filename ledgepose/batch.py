@@ -535,8 +535,10 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                         "INT8 model)")
     p.add_argument("--min-score", type=_unit, default=None, metavar="S",
                    help="report poses scoring at least S in [0, 1] (default: the shipped "
-                        "pose verifier's threshold, chosen for <= 2 %% false poses on "
-                        "rendered frames; lower finds more ledges and more false ones)")
+                        "pose verifier's threshold with --camera and an altitude, else "
+                        "ledgepose.pipeline.UNVERIFIED_MIN_SCORE; both chosen for <= 2 %% "
+                        "false poses on rendered frames; lower finds more ledges and more "
+                        "false ones)")
     p.add_argument("--retry-growth", type=_growth, default=None, metavar="G",
                    help="when the verifier withholds a pose, search its box grown by G (a "
                         "fraction of its size) once more (default 0: off; 0.3 raised success "
@@ -567,6 +569,23 @@ def _batch_parser() -> argparse.ArgumentParser:
     return p
 
 
+def unverified_hint(camera: Camera | None, altitude_given: bool, min_score: float | None
+                    ) -> str | None:
+    """A line for the user when poses will go unverified at the default threshold (no
+    camera or no altitude, no ``--min-score``), else ``None``."""
+    if min_score is not None or (camera is not None and altitude_given):
+        return None
+    from ledgepose.pipeline import UNVERIFIED_MIN_SCORE
+
+    missing = " and ".join(name for name, have in (("--camera", camera is not None),
+                                                    ("--altitude", altitude_given))
+                           if not have)
+    return (f"note: without {missing} the pose verifier cannot score poses; their detector x "
+            f"geometry score must reach the unverified threshold (the shipped estimator's: "
+            f"{UNVERIFIED_MIN_SCORE:g}, about 1 % false poses but few poses on rendered "
+            f"frames); pass {missing}, or a lower --min-score")
+
+
 def cli_batch(argv: list[str]) -> int:
     """``ledgepose batch DIR --out results.jsonl ...``; returns the exit status (0/1/2)."""
     args = _parse(_batch_parser(), argv)
@@ -576,6 +595,10 @@ def cli_batch(argv: list[str]) -> int:
         camera = resolve_camera(args.camera)
         table = read_altitude_file(args.altitude_file) if args.altitude_file else None
         _load_factory(args.estimator)
+        hint = unverified_hint(camera, args.altitude is not None or table is not None,
+                               args.min_score)
+        if hint:
+            print(f"ledgepose batch: {hint}", file=sys.stderr)
         summary = run_batch(
             args.dir, args.out, csv_path=args.csv, overlays=args.overlays, camera=camera,
             altitude_m=args.altitude, altitude_table=table, workers=args.workers,
@@ -626,6 +649,9 @@ def cli_detect(argv: list[str]) -> int:
         _write_overlay(frame, best, debug, Path(args.overlay))
     payload = [r.to_dict() for r in result] if args.all else \
         (None if result is None else result.to_dict())
+    hint = unverified_hint(camera, args.altitude is not None, args.min_score)
+    if hint and not result:
+        print(f"ledgepose detect: no pose; {hint}", file=sys.stderr)
     print(json.dumps(_finite(payload), indent=2, allow_nan=False))
     return 0
 

@@ -58,15 +58,29 @@ class _Detector(Protocol):
 
 
 #: Default ``min_score`` for poses scored detector score x geometry score (no verifier, or
-#: no camera / altitude): on 200 rendered tuning frames (``ledgepose bench pipeline --n 150
-#: --negatives 50 --seed 800000``, not the bench's seeds) with the shipped detector and pair
-#: ranker, 0.02 / 0.05 / 0.1 / 0.2 gave 49.3 / 45.3 / 38.0 / 19.3 % success and 12 / 6 / 2 /
-#: 0 % false poses on the negatives. Measured again in the seventeenth session with the
-#: shipped models of then and the 30 px crop margin (``verify_poses=False`` on 300 + 300
-#: tuning frames of seed 800000, camera and altitude given; a proxy for poses without
-#: them): at 0.05, 158 right and 54 false poses of 300 (18 %); at 0.2, 82 and 20. Not
-#: re-chosen yet (that needs frames without a camera, and a held-out check).
-UNVERIFIED_MIN_SCORE = 0.05
+#: no camera / altitude): the smallest threshold (steps of 0.01) with at most 2 % false
+#: poses on tuning frames, as the verifier's threshold is chosen. Measured with the shipped
+#: models and the 30 px crop margin on 300 ledge + 300 empty tuning frames, each frame once
+#: without a camera and once with a camera but no altitude, a pose judged right by
+#: back-projecting its edges with the frame's true camera and altitude (the pipeline
+#: bench's criterion): ``ledgepose bench pipeline --n 300 --negatives 300 --seed 800000
+#: --runtimes onnx --without camera --min-score 0 --sweep 0.05,0.2,0.32`` (and ``--without
+#: altitude``; seed 950000 held out). Right poses / false poses of 300 each, no camera |
+#: camera without altitude:
+#:
+#: ========= =============== ===============
+#: threshold tuning (800000) held out (950000)
+#: ========= =============== ===============
+#: 0.05      119/57 | 133/60 108/54 | 134/54
+#: 0.20      57/17 | 68/16   49/17 | 60/16
+#: 0.32      24/4 | 30/4     23/3 | 28/4
+#: ========= =============== ===============
+#:
+#: Without a camera and an altitude the estimator cannot tell a right pose from a pipe or a
+#: seam well: at 0.32 it returns few poses (8-10 % of ledge frames) but about 1 % false
+#: ones; 0.05 (the default before) returned a pose on 18 % of empty frames. Pass a camera
+#: and an altitude (the verifier: about 46 % right at 2 % false) or a lower ``min_score``.
+UNVERIFIED_MIN_SCORE = 0.32
 
 #: Largest :attr:`PipelineConfig.retry_growth` (a box grown by 4 x its size on all sides).
 MAX_RETRY_GROWTH = 4.0

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ledgepose.pipeline import LedgePoseEstimator, default_geometry_config
+from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig, default_geometry_config
 from ledgepose.types import Detection
 
 
@@ -88,8 +88,10 @@ def oracle_pipeline(detector: OracleDetector) -> LedgePoseEstimator:
     """The estimator the batch tests run: ``detector`` + the real geometry stage, with the
     crop margin's floor at 10 px (the detector boxes' floor before the seventeenth session).
     The oracle's boxes are true boxes, which need no wider margin, and which of the sample
-    frames give a pose at the unverified threshold was set with it."""
-    return LedgePoseEstimator(detector, geometry_config=default_geometry_config(margin_px=10.0))
+    frames give a pose without a camera was set with it, at the unverified threshold of then
+    (0.05; the shipped one is :data:`ledgepose.pipeline.UNVERIFIED_MIN_SCORE`)."""
+    return LedgePoseEstimator(detector, geometry_config=default_geometry_config(margin_px=10.0),
+                              config=PipelineConfig(min_score=0.05))
 
 
 def oracle_estimator(runtime: str = "onnx", threads: int | None = None) -> LedgePoseEstimator:

@@ -307,7 +307,13 @@ def test_detect_prints_pose_json(oracle_env, tmp_path, capsys):
     assert cv2.imread(str(overlay)) is not None
     assert cli_detect([str(oracle_env["root"] / "empty.png"), "--estimator", ORACLE]) == 1
     assert cli_detect([str(oracle_env["root"] / NEG), "--estimator", ORACLE]) == 0
-    assert json.loads(capsys.readouterr().out) is None
+    out = capsys.readouterr()
+    assert json.loads(out.out) is None
+    # no pose without a camera and an altitude: the user is told why, and what to pass
+    assert "without --camera and --altitude the pose verifier cannot score" in out.err
+    assert cli_detect([str(oracle_env["root"] / NEG), "--estimator", ORACLE, "--camera",
+                       PRESET, "--altitude", "3", "--min-score", "0.5"]) == 0
+    assert "verifier cannot score" not in capsys.readouterr().err
 
 
 def test_sample_is_package_data_and_small():

@@ -74,7 +74,7 @@ def test_composition_prior_margin_and_score(scenes, monkeypatch):
         return real(frame, box, **kw)
 
     monkeypatch.setattr(geometry, "estimate", spy)
-    est = LedgePoseEstimator(_oracle(scenes, score=0.5))
+    est = LedgePoseEstimator(_oracle(scenes, score=0.5), config=PipelineConfig(min_score=0))
     pose, debug = est(scene.frame, camera=scene.camera, altitude_m=scene.altitude_m,
                       return_debug=True)
     (box, kw), = calls
@@ -98,8 +98,9 @@ def test_composition_prior_margin_and_score(scenes, monkeypatch):
 def test_oracle_boxes_give_accurate_poses(scenes):
     """With the true boxes, the composed pipeline gets most sample ledges right (orientation
     < 2 deg, width < 10 %). Measured 5 of 7 on 13 Dec (two width misses in geometry's pair
-    choice); the issue's 97 % target is a bench number, not reached yet (see the report)."""
-    est = LedgePoseEstimator(_oracle(scenes))
+    choice); the issue's 97 % target is a bench number, not reached yet (see the report).
+    Every pose is returned (``min_score=0``): this is about the poses, not the threshold."""
+    est = LedgePoseEstimator(_oracle(scenes), config=PipelineConfig(min_score=0))
     good = 0
     for s in scenes:
         pose = est(s.frame, camera=s.camera, altitude_m=s.altitude_m)
@@ -344,3 +345,22 @@ def test_bench_pipeline_command(tmp_path, monkeypatch, capsys):
     assert "| onnx, 2 processes |" in capsys.readouterr().out
     assert cli(["--runtimes", "onnx,int4", "--out", str(out)]) == 2
     assert cli(["--processes", "0", "--out", str(out)]) == 2
+    # without the camera (or the altitude): poses judged back-projected with the true ones,
+    # every pose returned, and the table of thresholds
+    for without in ("camera", "altitude"):
+        assert cli(["--n", "2", "--negatives", "1", "--seed", "555", "--cache", str(cache),
+                    "--warmup", "0", "--out", str(out), "--runtimes", "onnx", "--without",
+                    without, "--min-score", "0", "--sweep", "0,0.2,1",
+                    "--estimator", "ledge_doubles:oracle_estimator"]) == 0
+        res = json.loads(out.read_text())
+        assert res["without"] == without and res["min_score"] == 0.0
+        (row,) = res["results"]
+        assert row["success_rate"] == 1.0, row["per_frame"]  # true boxes: right poses
+        scores = [p["score"] for p in row["per_frame"][:2]]
+        printed = capsys.readouterr().out
+        assert "| onnx | 0 | 100.0% (2 of 2) | 0.0% (0 of 1) |" in printed
+        kept = sum(s >= 0.2 for s in scores)
+        assert f"| onnx | 0.2 | {50.0 * kept:.1f}% ({kept} of 2) |" in printed
+        assert "| onnx | 1 | 0.0% (0 of 2) |" in printed or max(scores) >= 1.0
+    assert cli(["--min-score", "1.5", "--out", str(out)]) == 2
+    assert cli(["--min-score", "0", "--sweep", "x", "--out", str(out)]) == 2

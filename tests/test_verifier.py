@@ -262,12 +262,20 @@ def test_a_withheld_pose_is_searched_again_in_the_grown_box(scene):
             PipelineConfig(retry_growth=bad)
 
 
-def test_pipeline_keeps_its_own_score_without_a_camera(scene):
+def test_pipeline_keeps_its_own_score_without_a_camera(scene, monkeypatch):
+    import ledgepose.pipeline
+
     rec = _Recording(0.01)
-    pose, dbg = LedgePoseEstimator(_oracle(scene), verifier=rec)(scene.frame,
-                                                                  return_debug=True)
+    est = LedgePoseEstimator(_oracle(scene), verifier=rec, config=PipelineConfig(min_score=0))
+    pose, dbg = est(scene.frame, return_debug=True)
     assert rec.seen == [] and pose is not None and dbg.verified == [None]
-    assert pose.score == pytest.approx(dbg.raw_scores[0]) and pose.score >= UNVERIFIED_MIN_SCORE
+    assert pose.score == pytest.approx(dbg.raw_scores[0])
+    # by default that score must reach UNVERIFIED_MIN_SCORE (not the verifier's threshold)
+    assert 0.0 < UNVERIFIED_MIN_SCORE < 1.0 and rec.threshold != UNVERIFIED_MIN_SCORE
+    default = LedgePoseEstimator(_oracle(scene), verifier=rec)
+    for shift, kept in ((-1e-6, True), (1e-6, False)):
+        monkeypatch.setattr(ledgepose.pipeline, "UNVERIFIED_MIN_SCORE", pose.score + shift)
+        assert (default(scene.frame) is not None) == kept
     with pytest.raises(TypeError, match="verifier"):
         LedgePoseEstimator(_oracle(scene), verifier="not callable")
 
@@ -306,6 +314,31 @@ def test_collect_with_a_candidate_detector(tmp_path, capsys):
     assert "--detector needs --out" in capsys.readouterr().out
     assert cli(["--detector", str(tmp_path / "nope.pt"), "--out", str(tmp_path / "v.json")]) == 2
     assert "nope.pt: no such file" in capsys.readouterr().out
+
+
+def test_train_cli_reuses_its_cache_only_for_the_same_poses(tmp_path, capsys, monkeypatch):
+    """``--cache`` is read back when the frames, the shipped models and the settings the
+    poses come from are the same, and collected again (and overwritten) otherwise."""
+    import ledgepose.pipeline
+    import ledgepose.train.pose_verifier as tpv
+
+    base = tpv.poses_source()
+    assert tpv.poses_source("ab" * 32) != base
+    wider = ledgepose.pipeline.default_geometry_config(margin_px=45.0)
+    monkeypatch.setattr(ledgepose.pipeline, "default_geometry_config", lambda: wider)
+    assert tpv.poses_source() != base  # another crop margin: other poses
+    monkeypatch.undo()
+    cache = tmp_path / "poses.npz"
+    args = ["--n", "10", "--negatives", "10", "--seed", "830100", "--val-n", "10",
+            "--val-negatives", "10", "--val-seed", "831100", "--epochs", "20", "--members",
+            "1", "--cache", str(cache), "--out", str(tmp_path / "v.json")]
+    assert tpv.cli(args) == 0 and "collecting poses" in capsys.readouterr().out
+    assert tpv.cli(args) == 0 and "collecting poses" not in capsys.readouterr().out
+    monkeypatch.setattr(tpv, "poses_source", lambda detector_sha256=None: "other-models")
+    assert tpv.cli(args) == 0
+    text = capsys.readouterr().out
+    assert "holds the poses of other frames, models or settings" in text
+    assert "collecting poses" in text
 
 
 def test_train_cli_fits_reports_and_ships(tmp_path, capsys, monkeypatch):
@@ -481,7 +514,8 @@ def test_pipeline_gives_the_patch_verifier_the_poses_strip(scene):
         abs(mid - patch[-4:].mean()) > 0.5 * patch.std()
     # without a camera nothing is verified
     rec2 = _RecordingPatch(0.01)
-    pose2 = LedgePoseEstimator(_oracle(scene), verifier=rec2)(scene.frame)
+    pose2 = LedgePoseEstimator(_oracle(scene), verifier=rec2,
+                               config=PipelineConfig(min_score=0))(scene.frame)
     assert rec2.seen == [] and pose2 is not None
 
 

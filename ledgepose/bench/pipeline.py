@@ -15,6 +15,13 @@ CPU ms per frame (all threads of the process) and the load average before and af
 recorded too: wall-clock numbers on a machine shared with other jobs are only upper bounds.
 Prints a table and writes JSON (``--out``). ``--cache F.npz`` keeps the rendered set between
 runs (rendering takes about a second a frame).
+
+To re-tune a score threshold: ``--min-score 0`` returns every pose, and a second table gives
+success and false poses at the ``--sweep`` thresholds. ``--without camera`` (or ``altitude``)
+calls the estimator without the frame's camera (or altitude), so that no verifier scores
+the poses; each pose is then judged by back-projecting its edges through the true camera
+and altitude (the same criterion). ``ledgepose.pipeline.UNVERIFIED_MIN_SCORE`` was chosen
+so.
 """
 
 from __future__ import annotations
@@ -35,7 +42,8 @@ import numpy as np
 
 from ledgepose.types import RUNTIMES
 
-__all__ = ["cli", "render_bench_set", "measure", "pose_is_right", "summarize", "format_table"]
+__all__ = ["cli", "render_bench_set", "measure", "pose_is_right", "summarize", "format_table",
+           "format_sweep"]
 
 _PRESETS_382 = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80")
 _ORIENT_TOL_DEG = 2.0
@@ -81,9 +89,14 @@ def _cached_set(cache: str | None, n: int, negatives: int, seed: int) -> dict[st
 
 
 def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
-           factory: str | None, shard: tuple[int, int] = (0, 1)) -> dict[str, Any]:
+           factory: str | None, shard: tuple[int, int] = (0, 1), without: str | None = None,
+           min_score: float | None = None) -> dict[str, Any]:
     """Runs in a fresh process: load the estimator, time every frame of its shard (frames
-    ``k, k + P, ...`` of ``shard = (k, P)``, on cores ``k * threads ...``), report."""
+    ``k, k + P, ...`` of ``shard = (k, P)``, on cores ``k * threads ...``), report.
+    ``without``: ``"camera"`` or ``"altitude"`` is withheld from the estimator (the pose
+    is then back-projected with the true one, untimed); ``min_score``: the estimator's
+    ``config.min_score`` is set to it."""
+    from dataclasses import replace
     os.environ["LEDGEPOSE_THREADS"] = str(threads)
     k, n_shards = shard
     from ledgepose.workers import pin_to_cores
@@ -105,19 +118,31 @@ def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
             for c in info["cameras"]]
     t0 = time.perf_counter()
     est = _make_estimator(runtime, threads, factory)
+    if min_score is not None:
+        est.config = replace(est.config, min_score=float(min_score))
     load_s = time.perf_counter() - t0
+
+    def given(i: int) -> dict[str, Any]:
+        if without == "camera":
+            return {}
+        if without == "altitude":
+            return {"camera": cams[i]}
+        return {"camera": cams[i], "altitude_m": info["altitude_m"][i]}
+
     for i in range(min(warmup, len(frames))):
-        est(frames[i], camera=cams[i], altitude_m=info["altitude_m"][i])
+        est(frames[i], **given(i))
     lat, cpu, stages, poses = [], [], [], []
     mine = list(range(k, len(frames), n_shards))
     t_loop = time.perf_counter()
     for i in mine:
         frame = frames[i]
         c, t = time.process_time(), time.perf_counter()
-        pose = est(frame, camera=cams[i], altitude_m=info["altitude_m"][i])
+        pose = est(frame, **given(i))
         lat.append(1e3 * (time.perf_counter() - t))
         cpu.append(1e3 * (time.process_time() - c))
         stages.append(dict(est.last_timings))
+        if pose is not None and without is not None:
+            pose = _back_projected(pose, cams[i], info["altitude_m"][i], without)
         poses.append(None if pose is None else [pose.orientation_deg, pose.width_m, pose.score])
     loop_s = time.perf_counter() - t_loop
     rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -127,6 +152,19 @@ def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
             "peak_rss_mib": rss_kib / 1024.0,
             "stage_ms": {key: float(np.mean([st.get(key, 0.0) for st in stages]))
                          for key in keys}}
+
+
+def _back_projected(pose: Any, camera: Any, altitude_m: float, without: str) -> Any:
+    """``pose`` (found without the camera or the altitude) with the orientation and metric
+    width of its edges back-projected through the true camera and altitude. Without a
+    camera the edges are raw pixels; with one they are undistorted already."""
+    from dataclasses import replace
+
+    from ledgepose.geometry.projection import back_project
+
+    bp = back_project(np.asarray(pose.edges, np.float64), camera, float(altitude_m),
+                      undistorted=without == "altitude")
+    return replace(pose, orientation_deg=float(bp.orientation_deg), width_m=float(bp.width_m))
 
 
 def _make_estimator(runtime: str, threads: int, factory: str | None) -> Any:
@@ -141,18 +179,21 @@ def _make_estimator(runtime: str, threads: int, factory: str | None) -> Any:
 
 
 def measure(runtime: str, npz: str, meta: str, threads: int = 2, warmup: int = 10,
-            factory: str | None = None, processes: int = 1) -> dict[str, Any]:
+            factory: str | None = None, processes: int = 1, without: str | None = None,
+            min_score: float | None = None) -> dict[str, Any]:
     """:func:`_child` in fresh (spawned) processes, so that peak RSS is this runtime's own.
 
     ``processes > 1`` shares the frames between that many at once (``threads`` cores each,
     as ``ledgepose batch --workers`` does): the result then has every frame in order, the
-    largest peak RSS of one process, and ``loop_s`` the wall time of the slowest."""
+    largest peak RSS of one process, and ``loop_s`` the wall time of the slowest.
+    ``without``, ``min_score``: as :func:`_child`'s."""
     from ledgepose.workers import exit_with_parent
 
     ctx = mp.get_context("spawn")
     with ctx.Pool(processes, initializer=exit_with_parent) as pool:
         parts = pool.starmap(_child, [(runtime, npz, meta, threads, warmup, factory,
-                                       (k, processes)) for k in range(processes)])
+                                       (k, processes), without, min_score)
+                                      for k in range(processes)])
     if processes == 1:
         return parts[0]
     order = np.argsort(np.concatenate([p["indices"] for p in parts]), kind="stable")
@@ -236,6 +277,24 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def format_sweep(rows: list[dict[str, Any]], thresholds: list[float]) -> str:
+    """Markdown table: success and false poses of each row at each score threshold (the
+    poses it returned scoring at least the threshold)."""
+    lines = ["| runtime | min score | success | false poses |", "|---|---|---|---|"]
+    for r in rows:
+        pf = r["per_frame"]
+        n_pos = sum(p["positive"] for p in pf)
+        n_neg = len(pf) - n_pos
+        for t in thresholds:
+            kept = [p for p in pf if p["score"] is not None and p["score"] >= t]
+            ok = sum(p["ok"] for p in kept)
+            false = sum(not p["positive"] for p in kept)
+            lines.append(f"| {_row_name(r)} | {t:g} | "
+                         f"{100 * ok / max(n_pos, 1):.1f}% ({ok} of {n_pos}) | "
+                         f"{100 * false / max(n_neg, 1):.1f}% ({false} of {n_neg}) |")
+    return "\n".join(lines)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ledgepose bench pipeline", description=__doc__.split("\n")[0])
     p.add_argument("--n", type=int, default=300, help="rendered frames with a ledge")
@@ -253,6 +312,14 @@ def _parser() -> argparse.ArgumentParser:
                         "(--threads cores each; frames/s is then the throughput of all)")
     p.add_argument("--estimator", default=None, metavar="MODULE:FACTORY",
                    help="advanced: estimator factory (default: the shipped model)")
+    p.add_argument("--without", choices=("camera", "altitude"), default=None,
+                   help="call the estimator without the frame's camera (or altitude): no "
+                        "verifier; poses are judged back-projected with the true ones")
+    p.add_argument("--min-score", type=float, default=None, metavar="S",
+                   help="the estimator's min_score (default: its own threshold); with it a "
+                        "second table gives success / false poses at the --sweep thresholds")
+    p.add_argument("--sweep", default="0.05,0.1,0.2,0.3,0.4,0.5", metavar="T1,T2,...",
+                   help="score thresholds of the --min-score table")
     return p
 
 
@@ -265,6 +332,15 @@ def cli(argv: list[str]) -> int:
         print("ledgepose bench pipeline: bad --runtimes/--n/--negatives/--threads/--processes",
               file=sys.stderr)
         return 2
+    try:
+        sweep = sorted(float(t) for t in args.sweep.split(",") if t.strip())
+    except ValueError:
+        sweep = []
+    if args.min_score is not None and (not 0.0 <= args.min_score <= 1.0 or not sweep
+                                       or not all(0.0 <= t <= 1.0 for t in sweep)):
+        print(f"ledgepose bench pipeline: --min-score and the --sweep thresholds must lie in "
+              f"[0, 1], got {args.min_score} and {args.sweep!r}", file=sys.stderr)
+        return 2
     load_before = os.getloadavg()
     truth = _cached_set(args.cache, args.n, args.negatives, args.seed)
     rows = []
@@ -275,18 +351,23 @@ def cli(argv: list[str]) -> int:
                                           "altitude_m": truth["altitude_m"].tolist()}))
         for rt in runtimes:
             rows.append(summarize(measure(rt, npz, meta, args.threads, args.warmup,
-                                          args.estimator), truth))
+                                          args.estimator, 1, args.without, args.min_score),
+                                  truth))
         if args.processes > 1:
             for rt in runtimes:
                 rows.append(summarize(measure(rt, npz, meta, args.threads, args.warmup,
-                                              args.estimator, args.processes), truth))
+                                              args.estimator, args.processes, args.without,
+                                              args.min_score), truth))
     print(format_table(rows))
+    if args.min_score is not None:
+        print("\n" + format_sweep(rows, [t for t in sweep if t >= args.min_score]))
     result = {"bench": "pipeline", "frame_size": [382, 288], "threads": args.threads,
               "seed": args.seed, "n": args.n, "negatives": args.negatives,
               "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
                           "loadavg_before": list(load_before),
                           "loadavg_after": list(os.getloadavg())},
               "criteria": {"orientation_deg": _ORIENT_TOL_DEG, "width_rel": _WIDTH_TOL},
+              "without": args.without, "min_score": args.min_score,
               "results": rows}
     Path(args.out).write_text(json.dumps(result, indent=2))
     print(f"\nwritten: {args.out}")

@@ -333,24 +333,40 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _collect_cached(args: argparse.Namespace) -> tuple[dict[str, np.ndarray], ...]:
+def poses_source(detector_sha256: str | None = None) -> str:
+    """A fingerprint of what the poses are collected with: the shipped models the
+    estimator loads (their manifest entries, the verifier's aside: it does not score them),
+    the geometry and pipeline settings of :func:`candidate_estimator`, and the detector
+    file's sha256 when one replaces the shipped detector. Two caches with the same
+    fingerprint hold the same poses."""
     import hashlib
 
+    from ledgepose.pipeline import PipelineConfig, default_geometry_config
     from ledgepose.verifier import FEATURES
+    from ledgepose.weights import weights_dir
 
-    names = hashlib.sha256(",".join(FEATURES).encode()).hexdigest()[:12]  # other features
+    manifest = json.loads((weights_dir() / "manifest.json").read_text())
+    manifest.pop("pose_verifier", None)
+    text = json.dumps({"manifest": manifest, "features": list(FEATURES),
+                       "geometry": repr(default_geometry_config()),
+                       "pipeline": repr(PipelineConfig(min_score=0.0)),
+                       "detector": detector_sha256}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _collect_cached(args: argparse.Namespace, detector_sha256: str | None = None
+                    ) -> tuple[dict[str, np.ndarray], ...]:
     key = (f"{args.n}-{args.negatives}-{args.seed}-{args.val_n}-{args.val_negatives}-"
-           f"{args.val_seed}-{args.presets}-{names}" + ("-patch" if args.patch else ""))
-    if args.detector:  # poses of another detector
-        from ledgepose.weights import sha256_file
-
-        key += "-detector-" + sha256_file(args.detector)[:12]
+           f"{args.val_seed}-{args.presets}" + ("-patch" if args.patch else "")
+           + "-source-" + poses_source(detector_sha256))
     cache = Path(args.cache) if args.cache else None
     if cache is not None and cache.is_file():
         with np.load(cache) as z:
             if str(z["key"]) == key:
                 return ({k[3:]: z[k] for k in z.files if k.startswith("tr_")},
                         {k[3:]: z[k] for k in z.files if k.startswith("va_")})
+        print(f"--cache {cache}: it holds the poses of other frames, models or settings; "
+              f"collecting again (it will be overwritten)", flush=True)
     est = candidate_estimator(args.detector, args.threads) if args.workers <= 1 else None
     det = None if est is not None else args.detector  # the workers load it themselves
     print(f"collecting poses of {args.n} + {args.negatives} training frames", flush=True)
@@ -410,14 +426,17 @@ def cli(argv: list[str]) -> int:
     import cv2
 
     cv2.setNumThreads(args.threads)
-    tr, va = _collect_cached(args)
-    meta = {"command": "ledgepose train pose-verifier " + " ".join(argv),
-            "train_poses": len(tr["label"]), "train_right": int(tr["label"].sum()),
-            "members": args.members}
+    detector_sha = None
     if args.detector:
         from ledgepose.weights import sha256_file
 
-        meta["detector_sha256"] = sha256_file(args.detector)
+        detector_sha = sha256_file(args.detector)
+    tr, va = _collect_cached(args, detector_sha)
+    meta = {"command": "ledgepose train pose-verifier " + " ".join(argv),
+            "train_poses": len(tr["label"]), "train_right": int(tr["label"].sum()),
+            "members": args.members}
+    if detector_sha:
+        meta["detector_sha256"] = detector_sha
     ver = fit_verifier(tr, hidden=args.hidden, epochs=args.epochs, meta=meta,
                        members=args.members)
     if args.patch:
