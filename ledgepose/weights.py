@@ -155,9 +155,12 @@ def read_torch_kind(path: str | Path, kind: str, what: str,
         raise ValueError(f"{what} file {path} cannot be read: {exc}") from None
     if not isinstance(d, dict) or d.get("kind") != kind:
         raise ValueError(f"{path} is not a {what} file")
-    if features is not None and (tuple(d["features"]) != tuple(features)
-                                 or tuple(d["patch_hw"]) != tuple(patch_hw)):
-        raise ValueError(f"{what} {path} was trained on features {d['features']} and "
-                         f"{tuple(d['patch_hw'])} patches; this version computes "
-                         f"{list(features)} and {tuple(patch_hw)}")
+    for key, want, name in (("features", features, "features"),
+                            ("patch_hw", patch_hw, "patches of rows x cols")):
+        if want is None:
+            continue
+        have = d.get(key)
+        if have is None or tuple(have) != tuple(want):
+            raise ValueError(f"{what} {path} was trained on {name} {have}; this version "
+                             f"computes {list(want) if key == 'features' else tuple(want)}")
     return d

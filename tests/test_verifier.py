@@ -496,6 +496,26 @@ class _RecordingPatch(_Recording):
         return np.array([self.prob])
 
 
+def test_read_torch_kind_checks_each_thing_it_is_given(tmp_path):
+    """Features and patch size are each checked when given (the patch size also without
+    features), and a file that lacks them is a ValueError, not a KeyError."""
+    import torch
+
+    from ledgepose.weights import read_torch_kind
+
+    path = tmp_path / "k.pt"
+    torch.save({"kind": "k", "features": ["a", "b"], "patch_hw": [4, 5]}, path)
+    assert read_torch_kind(path, "k", "thing", ("a", "b"), (4, 5))["patch_hw"] == [4, 5]
+    assert read_torch_kind(path, "k", "thing", patch_hw=(4, 5))["features"] == ["a", "b"]
+    with pytest.raises(ValueError, match="trained on features"):
+        read_torch_kind(path, "k", "thing", features=("a",))
+    with pytest.raises(ValueError, match=r"patches of rows x cols \[4, 5\].*\(4, 6\)"):
+        read_torch_kind(path, "k", "thing", patch_hw=(4, 6))
+    torch.save({"kind": "k"}, path)
+    with pytest.raises(ValueError, match="trained on features None"):
+        read_torch_kind(path, "k", "thing", features=("a",))
+
+
 def test_pipeline_gives_the_patch_verifier_the_poses_strip(scene):
     from ledgepose.verifier import PATCH_HW, strip_patch
 
