@@ -1,0 +1,39 @@
+"""Estimator factories for `ledgepose bench pipeline --estimator pvf:NAME`
+(PYTHONPATH=docs/experiments/s18): every pose returned (min_score 0), so that the bench
+JSON's per-frame scores can be swept (sweep.py). win*: needs prior_window.patch applied."""
+
+import os
+from dataclasses import replace
+
+from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig, default_geometry_config
+from ledgepose.verifier import load_verifier
+
+
+def _est(runtime, threads, path=None, **geometry):
+    gcfg = replace(default_geometry_config(), **geometry) if geometry else None
+    est = LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                             config=PipelineConfig(min_score=0.0),
+                                             geometry_config=gcfg)
+    if path:
+        est.verifier = load_verifier(path)
+    return est
+
+
+def shipped(runtime="onnx", threads=1):
+    return _est(runtime, threads)
+
+
+def pv18(runtime="onnx", threads=1):
+    return _est(runtime, threads, os.environ.get("PV18", "runs/pv18/pose_verifier.pt"))
+
+
+def win20(runtime="onnx", threads=1):
+    return _est(runtime, threads, prior_window_deg=20.0)
+
+
+def win30(runtime="onnx", threads=1):
+    return _est(runtime, threads, prior_window_deg=30.0)
+
+
+def win45(runtime="onnx", threads=1):
+    return _est(runtime, threads, prior_window_deg=45.0)
