@@ -190,7 +190,8 @@ class PipelineDebug:
 
 
 def default_geometry_config(margin_frac: float = 0.2, margin_px: float = 30.0,
-                            fit_sigma_px: float = 20.0, fit_sigma_frac: float = 0.1) -> Any:
+                            fit_sigma_px: float = 20.0, fit_sigma_frac: float = 0.1,
+                            lsd_scale: float = 0.6) -> Any:
     """Geometry settings for *detector* boxes: geometry's defaults, tuned for tight (true)
     boxes, with a wider crop margin, a looser tight-box factor and no box-guided edge move.
 
@@ -212,13 +213,26 @@ def default_geometry_config(margin_frac: float = 0.2, margin_px: float = 30.0,
     and 278 after it, against 363 and 268 with 10 px, with the same 13 false poses; on the
     210 ledges within 15 deg of an image axis 137 and 97 against 128 and 88. (20 px gave 135
     right before the verifier on those 210, 45 px 135.)
+
+    LSD runs at ``lsd_scale`` of the crop's resolution, 0.6 (geometry's default is 0.8, for
+    true boxes): the crops of detector boxes are large (a ledge across the frame gets a box
+    of about the whole frame), and the coarser scale finds their edges as well, in less
+    time (edges are refined at full resolution anyway). Through the pipeline, every pose
+    returned and counted at the shipped verifier's threshold (``ledgepose bench pipeline
+    --n 300 --negatives 300 --seed 800000 --runtimes onnx --estimator`` a factory with this
+    scale, ``docs/experiments/s18/seg_eval.sh``): right / false poses of 300 + 300 tuning
+    frames 129 / 11 at 0.5, 135 / 10 at 0.6, 132 / 9 at 0.7, 132 / 9 at 0.8; on 300 + 300
+    held-out frames (seed 950000) 129 / 6 at 0.6 against 123 / 6 at 0.8; segments 7.1
+    against 8.4 ms a frame in that run.
     """
     from ledgepose.geometry import GeometryConfig
 
     base = GeometryConfig()
     search = replace(base.search, fit_sigma_px=fit_sigma_px, fit_sigma_frac=fit_sigma_frac,
                      box_guided=False)
-    return replace(base, crop_margin_frac=margin_frac, crop_margin_px=margin_px, search=search)
+    segments = replace(base.segments, lsd_scale=lsd_scale)
+    return replace(base, crop_margin_frac=margin_frac, crop_margin_px=margin_px, search=search,
+                   segments=segments)
 
 
 def same_ledge(a: LedgePose, b: LedgePose, angle_deg: float = 8.0,

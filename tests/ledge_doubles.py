@@ -86,11 +86,14 @@ def sample_scenes() -> list[Any]:
 
 def oracle_pipeline(detector: OracleDetector) -> LedgePoseEstimator:
     """The estimator the batch tests run: ``detector`` + the real geometry stage, with the
-    crop margin's floor at 10 px (the detector boxes' floor before the seventeenth session).
-    The oracle's boxes are true boxes, which need no wider margin, and which of the sample
-    frames give a pose without a camera was set with it, at the unverified threshold of then
-    (0.05; the shipped one is :data:`ledgepose.pipeline.UNVERIFIED_MIN_SCORE`)."""
-    return LedgePoseEstimator(detector, geometry_config=default_geometry_config(margin_px=10.0),
+    crop margin's floor at 10 px and LSD at 0.8 of the resolution (the pipeline's settings
+    before the seventeenth and eighteenth sessions). The oracle's boxes are true boxes,
+    which need neither the wider margin nor the coarser LSD of large detector boxes, and
+    which of the sample frames give a pose without a camera was set with them, at the
+    unverified threshold of then (0.05; the shipped one is
+    :data:`ledgepose.pipeline.UNVERIFIED_MIN_SCORE`)."""
+    gcfg = default_geometry_config(margin_px=10.0, lsd_scale=0.8)
+    return LedgePoseEstimator(detector, geometry_config=gcfg,
                               config=PipelineConfig(min_score=0.05))
 
 

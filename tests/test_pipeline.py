@@ -197,8 +197,12 @@ def test_frame_forms_agree(scenes):
             return [Detection(tuple(ref["box"]), 1.0, "ledge", ref["angle_deg"])]
 
     # every pose returned: this compares the forms' poses, not a threshold (the true box
-    # with the detector boxes' crop margin scores ~0.05 here, the unverified threshold)
-    est = LedgePoseEstimator(Box(), config=PipelineConfig(min_score=0.0))
+    # with the detector boxes' crop margin scores ~0.05 here). LSD at 0.8 of the resolution,
+    # as for true boxes: this ledge is a close call between two pairs (widths 0.164 and
+    # 0.180 m, truth 0.164), and at the pipeline's coarser 0.6 the uint16 and uint8 forms
+    # fall on different sides of it; the forms are what this test is about
+    est = LedgePoseEstimator(Box(), config=PipelineConfig(min_score=0.0),
+                             geometry_config=default_geometry_config(lsd_scale=0.8))
     norm = lp.io.robust_normalize(s.frame)
     u8 = (norm * 255).astype(np.uint8)
     forms = {"uint16": s.frame, "degC": degc, "torch": torch.from_numpy(degc),

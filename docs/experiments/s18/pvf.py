@@ -37,3 +37,36 @@ def win30(runtime="onnx", threads=1):
 
 def win45(runtime="onnx", threads=1):
     return _est(runtime, threads, prior_window_deg=45.0)
+
+
+def _segments(runtime, threads, **seg):
+    base = default_geometry_config()
+    return _est(runtime, threads, segments=replace(base.segments, **seg))
+
+
+def seg_lsd(runtime="onnx", threads=1):
+    return _segments(runtime, threads, detector="lsd")
+
+
+def seg_fld(runtime="onnx", threads=1):
+    return _segments(runtime, threads, detector="fld")
+
+
+def lsd_scale06(runtime="onnx", threads=1):
+    return _segments(runtime, threads, lsd_scale=0.6)
+
+
+def lsd_scale05(runtime="onnx", threads=1):
+    return _segments(runtime, threads, lsd_scale=0.5)
+
+
+def lsd_scale07(runtime="onnx", threads=1):
+    return _segments(runtime, threads, lsd_scale=0.7)
+
+
+def lsd_scale08(runtime="onnx", threads=1):
+    """The shipped estimator (its thresholds) with LSD at 0.8, as before the eighteenth
+    session's change: the pipeline bench's baseline."""
+    return LedgePoseEstimator.from_pretrained(
+        runtime=runtime, threads=threads,
+        geometry_config=default_geometry_config(lsd_scale=0.8))
