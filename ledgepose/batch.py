@@ -582,7 +582,7 @@ def unverified_hint(camera: Camera | None, altitude_given: bool, min_score: floa
                            if not have)
     return (f"note: without {missing} the pose verifier cannot score poses; their detector x "
             f"geometry score must reach the unverified threshold (the shipped estimator's: "
-            f"{UNVERIFIED_MIN_SCORE:g}, about 1 % false poses but few poses on rendered "
+            f"{UNVERIFIED_MIN_SCORE:g}: 1-2 % false poses but few poses on rendered "
             f"frames); pass {missing}, or a lower --min-score")
 
 

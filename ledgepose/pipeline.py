@@ -60,26 +60,28 @@ class _Detector(Protocol):
 #: Default ``min_score`` for poses scored detector score x geometry score (no verifier, or
 #: no camera / altitude): the smallest threshold (steps of 0.01) with at most 2 % false
 #: poses on tuning frames, as the verifier's threshold is chosen. Measured with the shipped
-#: models and the 30 px crop margin on 300 ledge + 300 empty tuning frames, each frame once
-#: without a camera and once with a camera but no altitude, a pose judged right by
-#: back-projecting its edges with the frame's true camera and altitude (the pipeline
-#: bench's criterion): ``ledgepose bench pipeline --n 300 --negatives 300 --seed 800000
-#: --runtimes onnx --without camera --min-score 0 --sweep 0.05,0.2,0.32`` (and ``--without
-#: altitude``; seed 950000 held out). Right poses / false poses of 300 each, no camera |
-#: camera without altitude:
+#: models and :func:`default_geometry_config` (30 px crop margin, LSD at 0.6) on 300 ledge
+#: + 300 empty tuning frames, each frame once without a camera and once with a camera but
+#: no altitude, a pose judged right by back-projecting its edges with the frame's true
+#: camera and altitude (the pipeline bench's criterion): ``ledgepose bench pipeline --n 300
+#: --negatives 300 --seed 800000 --runtimes onnx --without camera --min-score 0 --sweep
+#: 0.05,0.2,0.32`` (and ``--without altitude``; seed 950000 held out;
+#: ``docs/experiments/s18/uv_bench.sh``). Right poses / false poses of 300 each, no camera
+#: | camera without altitude:
 #:
 #: ========= =============== ===============
 #: threshold tuning (800000) held out (950000)
 #: ========= =============== ===============
-#: 0.05      119/57 | 133/60 108/54 | 134/54
-#: 0.20      57/17 | 68/16   49/17 | 60/16
-#: 0.32      24/4 | 30/4     23/3 | 28/4
+#: 0.05      117/56 | 129/61 109/52 | 128/55
+#: 0.20      59/16 | 73/18   48/17 | 59/15
+#: 0.32      25/4 | 34/6     25/3 | 26/4
 #: ========= =============== ===============
 #:
 #: Without a camera and an altitude the estimator cannot tell a right pose from a pipe or a
-#: seam well: at 0.32 it returns few poses (8-10 % of ledge frames) but about 1 % false
-#: ones; 0.05 (the default before) returned a pose on 18 % of empty frames. Pass a camera
-#: and an altitude (the verifier: about 46 % right at 2 % false) or a lower ``min_score``.
+#: seam well: at 0.32 it returns few poses (8-11 % of ledge frames) but 1-2 % false ones;
+#: 0.05 (the default before) returned a pose on 17-20 % of empty frames. Pass a camera and
+#: an altitude (the verifier: about 49 % right at 4 % false on the pipeline bench) or a
+#: lower ``min_score``.
 UNVERIFIED_MIN_SCORE = 0.32
 
 #: Largest :attr:`PipelineConfig.retry_growth` (a box grown by 4 x its size on all sides).

@@ -70,3 +70,35 @@ def lsd_scale08(runtime="onnx", threads=1):
     return LedgePoseEstimator.from_pretrained(
         runtime=runtime, threads=threads,
         geometry_config=default_geometry_config(lsd_scale=0.8))
+
+
+def _capped(runtime, threads, n):
+    """The shipped estimator with only the ``n`` longest LSD/FLD segments of each crop kept
+    (a monkeypatch of geometry.estimate's detect_segments, in this process)."""
+    import importlib
+
+    import numpy as np
+
+    # the package exports a function of the module's name: import the module itself
+    ge = importlib.import_module("ledgepose.geometry.estimate")
+
+    real = getattr(ge, "_real_detect_segments", ge.detect_segments)
+    ge._real_detect_segments = real
+
+    def capped(image, roi=None, config=None):
+        seg = real(image, roi, config)
+        if len(seg) <= n:
+            return seg
+        length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+        return seg[np.sort(np.argsort(-length, kind="stable")[:n])]
+
+    ge.detect_segments = capped
+    return _est(runtime, threads)
+
+
+def cap300(runtime="onnx", threads=1):
+    return _capped(runtime, threads, 300)
+
+
+def cap600(runtime="onnx", threads=1):
+    return _capped(runtime, threads, 600)
