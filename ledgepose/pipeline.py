@@ -225,7 +225,8 @@ def default_geometry_config(margin_frac: float = 0.2, margin_px: float = 30.0,
     scale, ``docs/experiments/s18/seg_eval.sh``): right / false poses of 300 + 300 tuning
     frames 129 / 11 at 0.5, 135 / 10 at 0.6, 132 / 9 at 0.7, 132 / 9 at 0.8; on 300 + 300
     held-out frames (seed 950000) 129 / 6 at 0.6 against 123 / 6 at 0.8; segments 7.1
-    against 8.4 ms a frame in that run.
+    against 8.4 ms a frame in that run. With true boxes 0.8 stays a little better (335 /
+    334 / 331 right of 400 scenes at 0.8 / 0.7 / 0.6, ``docs/experiments/s18/geo_scale.py``).
     """
     from ledgepose.geometry import GeometryConfig
 
