@@ -63,6 +63,14 @@ class GeometryConfig:
             scoring >= ``coarse_min_score``. Off by default: measured on 100 rendered
             scenes (CPU time, busy machine) it saved ~18 % with ``coarse_min_score=0`` but
             cost 1.3 points of success, and with a score gate both passes ran too often.
+        crop_to_frame: with a distorted camera, the undistorted crop's margin stops at the
+            bounding box of the undistorted frame; off (default), it may reach up to half
+            the frame's size beyond it, filled by replicating the border. On: a box around
+            the whole frame gives a crop of half the pixels (536 x 404 -> 384 x 290 at
+            382 x 288), but through the pipeline with the shipped verifier (trained on the
+            wider crops) 127 right / 9 false poses of 300 + 300 tuning frames against 135 /
+            10, and 120 / 7 against 129 / 6 held out, for about 1 ms a frame less
+            (``docs/experiments/s18/seg_eval.sh shipped offframe``, eighteenth session).
     """
 
     segments: SegmentConfig = field(default_factory=SegmentConfig)
@@ -83,6 +91,7 @@ class GeometryConfig:
     coarse_factor: float = 0.5
     coarse_min_score: float = 0.3
     box_fit_delta_px: float = 6.0
+    crop_to_frame: bool = False
 
 
 def check_inputs(frame: Any, box: Any, camera: Any, altitude_m: Any, attitude_deg: Any,
@@ -155,6 +164,22 @@ class _Crop:
         return pts.reshape(-1, 4).astype(np.float32)
 
 
+def _undistorted_frame_box(camera: Camera) -> tuple[float, float, float, float]:
+    """``(x0, y0, x1, y1)``: the bounding box, in undistorted pixels, of the frame's border
+    (its pixel edges, 33 points a side): everything the frame shows once undistorted."""
+    t = np.linspace(0.0, 1.0, 33)
+    w, h = camera.width - 0.5, camera.height - 0.5
+    xs, ys = -0.5 + (w + 0.5) * t, -0.5 + (h + 0.5) * t
+    ring = np.concatenate([np.stack([xs, np.full_like(xs, -0.5)], 1),
+                           np.stack([xs, np.full_like(xs, h)], 1),
+                           np.stack([np.full_like(ys, -0.5), ys], 1),
+                           np.stack([np.full_like(ys, w), ys], 1)])
+    und = cv2.undistortPoints(ring.reshape(-1, 1, 2), camera.K, np.asarray(camera.dist),
+                              None, None, camera.K, _CRIT).reshape(-1, 2)
+    return (float(und[:, 0].min()), float(und[:, 1].min()), float(und[:, 0].max()),
+            float(und[:, 1].max()))
+
+
 def _undistorted_crop(img: np.ndarray, box: tuple[float, ...], camera: Camera,
                       cfg: GeometryConfig) -> _Crop:
     """Resample the box (+ margin) onto undistorted pixels with ``cv2.remap`` (bilinear)."""
@@ -170,11 +195,15 @@ def _undistorted_crop(img: np.ndarray, box: tuple[float, ...], camera: Camera,
     bw, bh = ub[2] - ub[0], ub[3] - ub[1]
     mx = max(cfg.crop_margin_frac * bw, cfg.crop_margin_px)
     my = max(cfg.crop_margin_frac * bh, cfg.crop_margin_px)
-    lim = 0.5 * (camera.width + camera.height)  # keep far off-frame regions out
-    x0 = int(np.floor(max(ub[0] - mx, -lim)))
-    y0 = int(np.floor(max(ub[1] - my, -lim)))
-    xe = int(np.ceil(min(ub[2] + mx, camera.width + lim))) + 1
-    ye = int(np.ceil(min(ub[3] + my, camera.height + lim))) + 1
+    if cfg.crop_to_frame:  # no margin beyond what the frame shows (undistorted)
+        lo_x, lo_y, hi_x, hi_y = _undistorted_frame_box(camera)
+    else:  # keep far off-frame regions out
+        lim = 0.5 * (camera.width + camera.height)
+        lo_x, lo_y, hi_x, hi_y = -lim, -lim, camera.width + lim, camera.height + lim
+    x0 = int(np.floor(max(ub[0] - mx, lo_x)))
+    y0 = int(np.floor(max(ub[1] - my, lo_y)))
+    xe = int(np.ceil(min(ub[2] + mx, hi_x))) + 1
+    ye = int(np.ceil(min(ub[3] + my, hi_y))) + 1
     # OpenCV builds the undistorted -> raw map directly: same K, principal point moved to
     # the crop origin (the closed-form model of distort_np, in C++)
     new_k = camera.K.copy()

@@ -205,3 +205,35 @@ def test_a_refinement_that_collapses_an_edge_is_not_used(monkeypatch) -> None:
     assert pose.width_px == pytest.approx(good.width_px, rel=0.1)
     e = torch.as_tensor(dbg["edges_raw"])
     assert bool((torch.hypot(e[:, 2] - e[:, 0], e[:, 3] - e[:, 1]) > 10).all())
+
+
+def test_undistorted_crop_stops_at_the_frame() -> None:
+    """With a distorted camera the crop is resampled onto undistorted pixels; with
+    ``crop_to_frame`` its margin stops at the undistorted frame's bounding box, so a box at
+    the frame's edges is not searched in replicated border pixels. A box whose margin stays
+    inside the frame gets the same crop either way, and the same pose."""
+    from dataclasses import replace
+
+    import cv2
+
+    cam = Camera(fx=300.0, fy=300.0, cx=79.5, cy=59.5, width=160, height=120,
+                 dist=(-0.08, 0.01, 0.0, 0.0, 0.0))
+    frame = _frame(60.0, 12.0)
+    cfg = GeometryConfig(crop_margin_frac=0.2, crop_margin_px=30.0, crop_to_frame=True)
+    old = replace(cfg, crop_to_frame=False)  # the default
+    whole = (-0.5, -0.5, 159.5, 119.5)
+    _, dbg = estimate(frame, whole, cam, 3.0, config=cfg, return_debug=True)
+    _, dbg_old = estimate(frame, whole, cam, 3.0, config=old, return_debug=True)
+    h, w = dbg["crop_image"].shape
+    h_old, w_old = dbg_old["crop_image"].shape
+    assert w * h < 0.6 * w_old * h_old  # the old crop reached 36 px and more past the frame
+    # the undistorted frame (barrel distortion: its corners pull out) fits in the crop
+    corners = np.array([[-0.5, -0.5], [159.5, -0.5], [-0.5, 119.5], [159.5, 119.5]])
+    und = cv2.undistortPoints(corners.reshape(-1, 1, 2), cam.K, np.asarray(cam.dist), None,
+                              None, cam.K).reshape(-1, 2) - dbg["crop_origin"]
+    assert (und >= -1.0).all() and (und[:, 0] <= w).all() and (und[:, 1] <= h).all()
+    inner = (60.0, 45.0, 100.0, 75.0)  # margin 30 px: still inside the frame
+    a, da = estimate(frame, inner, cam, 3.0, config=cfg, return_debug=True)
+    b, db = estimate(frame, inner, cam, 3.0, config=old, return_debug=True)
+    assert da["crop_image"].shape == db["crop_image"].shape
+    assert (a is None) == (b is None) and (a is None or a == b)

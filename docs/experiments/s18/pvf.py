@@ -102,3 +102,14 @@ def cap300(runtime="onnx", threads=1):
 
 def cap600(runtime="onnx", threads=1):
     return _capped(runtime, threads, 600)
+
+
+def offframe(runtime="onnx", threads=1):
+    """Crops of distorted frames reaching past the frame (the default; the eighteenth
+    session's A/B ran while crop_to_frame=True was the default, so `shipped` was that)."""
+    return _est(runtime, threads, crop_to_frame=False)
+
+
+def toframe(runtime="onnx", threads=1):
+    """Crops of distorted frames stopping at the undistorted frame."""
+    return _est(runtime, threads, crop_to_frame=True)
