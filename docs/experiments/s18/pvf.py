@@ -113,3 +113,8 @@ def offframe(runtime="onnx", threads=1):
 def toframe(runtime="onnx", threads=1):
     """Crops of distorted frames stopping at the undistorted frame."""
     return _est(runtime, threads, crop_to_frame=True)
+
+
+def pv18b(runtime="onnx", threads=1):
+    """The verifier refit on the poses of the shipped pipeline (30 px margin, LSD at 0.6)."""
+    return _est(runtime, threads, os.environ.get("PV18B", "runs/pv18b/pose_verifier.pt"))
