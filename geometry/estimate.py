@@ -70,7 +70,7 @@ class GeometryConfig:
             382 x 288), but through the pipeline with the shipped verifier (trained on the
             wider crops) 127 right / 9 false poses of 300 + 300 tuning frames against 135 /
             10, and 120 / 7 against 129 / 6 held out, for about 1 ms a frame less
-            (``docs/experiments/s18/seg_eval.sh shipped offframe``, eighteenth session).
+            (``docs/experiments/s18/seg_eval.sh toframe offframe``, eighteenth session).
     """
 
     segments: SegmentConfig = field(default_factory=SegmentConfig)
