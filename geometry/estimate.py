@@ -164,16 +164,16 @@ class _Crop:
         return pts.reshape(-1, 4).astype(np.float32)
 
 
-def _undistorted_frame_box(camera: Camera) -> tuple[float, float, float, float]:
-    """``(x0, y0, x1, y1)``: the bounding box, in undistorted pixels, of the frame's border
-    (its pixel edges, 33 points a side): everything the frame shows once undistorted."""
-    t = np.linspace(0.0, 1.0, 33)
-    w, h = camera.width - 0.5, camera.height - 0.5
-    xs, ys = -0.5 + (w + 0.5) * t, -0.5 + (h + 0.5) * t
-    ring = np.concatenate([np.stack([xs, np.full_like(xs, -0.5)], 1),
-                           np.stack([xs, np.full_like(xs, h)], 1),
-                           np.stack([np.full_like(ys, -0.5), ys], 1),
-                           np.stack([np.full_like(ys, w), ys], 1)])
+def _undistorted_bbox(box: tuple[float, ...], camera: Camera, points: int
+                      ) -> tuple[float, float, float, float]:
+    """``(x0, y0, x1, y1)``: the bounding box, in undistorted pixels, of the raw-pixel box
+    ``box``'s outline (``points`` points a side)."""
+    t = np.linspace(0.0, 1.0, points)
+    x1, y1, x2, y2 = box
+    ring = np.concatenate([np.stack([x1 + (x2 - x1) * t, np.full(points, y1)], 1),
+                           np.stack([x1 + (x2 - x1) * t, np.full(points, y2)], 1),
+                           np.stack([np.full(points, x1), y1 + (y2 - y1) * t], 1),
+                           np.stack([np.full(points, x2), y1 + (y2 - y1) * t], 1)])
     und = cv2.undistortPoints(ring.reshape(-1, 1, 2), camera.K, np.asarray(camera.dist),
                               None, None, camera.K, _CRIT).reshape(-1, 2)
     return (float(und[:, 0].min()), float(und[:, 1].min()), float(und[:, 0].max()),
@@ -183,20 +183,13 @@ def _undistorted_frame_box(camera: Camera) -> tuple[float, float, float, float]:
 def _undistorted_crop(img: np.ndarray, box: tuple[float, ...], camera: Camera,
                       cfg: GeometryConfig) -> _Crop:
     """Resample the box (+ margin) onto undistorted pixels with ``cv2.remap`` (bilinear)."""
-    t = np.linspace(0.0, 1.0, 9)
-    x1, y1, x2, y2 = box
-    ring = np.concatenate([np.stack([x1 + (x2 - x1) * t, np.full(9, y1)], 1),
-                           np.stack([x1 + (x2 - x1) * t, np.full(9, y2)], 1),
-                           np.stack([np.full(9, x1), y1 + (y2 - y1) * t], 1),
-                           np.stack([np.full(9, x2), y1 + (y2 - y1) * t], 1)])
-    und = cv2.undistortPoints(ring.reshape(-1, 1, 2), camera.K, np.asarray(camera.dist),
-                              None, None, camera.K, _CRIT).reshape(-1, 2)
-    ub = (*und.min(0), *und.max(0))
+    ub = _undistorted_bbox(box, camera, 9)
     bw, bh = ub[2] - ub[0], ub[3] - ub[1]
     mx = max(cfg.crop_margin_frac * bw, cfg.crop_margin_px)
     my = max(cfg.crop_margin_frac * bh, cfg.crop_margin_px)
     if cfg.crop_to_frame:  # no margin beyond what the frame shows (undistorted)
-        lo_x, lo_y, hi_x, hi_y = _undistorted_frame_box(camera)
+        frame = (-0.5, -0.5, camera.width - 0.5, camera.height - 0.5)
+        lo_x, lo_y, hi_x, hi_y = _undistorted_bbox(frame, camera, 33)
     else:  # keep far off-frame regions out
         lim = 0.5 * (camera.width + camera.height)
         lo_x, lo_y, hi_x, hi_y = -lim, -lim, camera.width + lim, camera.height + lim

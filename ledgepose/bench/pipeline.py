@@ -96,7 +96,6 @@ def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
     ``without``: ``"camera"`` or ``"altitude"`` is withheld from the estimator (the pose
     is then back-projected with the true one, untimed); ``min_score``: the estimator's
     ``config.min_score`` is set to it."""
-    from dataclasses import replace
     os.environ["LEDGEPOSE_THREADS"] = str(threads)
     k, n_shards = shard
     from ledgepose.workers import pin_to_cores
@@ -117,9 +116,9 @@ def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
     cams = [Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
             for c in info["cameras"]]
     t0 = time.perf_counter()
-    est = _make_estimator(runtime, threads, factory)
-    if min_score is not None:
-        est.config = replace(est.config, min_score=float(min_score))
+    from ledgepose.batch import with_overrides
+
+    est = with_overrides(_make_estimator(runtime, threads, factory), min_score)
     load_s = time.perf_counter() - t0
 
     def given(i: int) -> dict[str, Any]:

@@ -343,9 +343,9 @@ def poses_source(detector_sha256: str | None = None) -> str:
 
     from ledgepose.pipeline import PipelineConfig, default_geometry_config
     from ledgepose.verifier import FEATURES
-    from ledgepose.weights import weights_dir
+    from ledgepose.weights import read_manifest, weights_dir
 
-    manifest = json.loads((weights_dir() / "manifest.json").read_text())
+    manifest = read_manifest(weights_dir() / "manifest.json", "weights")
     manifest.pop("pose_verifier", None)
     text = json.dumps({"manifest": manifest, "features": list(FEATURES),
                        "geometry": repr(default_geometry_config()),
