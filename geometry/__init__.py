@@ -20,6 +20,7 @@ from ledgepose.geometry.search import (
     SearchConfig,
     find_ledge,
     find_ledge_longest,
+    find_ledges,
     pixel_width_range,
 )
 from ledgepose.geometry.segments import SegmentConfig, detect_segments
@@ -28,7 +29,8 @@ __all__ = [
     "estimate", "GeometryConfig",
     "detect_segments", "SegmentConfig",
     "merge_segments", "merge_segments_greedy", "MergeConfig",
-    "find_ledge", "find_ledge_longest", "pixel_width_range", "SearchConfig", "LedgePair",
+    "find_ledge", "find_ledges", "find_ledge_longest", "pixel_width_range", "SearchConfig",
+    "LedgePair",
     "refine_edges", "fit_lines", "correct_wall_edge", "RefineConfig",
     "correct_edges", "EdgeOffsetModel",
     "back_project", "undistort_pixels", "BackProjection",

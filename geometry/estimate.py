@@ -20,7 +20,7 @@ from ledgepose.geometry.edge_offsets import correct_edges, default_edge_model
 from ledgepose.geometry.merge import MergeConfig, merge_segments
 from ledgepose.geometry.projection import back_project, plane_normal, undistort_pixels
 from ledgepose.geometry.refine import RefineConfig, correct_wall_edge, refine_edges
-from ledgepose.geometry.search import LedgePair, SearchConfig, find_ledge, pixel_width_range
+from ledgepose.geometry.search import LedgePair, SearchConfig, find_ledges, pixel_width_range
 from ledgepose.geometry.segments import SegmentConfig, detect_segments, normalize_roi, roi_bounds
 
 from ledgepose.camera import Camera
@@ -71,6 +71,12 @@ class GeometryConfig:
             wider crops) 127 right / 9 false poses of 300 + 300 tuning frames against 135 /
             10, and 120 / 7 against 129 / 6 held out, for about 1 ms a frame less
             (``docs/experiments/s18/seg_eval.sh toframe offframe``, eighteenth session).
+        alternatives: how many of the pair search's best candidates are measured
+            (:func:`find_ledges`). The best gives the pose; each further one is refined and
+            back-projected the same way and goes to the debug dict's ``alternatives``, for a
+            caller that can judge poses better than the ranking (the pipeline's verifier:
+            ``PipelineConfig.pair_alternatives``). Each costs a refinement and a
+            back-projection.
     """
 
     segments: SegmentConfig = field(default_factory=SegmentConfig)
@@ -92,6 +98,12 @@ class GeometryConfig:
     coarse_min_score: float = 0.3
     box_fit_delta_px: float = 6.0
     crop_to_frame: bool = False
+    alternatives: int = 1
+
+    def __post_init__(self) -> None:
+        if isinstance(self.alternatives, bool) or not isinstance(self.alternatives, int) \
+                or self.alternatives < 1:
+            raise ValueError(f"alternatives must be an integer >= 1, got {self.alternatives!r}")
 
 
 def check_inputs(frame: Any, box: Any, camera: Any, altitude_m: Any, attitude_deg: Any,
@@ -289,7 +301,10 @@ def estimate(frame: Any, box: Any, camera: Camera | None = None, altitude_m: flo
             the working crop (``crop_image`` float ``(h, w)``, ``crop_origin`` the frame pixel
             of crop pixel (0, 0), undistorted when ``crop_undistorted``; ``nadir_crop`` the nadir
             point in crop px or None), ``edges_crop`` (the refined edges in crop px before
-            the learned edge offset) and ``edge_shift_px`` (that offset, when applied).
+            the learned edge offset) and ``edge_shift_px`` (that offset, when applied);
+            ``alternatives``: with ``config.alternatives`` > 1, the further pairs' dicts
+            (``pair``, ``edges_raw``, ``edges_crop``, ``pose`` scored by its pair), best
+            first.
 
     Returns:
         :class:`ledgepose.LedgePose`, or ``None`` when no ledge is found (not an error);
@@ -390,7 +405,7 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
     debug["crop_image"], debug["crop_origin"], debug["nadir_crop"] = (
         crop.image, crop.origin, nadir)
     debug["crop_undistorted"] = crop.camera is not None
-    pair = None
+    pairs: list[LedgePair] = []
     for seg_cfg in _segment_configs(cfg, crop.image.shape, wr):
         seg = detect_segments(crop.image, None, seg_cfg)
         debug["segments"] = crop.to_raw(seg)
@@ -398,23 +413,33 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
         merged = merge_segments(seg, cfg.merge)
         debug["merged"] = crop.to_raw(merged)
         lap("merge")
-        pair = find_ledge(merged, cfg.search, wr, prior_deg, image=crop.image, box=crop.box,
-                          nadir_px=nadir, box_frame=bf)
+        pairs = find_ledges(merged, cfg.search, wr, prior_deg, image=crop.image, box=crop.box,
+                            nadir_px=nadir, box_frame=bf, k=cfg.alternatives)
         lap("search")
-        if pair is not None and pair.width_px >= cfg.coarse_min_width_px \
-                and pair.score >= cfg.coarse_min_score:
+        if pairs and pairs[0].width_px >= cfg.coarse_min_width_px \
+                and pairs[0].score >= cfg.coarse_min_score:
             break  # the coarse pass found a wide ledge: no full-resolution LSD needed
-    debug["pair"] = pair
-    if pair is None:
+    debug["pair"] = pairs[0] if pairs else None
+    if not pairs:
         return None
-    with torch.inference_mode():
-        und, sig = _edges(crop, pair, camera, cfg, nadir, debug)
-    und = und.clone()
-    debug["edges_raw"] = (und.numpy().copy() if camera is None or not camera.has_distortion
-                          else distort_np(camera, und.numpy().reshape(-1, 2)).reshape(2, 4))
-    lap("refine")
-    pose = _pose(box, pair, und, sig, camera, alt, attitude_deg)
-    lap("projection")
+    pose = None
+    for k, pair in enumerate(pairs):
+        # the best pair's edges and debug go to ``debug``, the others' to its alternatives
+        alt_debug: dict[str, Any] = debug if k == 0 else {"pair": pair}
+        with torch.inference_mode():
+            und, sig = _edges(crop, pair, camera, cfg, nadir, alt_debug)
+        und = und.clone()
+        alt_debug["edges_raw"] = (
+            und.numpy().copy() if camera is None or not camera.has_distortion
+            else distort_np(camera, und.numpy().reshape(-1, 2)).reshape(2, 4))
+        lap("refine")
+        alt_debug["pose"] = _pose(box, pair, und, sig, camera, alt, attitude_deg)
+        lap("projection")
+        if k == 0:
+            pose = debug.pop("pose")
+            debug["alternatives"] = []
+        else:
+            debug["alternatives"].append(alt_debug)
     return pose
 
 

@@ -110,8 +110,8 @@ from ledgepose.geometry.ranker import default_ranker, pair_features, pair_patche
 
 from ledgepose.checks import as_numpy_frame, describe
 
-__all__ = ["SearchConfig", "LedgePair", "find_ledge", "find_ledge_longest", "pixel_width_range",
-           "pair_geometry"]
+__all__ = ["SearchConfig", "LedgePair", "find_ledge", "find_ledges", "find_ledge_longest",
+           "pixel_width_range", "pair_geometry"]
 
 
 @dataclass(frozen=True)
@@ -473,6 +473,21 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
                box_frame: BoxFrame | None = None, ranker: Any = None) -> LedgePair | None:
     """Find the ledge as the best-scoring pair of near-parallel lines.
 
+    The arguments are :func:`find_ledges`'; this is its first pair, or ``None`` when it
+    finds none.
+    """
+    found = find_ledges(lines, config, width_range_px, prior_deg, image=image, box=box,
+                        nadir_px=nadir_px, box_frame=box_frame, ranker=ranker, k=1)
+    return found[0] if found else None
+
+
+def find_ledges(lines: Any, config: SearchConfig | None = None,
+                width_range_px: tuple[float, float] | None = None,
+                prior_deg: float | None = None, *, image: Any = None, box: Any = None,
+                nadir_px: Any = None, box_frame: BoxFrame | None = None, ranker: Any = None,
+                k: int = 1) -> list[LedgePair]:
+    """The ``k`` best-scoring pairs of near-parallel lines, best first.
+
     Args:
         lines: ``(N, 4)`` lines ``(x1, y1, x2, y2)`` (e.g. from :func:`merge_segments`).
         config: :class:`SearchConfig`.
@@ -491,18 +506,25 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
         ranker: a :class:`ledgepose.geometry.ranker.PairRanker` to rank the image-scored
             candidates with (default: the shipped one when ``config.use_ranker``).
 
+        k: how many pairs at most: the best candidates in turn, each with the corrections
+            the best gets (wall split, edge move); they are alternatives for a verifier
+            that can tell a right pose from a wrong one better than the ranking can.
+
     Returns:
-        :class:`LedgePair`, or ``None`` when no pair passes Algorithm 1 or every candidate
-        scores 0 (nothing found is not an error).
+        list of :class:`LedgePair`, best first: ``k`` or fewer (only candidates that score
+        above 0), empty when no pair passes Algorithm 1 or every candidate scores 0
+        (nothing found is not an error).
     """
     cfg = config or SearchConfig()
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise ValueError(f"k must be an integer >= 1, got {k!r}")
     lines = as_segments(lines, "lines")
     rng = _check_range(cfg.width_range_px if width_range_px is None else width_range_px)
     if len(lines) < 2:
-        return None
+        return []
     p = pair_geometry(lines, cfg.delta_max_deg, rng, cfg.min_overlap_frac)
     if len(p.i) == 0:
-        return None
+        return []
     n_cand = len(p.i)
     score = np.ones(n_cand)
     cands: dict[str, Any] = {}
@@ -565,15 +587,33 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
             cands["patches"] = patches
     elif box is None:  # nothing but geometry: the literal "longest pair" (times the prior)
         score = 2.0 * p.overlap * terms.get("prior", 1.0)
-    best = int(np.argmax(score))
-    best_score = float(score[best] if hand is None else hand[best])
-    if not best_score > 0:
-        return None
-    if cands:
-        cands["chosen"] = best
+    img_u = img if image is not None and cfg.use_image else None
+    out = []
+    for best in _best_k(score, hand, k):
+        best_score = float(score[best] if hand is None else hand[best])
+        chosen = dict(cands, chosen=best) if cands else {}
+        out.append(_finish(lines, p, best, best_score, terms, n_cand, chosen, cfg, rng,
+                           nadir_px, img_u, box_frame))
+    return out
+
+
+def _best_k(score: np.ndarray, hand: np.ndarray | None, k: int) -> list[int]:
+    """Indices of the ``k`` best candidates (ties in candidate order) among those whose
+    (hand-made, where a ranker ranks) score is above 0."""
+    ok = np.nonzero((score if hand is None else hand) > 0)[0]
+    if k == 1:  # the common case: one argmax (the first of ties, as the sort gives)
+        return [int(ok[np.argmax(score[ok])])] if len(ok) else []
+    return [int(i) for i in ok[np.argsort(-score[ok], kind="stable")[:k]]]
+
+
+def _finish(lines: np.ndarray, p: _Pairs, best: int, best_score: float,
+            terms: dict[str, np.ndarray], n_cand: int, cands: dict[str, Any],
+            cfg: SearchConfig, rng: tuple[float, float], nadir_px: Any,
+            img: np.ndarray | None, box_frame: BoxFrame | None) -> LedgePair:
+    """Candidate ``best`` as a :class:`LedgePair`, after the wall split or the edge move
+    (``img``: the unit image when the image factors are on, else None)."""
     if nadir_px is not None and cfg.wall_split:
-        img_u = img if image is not None and cfg.use_image else None
-        split = _split_wall(lines, p, best, np.asarray(nadir_px, np.float64), cfg, rng, img_u,
+        split = _split_wall(lines, p, best, np.asarray(nadir_px, np.float64), cfg, rng, img,
                             box_frame, terms)
         if split is not None:
             p1, kind = split
@@ -582,7 +622,7 @@ def find_ledge(lines: Any, config: SearchConfig | None = None,
             if box_frame is not None:
                 t1["fit"] = _fit_term(box_frame, p1, cfg)
             return _result(lines, p1, 0, best_score, t1, n_cand, cands)
-    if box_frame is not None and image is not None and cfg.use_image and cfg.box_guided:
+    if box_frame is not None and img is not None and cfg.box_guided:
         moved = _box_guided(img, p, best, cfg, rng, box_frame, float(terms["fit"][best]))
         if moved is not None:
             t1 = {n: v[best:best + 1] for n, v in terms.items()}

@@ -297,21 +297,27 @@ class _Job:
     threads: int
     min_score: float | None = None
     retry_growth: float | None = None
+    pair_alternatives: int | None = None
 
 
 _WORKER: dict[str, Any] = {}
 
 
 def with_overrides(est: Any, min_score: float | None = None,
-                   retry_growth: float | None = None) -> Any:
-    """``est`` with ``config.min_score`` / ``config.retry_growth`` replaced (``None``: left
-    as it is; see :class:`ledgepose.pipeline.PipelineConfig`).
+                   retry_growth: float | None = None,
+                   pair_alternatives: int | None = None) -> Any:
+    """``est`` with ``config.min_score`` / ``config.retry_growth`` /
+    ``config.pair_alternatives`` replaced (``None``: left as it is; see
+    :class:`ledgepose.pipeline.PipelineConfig`).
 
     Raises:
         UsageError: the estimator has no such ``config`` field to replace.
     """
-    changes = {k: float(v) for k, v in (("min_score", min_score),
-                                         ("retry_growth", retry_growth)) if v is not None}
+    changes: dict[str, Any] = {k: float(v) for k, v in (("min_score", min_score),
+                                                        ("retry_growth", retry_growth))
+                               if v is not None}
+    if pair_alternatives is not None:
+        changes["pair_alternatives"] = int(pair_alternatives)
     if not changes:
         return est
     cfg = getattr(est, "config", None)
@@ -338,7 +344,7 @@ def _init_worker(job: _Job) -> None:
     try:
         _WORKER["est"] = with_overrides(
             _load_factory(job.factory)(runtime=job.runtime, threads=job.threads),
-            job.min_score, job.retry_growth)
+            job.min_score, job.retry_growth, job.pair_alternatives)
     except (ValueError, OSError) as exc:  # missing / corrupt weights: say so, no traceback
         raise UsageError(f"could not load the estimator: {exc}") from None
 
@@ -435,10 +441,10 @@ def run_batch(root: str | Path, out: str | Path, *, csv_path: str | Path | None 
               workers: int = 1, resume: bool = False, overwrite: bool = False,
               factory: str = DEFAULT_FACTORY, runtime: str = "onnx",
               min_score: float | None = None, retry_growth: float | None = None,
-              progress: bool = True) -> BatchSummary:
+              pair_alternatives: int | None = None, progress: bool = True) -> BatchSummary:
     """Library form of ``ledgepose batch`` (see the module docstring for the guarantees).
-    ``min_score`` and ``retry_growth`` replace the estimator's ``config`` fields of those
-    names (``None``: its defaults).
+    ``min_score``, ``retry_growth`` and ``pair_alternatives`` replace the estimator's
+    ``config`` fields of those names (``None``: its defaults).
 
     Raises:
         UsageError: ``root`` is not a folder, or ``out`` holds rows and neither ``resume``
@@ -465,7 +471,7 @@ def run_batch(root: str | Path, out: str | Path, *, csv_path: str | Path | None 
     summary.no_altitude = sum(a is None for _, a in items) if table else 0
     threads = max(1, (os.cpu_count() or 2) // max(1, workers))
     job = _Job(str(root), camera, None if overlays is None else str(overlays), factory,
-               runtime, threads, min_score, retry_growth)
+               runtime, threads, min_score, retry_growth, pair_alternatives)
     t0 = time.perf_counter()
     with RowWriter(out) as writer, _progress(len(items), progress) as bar:
         for row in _results(job, items, workers):
@@ -497,6 +503,17 @@ def _in_range(lo: float, hi: float) -> Any:
 
 _unit = _in_range(0.0, 1.0)
 _growth = _in_range(0.0, MAX_RETRY_GROWTH)
+
+
+def _alternatives(text: str) -> int:
+    """An argparse ``type``: an integer >= 1 (``--pair-alternatives``)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return v
 
 
 def _positive(text: str) -> float:
@@ -544,6 +561,10 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                         "fraction of its size) once more (default 0: off; 0.3 raised success "
                         "from 45.7 to 49.7 %% on the rendered pipeline bench, at ~25 %% less "
                         "throughput)")
+    p.add_argument("--pair-alternatives", type=_alternatives, default=None, metavar="K",
+                   help="with --camera and an altitude, the pose verifier chooses among the "
+                        "pair search's K best pairs of a box (default 2; 1 is faster and "
+                        "returns the search's best pair)")
     p.add_argument("--estimator", default=DEFAULT_FACTORY, metavar="MODULE:FACTORY",
                    help="advanced: a callable (runtime=..., threads=...) -> estimator; "
                         "default: the shipped model")
@@ -604,7 +625,7 @@ def cli_batch(argv: list[str]) -> int:
             altitude_m=args.altitude, altitude_table=table, workers=args.workers,
             resume=args.resume, overwrite=args.overwrite, factory=args.estimator,
             runtime=args.runtime, min_score=args.min_score, retry_growth=args.retry_growth,
-            progress=not args.quiet)
+            pair_alternatives=args.pair_alternatives, progress=not args.quiet)
     except UsageError as exc:
         print(f"ledgepose batch: error: {exc}", file=sys.stderr)
         return 2
@@ -635,7 +656,7 @@ def cli_detect(argv: list[str]) -> int:
     try:
         frame = read_frame(args.frame)
         est = with_overrides(factory(runtime=args.runtime, threads=None), args.min_score,
-                             args.retry_growth)
+                             args.retry_growth, args.pair_alternatives)
         result, debug = est(frame, camera=camera, altitude_m=args.altitude, all=args.all,
                             return_debug=True)
     except UsageError as exc:
@@ -713,6 +734,7 @@ def cli_demo(argv: list[str]) -> int:
                             overlays=out / "overlays", camera=camera, altitude_table=table,
                             overwrite=True, factory=args.estimator, runtime=args.runtime,
                             min_score=args.min_score, retry_growth=args.retry_growth,
+                            pair_alternatives=args.pair_alternatives,
                             progress=not args.quiet)
     except UsageError as exc:
         print(f"ledgepose demo: error: {exc}", file=sys.stderr)

@@ -123,6 +123,13 @@ class PipelineConfig:
             frames/s and p99 127 -> 231 ms: one more geometry pass on every frame it
             retries (about half). Off by default for the latency; 0.3 for more poses
             (``--retry-growth`` on ``ledgepose detect``, ``batch`` and ``demo``).
+        pair_alternatives: when the pose verifier can score (a camera and an altitude), the
+            pair search's best this many candidates of a box are measured
+            (``GeometryConfig.alternatives``) and the one the verifier rates highest is the
+            box's pose; 1 takes the search's best, as before the nineteenth session. The
+            ranking puts the right pair first in about 58 % of detector boxes, but it is
+            among the best two in many more, and the verifier tells them apart better.
+            Each alternative costs a refinement and a back-projection.
     """
 
     max_candidates: int = 3
@@ -132,8 +139,14 @@ class PipelineConfig:
     dedup_angle_deg: float = 8.0
     dedup_offset_frac: float = 1.0
     retry_growth: float = 0.0
+    pair_alternatives: int = 2
 
     def __post_init__(self) -> None:
+        if isinstance(self.pair_alternatives, bool) or not isinstance(self.pair_alternatives,
+                                                                      int) \
+                or self.pair_alternatives < 1:
+            raise ValueError(f"pair_alternatives must be an integer >= 1, got "
+                             f"{self.pair_alternatives!r}")
         if not (isinstance(self.retry_growth, (int, float))
                 and 0.0 <= self.retry_growth <= MAX_RETRY_GROWTH):
             raise ValueError(f"retry_growth must lie in [0, {MAX_RETRY_GROWTH:g}], got "
@@ -171,6 +184,9 @@ class PipelineDebug:
             geometry found nothing): what ranks the poses.
         verified: the pose verifier's probability per candidate it scored (``None`` for
             the others).
+        pair_choice: per candidate the verifier scored, which of the pair search's
+            alternatives it chose (0 the search's best; see
+            :attr:`PipelineConfig.pair_alternatives`), ``None`` for the others.
 
     When the pipeline retried a grown box (:attr:`PipelineConfig.retry_growth`), it is one
     more candidate at the end of ``refined``, ``crops``, ``geometry``, ``poses``,
@@ -189,6 +205,7 @@ class PipelineDebug:
     timings_ms: dict[str, float] = field(default_factory=dict)
     raw_scores: list[float | None] = field(default_factory=list)
     verified: list[float | None] = field(default_factory=list)
+    pair_choice: list[int | None] = field(default_factory=list)
 
 
 def default_geometry_config(margin_frac: float = 0.2, margin_px: float = 30.0,
@@ -480,12 +497,13 @@ class LedgePoseEstimator:
         if not all:
             order = order[:1]
         debug.verified = [None] * len(raw)
+        debug.pair_choice = [None] * len(raw)
         debug.poses = list(raw)
         for i in order:
-            pose, thr = self._final_score(raw[i], candidates[i], debug.geometry[i], i,
-                                          frame, camera)
-            if pose is not raw[i]:
-                debug.verified[i] = float(pose.score)
+            pose, thr, choice = self._final_score(raw[i], candidates[i], debug.geometry[i], i,
+                                                  frame, camera)
+            if choice is not None:
+                debug.verified[i], debug.pair_choice[i] = float(pose.score), choice
             debug.poses[i] = pose if pose.score >= thr else None
         found = [i for i in order if debug.poses[i] is not None]
         debug.chosen = found[0] if found else None
@@ -512,7 +530,8 @@ class LedgePoseEstimator:
 
         prior = det.angle_deg if self.config.use_angle_prior else None
         pose, gdebug = estimate(frame, det.box, camera=camera, altitude_m=altitude_m,
-                                attitude_deg=attitude_deg, config=self.geometry_config,
+                                attitude_deg=attitude_deg,
+                                config=self._geometry_config(camera, altitude_m),
                                 prior_deg=prior, return_debug=True)
         debug.crops.append(gdebug.get("crop_box") if isinstance(gdebug, dict) else None)
         debug.geometry.append(gdebug)
@@ -532,46 +551,76 @@ class LedgePoseEstimator:
         debug.refined.append(grown)
         pose = self._look(frame, grown, camera, altitude_m, attitude_deg, debug)
         final = None
-        verified = None
+        verified = choice = None
         if pose is not None:
-            scored, thr = self._final_score(pose, grown, debug.geometry[-1], src, frame,
-                                            camera)
-            verified = float(scored.score) if scored is not pose else None
+            scored, thr, choice = self._final_score(pose, grown, debug.geometry[-1], src, frame,
+                                                    camera)
+            verified = float(scored.score) if choice is not None else None
             final = scored if scored.score >= thr else None
         debug.raw_scores.append(None if pose is None else float(pose.score))
         debug.verified.append(verified)
+        debug.pair_choice.append(choice)
         debug.poses.append(final)
         if final is not None:
             debug.chosen = len(debug.poses) - 1
         return final
 
     def _final_score(self, pose: LedgePose, det: Detection, gdebug: Any, rank: int,
-                     frame: np.ndarray, camera: Camera | None) -> tuple[LedgePose, float]:
+                     frame: np.ndarray, camera: Camera | None
+                     ) -> tuple[LedgePose, float, int | None]:
         """The pose with its final score (the verifier's probability when it can score it)
-        and the threshold that score must reach."""
+        and the threshold that score must reach. With the pair search's alternatives in
+        ``gdebug`` (:attr:`PipelineConfig.pair_alternatives`), the verifier scores each and
+        the one it rates highest is the pose; the third value says which (0 the search's
+        best; ``None`` when the verifier could not score)."""
+        cfg = self.config
+        gd = gdebug if isinstance(gdebug, dict) else {}
+        choices = [(pose, gd.get("pair"), gd.get("edges_raw"))]
+        for a in gd.get("alternatives", ()):
+            choices.append((replace(a["pose"], score=float(det.score) * float(a["pose"].score)),
+                            a["pair"], a["edges_raw"]))
+        best: tuple[float, int] | None = None
+        for k, (p, pair, edges) in enumerate(choices):
+            prob = self._probability(p, det, pair, edges, gd, rank, frame, camera)
+            if prob is None and k == 0:
+                break  # the verifier cannot score this frame's poses
+            if prob is not None and (best is None or prob > best[0]):
+                best = (prob, k)
+        if best is None:
+            thr = UNVERIFIED_MIN_SCORE if cfg.min_score is None else cfg.min_score
+            return pose, thr, None
+        thr = float(getattr(self.verifier, "threshold", 0.5)) if cfg.min_score is None \
+            else cfg.min_score
+        return replace(choices[best[1]][0], score=best[0]), thr, best[1]
+
+    def _probability(self, pose: LedgePose, det: Detection, pair: Any, edges: Any,
+                     gdebug: dict[str, Any], rank: int, frame: np.ndarray,
+                     camera: Camera | None) -> float | None:
+        """The verifier's probability that ``pose`` (from ``pair``, raw-frame ``edges``) is
+        right, or None when there is no verifier or it cannot score the pose."""
         from ledgepose.verifier import pose_features, strip_patch
 
-        cfg = self.config
-        feats = None
-        if self.verifier is not None and isinstance(gdebug, dict):
-            feats = pose_features(det, pose, gdebug.get("pair"), gdebug["width_range_px"],
-                                  rank, frame.shape[:2])
-        edges = gdebug.get("edges_raw") if isinstance(gdebug, dict) else None
+        if self.verifier is None or "width_range_px" not in gdebug:
+            return None
+        feats = pose_features(det, pose, pair, gdebug["width_range_px"], rank, frame.shape[:2])
         needs_patch = getattr(self.verifier, "needs_patch", False)
-        if needs_patch and (edges is None or camera is None):
-            feats = None
-        if feats is None:
-            thr = UNVERIFIED_MIN_SCORE if cfg.min_score is None else cfg.min_score
-            return pose, thr
+        if feats is None or (needs_patch and (edges is None or camera is None)):
+            return None
         if needs_patch:
             # the nadir side orders the patch's rows: the principal point, as in training
             patch = strip_patch(frame, edges, (camera.cx, camera.cy))
-            prob = float(np.asarray(self.verifier(feats, patch)).reshape(-1)[0])
-        else:
-            prob = float(np.asarray(self.verifier(feats)).reshape(-1)[0])
-        thr = float(getattr(self.verifier, "threshold", 0.5)) if cfg.min_score is None \
-            else cfg.min_score
-        return replace(pose, score=prob), thr
+            return float(np.asarray(self.verifier(feats, patch)).reshape(-1)[0])
+        return float(np.asarray(self.verifier(feats)).reshape(-1)[0])
+
+    def _geometry_config(self, camera: Camera | None, altitude_m: float | None) -> Any:
+        """The geometry config of one frame: with the pair search's alternatives when the
+        verifier will choose among them (it needs a camera and an altitude)."""
+        k = self.config.pair_alternatives
+        gcfg = self.geometry_config
+        if k > 1 and self.verifier is not None and camera is not None and altitude_m is not None \
+                and getattr(gcfg, "alternatives", k) != k:
+            return replace(gcfg, alternatives=k)
+        return gcfg
 
     @staticmethod
     def _timings(debug: PipelineDebug, pre_s: float, det_s: float,

@@ -403,6 +403,14 @@ def test_min_score_option(capsys):
     shipped = LedgePoseEstimator(lambda f: [], config=PipelineConfig(min_score=0.2))
     got = with_overrides(shipped, retry_growth=0.3)
     assert got.config.retry_growth == 0.3 and got.config.min_score == 0.2
+    # --pair-alternatives: an integer >= 1; 1 gives the search's best pair (pair_choice 0)
+    assert cli_detect(args + ["--pair-alternatives", "0"]) == 2
+    assert cli_detect(args + ["--pair-alternatives", "1.5"]) == 2
+    assert cli_detect(args + ["--pair-alternatives", "1"]) == 0
+    capsys.readouterr()
+    assert with_overrides(shipped, pair_alternatives=3).config.pair_alternatives == 3
+    with pytest.raises(UsageError, match="pair-alternatives"):
+        with_overrides(NoConfig(), pair_alternatives=2)
 
 
 def test_run_batch_min_score_reaches_the_workers(tmp_path):
@@ -424,8 +432,9 @@ def test_run_batch_min_score_reaches_the_workers(tmp_path):
 
 
 def test_the_workers_estimator_gets_the_overrides():
-    """What ``batch --min-score S --retry-growth G`` hands each worker: the shipped estimator
-    with those ``config`` fields replaced (the rest left as they are)."""
+    """What ``batch --min-score S --retry-growth G --pair-alternatives K`` hands each worker:
+    the shipped estimator with those ``config`` fields replaced (the rest left as they
+    are)."""
     import cv2
     import torch
 
@@ -433,12 +442,14 @@ def test_the_workers_estimator_gets_the_overrides():
 
     threads = torch.get_num_threads(), cv2.getNumThreads()  # _init_worker sets them
     try:
-        _init_worker(_Job("/nonexistent", None, None, DEFAULT_FACTORY, "onnx", 1, 0.25, 0.3))
+        _init_worker(_Job("/nonexistent", None, None, DEFAULT_FACTORY, "onnx", 1, 0.25, 0.3,
+                          1))
         cfg = _WORKER["est"].config
         assert cfg.min_score == 0.25 and cfg.retry_growth == 0.3 and cfg.max_candidates == 3
+        assert cfg.pair_alternatives == 1
         _init_worker(_Job("/nonexistent", None, None, DEFAULT_FACTORY, "onnx", 1))
         assert _WORKER["est"].config.retry_growth == 0.0 and _WORKER["est"].config.min_score \
-            is None
+            is None and _WORKER["est"].config.pair_alternatives == 2
     finally:
         _WORKER.clear()
         torch.set_num_threads(threads[0])

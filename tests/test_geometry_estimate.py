@@ -237,3 +237,27 @@ def test_undistorted_crop_stops_at_the_frame() -> None:
     b, db = estimate(frame, inner, cam, 3.0, config=old, return_debug=True)
     assert da["crop_image"].shape == db["crop_image"].shape
     assert (a is None) == (b is None) and (a is None or a == b)
+
+
+def test_alternatives_are_measured_beside_the_pose() -> None:
+    """``alternatives=3``: the pose is the one of ``alternatives=1``; the search's next
+    pairs are refined and back-projected into the debug dict, each a pose of its own pair
+    (a parallel pipe beside the ledge gives other pairs to measure)."""
+    frame = _frame(30.0, 12.0, pipes=((26.0, 10.0, 0.95),))
+    one, d1 = estimate(frame, BOX, CAM, 3.0, return_debug=True)
+    three, d3 = estimate(frame, BOX, CAM, 3.0, config=GeometryConfig(alternatives=3),
+                         return_debug=True)
+    assert one is not None and three == one and d1["alternatives"] == []
+    np.testing.assert_array_equal(d3["edges_raw"], d1["edges_raw"])
+    alts = d3["alternatives"]
+    assert len(alts) == 2
+    indices = {d3["pair"].index, *(a["pair"].index for a in alts)}
+    assert len(indices) == 3
+    for a in alts:
+        p = a["pose"]
+        assert p.width_m > 0 and 0.0 <= p.orientation_deg < 180.0
+        assert p.score == pytest.approx(a["pair"].score)
+        assert a["edges_raw"].shape == (2, 4) and a["edges_crop"].shape == (2, 4)
+        assert not np.allclose(a["edges_raw"], d3["edges_raw"])
+    with pytest.raises(ValueError, match="alternatives"):
+        GeometryConfig(alternatives=0)

@@ -1,5 +1,5 @@
 """find_ledge: Algorithm 1 (angle, separation, overlap), the image score against parallel
-distractors, order independence (hypothesis), bad inputs."""
+distractors, order independence (hypothesis), bad inputs; find_ledges' alternatives."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from ledgepose.geometry import (
     detect_segments,
     find_ledge,
     find_ledge_longest,
+    find_ledges,
     merge_segments,
     pixel_width_range,
 )
@@ -89,6 +90,42 @@ def test_prior_breaks_a_tie() -> None:
     lines = np.array([a, b, c, d])
     assert set(find_ledge(lines, None, (5.0, 15.0), prior_deg=58.0).index) == {2, 3}
     assert set(find_ledge(lines, None, (5.0, 15.0), prior_deg=2.0).index) == {0, 1}
+
+
+def test_find_ledges_gives_the_best_pairs_in_turn() -> None:
+    a, b = _line(0, 0, -50, 50), _line(0, 10, -50, 50)
+    c, d = _line(60, 30, -50, 50), _line(60, 40, -50, 50)
+    lines = np.array([a, b, c, d])
+    two = find_ledges(lines, None, (5.0, 15.0), prior_deg=58.0, k=2)
+    assert [set(p.index) for p in two] == [{2, 3}, {0, 1}]  # the prior ranks the pairs
+    assert two[0].score > two[1].score > 0
+    best = find_ledge(lines, None, (5.0, 15.0), prior_deg=58.0)
+    assert best.index == two[0].index and best.score == two[0].score
+    np.testing.assert_array_equal(best.edges, two[0].edges)
+    # no more than the candidates that score above 0; none at all: an empty list
+    assert len(find_ledges(lines, None, (5.0, 15.0), prior_deg=58.0, k=5)) == 2
+    assert find_ledges(lines[:1], None, (5.0, 15.0), k=2) == []
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="k must be"):
+            find_ledges(lines, None, (5.0, 15.0), k=bad)
+
+
+def test_find_ledges_alternatives_in_an_image() -> None:
+    """On a rendered ledge beside a parallel pipe, the image-scored alternatives are
+    distinct pairs, best first, the first the pair find_ledge gives, each with the
+    candidate table and its own ``chosen`` index."""
+    img = draw_ledge((140, 180), angle_deg=25.0, width_px=10.0,
+                     pipes=((24.0, 10.0, 0.95),), noise=0.01, seed=1)
+    lines = merge_segments(detect_segments(img))
+    box = (20.0, 10.0, 159.0, 129.0)
+    pairs = find_ledges(lines, SearchConfig(), (6.0, 30.0), image=img, box=box, k=3)
+    assert len(pairs) == 3 and len({p.index for p in pairs}) == 3
+    one = find_ledge(lines, SearchConfig(), (6.0, 30.0), image=img, box=box)
+    assert pairs[0].index == one.index and pairs[0].score == one.score
+    chosen = [p.candidates["chosen"] for p in pairs]
+    assert len(set(chosen)) == 3
+    logits = pairs[0].candidates["score"]
+    assert list(logits[chosen]) == sorted(logits[chosen], reverse=True)
 
 
 def test_pixel_width_range_from_camera_and_altitude() -> None:

@@ -196,11 +196,13 @@ def _oracle(scene) -> OracleDetector:
 @pytest.mark.parametrize("prob, found", [(0.8, True), (0.3, False)])
 def test_pipeline_rescores_with_the_verifier(scene, prob, found):
     rec = _Recording(prob)
-    est = LedgePoseEstimator(_oracle(scene), verifier=rec)
+    est = LedgePoseEstimator(_oracle(scene), verifier=rec,
+                             config=PipelineConfig(pair_alternatives=1))
     pose, dbg = est(scene.frame, camera=scene.camera, altitude_m=scene.altitude_m,
                     return_debug=True)
     assert len(rec.seen) == 1 and rec.seen[0].shape == (len(FEATURES),)
     assert dbg.verified[0] == pytest.approx(prob) and dbg.raw_scores[0] > 0
+    assert dbg.pair_choice == [0]
     if found:
         assert pose.score == pytest.approx(prob) and dbg.chosen == 0
     else:
@@ -226,7 +228,7 @@ class _Sequence(_Recording):
 
 def test_a_withheld_pose_is_searched_again_in_the_grown_box(scene):
     rec = _Sequence([0.2, 0.9])
-    cfg = PipelineConfig(retry_growth=0.3)
+    cfg = PipelineConfig(retry_growth=0.3, pair_alternatives=1)
     est = LedgePoseEstimator(_oracle(scene), verifier=rec, config=cfg)
     pose, dbg = est(scene.frame, camera=scene.camera, altitude_m=scene.altitude_m,
                     return_debug=True)
@@ -249,7 +251,8 @@ def test_a_withheld_pose_is_searched_again_in_the_grown_box(scene):
     assert dbg2.verified == pytest.approx([0.2, 0.3])
     # retry_growth 0 (the default): no second look
     rec0 = _Sequence([0.2, 0.9])
-    off = LedgePoseEstimator(_oracle(scene), verifier=rec0)
+    off = LedgePoseEstimator(_oracle(scene), verifier=rec0,
+                             config=PipelineConfig(pair_alternatives=1))
     assert off(scene.frame, camera=scene.camera, altitude_m=scene.altitude_m) is None
     assert len(rec0.seen) == 1
     # no altitude: the verifier cannot score, so there is nothing to retry for
@@ -260,6 +263,34 @@ def test_a_withheld_pose_is_searched_again_in_the_grown_box(scene):
     for bad in (-0.1, 5.0, "0.3"):
         with pytest.raises(ValueError, match="retry_growth"):
             PipelineConfig(retry_growth=bad)
+
+
+@pytest.mark.parametrize("probs, choice", [([0.3, 0.9], 1), ([0.9, 0.3], 0), ([0.6, 0.6], 0)])
+def test_the_verifier_chooses_among_the_pair_alternatives(scene, probs, choice):
+    """With ``pair_alternatives=2`` the verifier scores the pair search's best two pairs of
+    the box and the one it rates highest is returned (ties keep the search's best)."""
+    rec = _Sequence(probs)
+    est = LedgePoseEstimator(_oracle(scene), verifier=rec,
+                             config=PipelineConfig(pair_alternatives=2))
+    pose, dbg = est(scene.frame, camera=scene.camera, altitude_m=scene.altitude_m,
+                    return_debug=True)
+    g = dbg.geometry[0]
+    assert len(g["alternatives"]) == 1 and len(rec.seen) == 2
+    alt = g["alternatives"][0]
+    assert alt["pair"].index != g["pair"].index  # another pair of lines
+    # each alternative is scored on its own pair's features
+    assert not np.array_equal(rec.seen[0], rec.seen[1])
+    assert dbg.pair_choice == [choice] and dbg.verified == [pytest.approx(max(probs))]
+    assert pose.score == pytest.approx(max(probs))
+    want = alt["pose"] if choice else dbg.poses[0]
+    np.testing.assert_allclose(pose.edges, want.edges)
+    assert pose.width_m == pytest.approx(want.width_m)
+    # without an altitude the verifier cannot score: no alternatives are measured
+    _, dbg1 = est(scene.frame, camera=scene.camera, return_debug=True)
+    assert dbg1.geometry[0]["alternatives"] == [] and dbg1.pair_choice == [None]
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="pair_alternatives"):
+            PipelineConfig(pair_alternatives=bad)
 
 
 def test_pipeline_keeps_its_own_score_without_a_camera(scene, monkeypatch):
@@ -522,12 +553,15 @@ def test_pipeline_gives_the_patch_verifier_the_poses_strip(scene):
     rec = _RecordingPatch(0.9)
     pose, dbg = LedgePoseEstimator(_oracle(scene), verifier=rec)(
         scene.frame, camera=scene.camera, altitude_m=scene.altitude_m, return_debug=True)
-    assert pose.score == pytest.approx(0.9) and len(rec.seen) == 1
-    x, patch = rec.seen[0]
-    assert x.shape == (len(FEATURES),) and patch.shape == PATCH_HW
-    want = strip_patch(scene.frame, dbg.geometry[0]["edges_raw"],
-                       (scene.camera.cx, scene.camera.cy))
-    np.testing.assert_allclose(patch, want, rtol=1e-6)
+    alts = dbg.geometry[0]["alternatives"]  # the pair search's second pair, scored too
+    assert pose.score == pytest.approx(0.9) and len(alts) == 1 and len(rec.seen) == 2
+    for (x, p), edges in zip(rec.seen, [dbg.geometry[0]["edges_raw"], alts[0]["edges_raw"]],
+                             strict=True):
+        assert x.shape == (len(FEATURES),) and p.shape == PATCH_HW
+        np.testing.assert_allclose(p, strip_patch(scene.frame, edges,
+                                                  (scene.camera.cx, scene.camera.cy)),
+                                   rtol=1e-6)
+    patch = rec.seen[0][1]
     # the strip is the ledge top: its middle rows differ from the rows beyond its edges
     mid = patch[18:22].mean()
     assert abs(mid - patch[:4].mean()) > 0.5 * patch.std() or \

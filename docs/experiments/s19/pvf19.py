@@ -1,0 +1,37 @@
+"""Estimator factories for `ledgepose bench pipeline --estimator pvf19:NAME`
+(PYTHONPATH=docs/experiments/s19): every pose returned (min_score 0), so that the bench
+JSON's per-frame scores can be swept offline (docs/experiments/s18/sweep.py).
+
+altK: the verifier chooses among the pair search's K best candidates of a box
+(PipelineConfig(pair_alternatives=K)); alt1 is the search's best, as before."""
+
+from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
+
+
+def _est(runtime, threads, k):
+    return LedgePoseEstimator.from_pretrained(
+        runtime=runtime, threads=threads,
+        config=PipelineConfig(min_score=0.0, pair_alternatives=k))
+
+
+def alt1(runtime="onnx", threads=1):
+    return _est(runtime, threads, 1)
+
+
+def alt2(runtime="onnx", threads=1):
+    return _est(runtime, threads, 2)
+
+
+def alt3(runtime="onnx", threads=1):
+    return _est(runtime, threads, 3)
+
+
+def alt4(runtime="onnx", threads=1):
+    return _est(runtime, threads, 4)
+
+
+def k1(runtime="onnx", threads=1):
+    """The shipped estimator (its thresholds) with the pair search's best pair only, as
+    before the nineteenth session: the pipeline bench's baseline."""
+    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                              config=PipelineConfig(pair_alternatives=1))
