@@ -241,21 +241,32 @@ def _width_range(camera: Camera | None, alt: float | None, cfg: SearchConfig
     return max(lo, 2.0), hi
 
 
-def _edges(crop: _Crop, pair: LedgePair, camera: Camera | None, cfg: GeometryConfig,
-           nadir: np.ndarray | None = None, debug: dict[str, Any] | None = None
-           ) -> tuple[torch.Tensor, torch.Tensor]:
-    """(undistorted edges in frame px, endpoint sigma px) of the chosen pair."""
-    lines = torch.as_tensor(pair.edges)
-    sig = torch.full((2,), cfg.unrefined_sigma_px, dtype=torch.float64)
-    if cfg.use_refine:
-        ref, det = refine_edges(crop.image, pair.edges, cfg.refine, return_details=True)
-        # kept only when every edge had support and none collapsed (an edge fitted to
-        # nothing can shrink to a point; its angle is then undefined)
-        length = torch.hypot(ref[:, 2] - ref[:, 0], ref[:, 3] - ref[:, 1])
-        before = torch.hypot(lines[:, 2] - lines[:, 0], lines[:, 3] - lines[:, 1])
-        if bool((det["weights"].sum(1) > 0).all()) and bool(torch.isfinite(ref).all()) \
-                and bool((length >= 0.5 * before).all()):
-            lines, sig = ref, det["endpoint_sigma_px"]
+def _refined(crop: _Crop, pairs: list[LedgePair], cfg: GeometryConfig
+             ) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """(edges in crop px, endpoint sigma px) of each pair: refined (all pairs' edges in one
+    :func:`refine_edges` call), or as the search gave them where the refinement failed."""
+    out = [(torch.as_tensor(p.edges), torch.full((2,), cfg.unrefined_sigma_px,
+                                                 dtype=torch.float64)) for p in pairs]
+    if not cfg.use_refine:
+        return out
+    lines = torch.cat([e for e, _ in out])
+    ref, det = refine_edges(crop.image, lines, cfg.refine, return_details=True)
+    # a pair is kept only when each of its edges had support and none collapsed (an edge
+    # fitted to nothing can shrink to a point; its angle is then undefined)
+    length = torch.hypot(ref[:, 2] - ref[:, 0], ref[:, 3] - ref[:, 1])
+    before = torch.hypot(lines[:, 2] - lines[:, 0], lines[:, 3] - lines[:, 1])
+    good = (det["weights"].sum(1) > 0) & torch.isfinite(ref).all(1) & (length >= 0.5 * before)
+    for k in range(len(pairs)):
+        if bool(good[2 * k:2 * k + 2].all()):
+            out[k] = (ref[2 * k:2 * k + 2], det["endpoint_sigma_px"][2 * k:2 * k + 2])
+    return out
+
+
+def _edges(crop: _Crop, lines: torch.Tensor, sig: torch.Tensor, camera: Camera | None,
+           cfg: GeometryConfig, nadir: np.ndarray | None = None,
+           debug: dict[str, Any] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """(undistorted edges in frame px, endpoint sigma px) of a pair whose edges in crop px
+    (refined by :func:`_refined`) are ``lines``."""
     if cfg.wall_correction and nadir is not None:
         lines = torch.as_tensor(correct_wall_edge(crop.image, lines.numpy(), nadir))
     if debug is not None:
@@ -423,11 +434,13 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
     if not pairs:
         return None
     pose = None
+    with torch.inference_mode():
+        refined = _refined(crop, pairs, cfg)
     for k, pair in enumerate(pairs):
         # the best pair's edges and debug go to ``debug``, the others' to its alternatives
         alt_debug: dict[str, Any] = debug if k == 0 else {"pair": pair}
         with torch.inference_mode():
-            und, sig = _edges(crop, pair, camera, cfg, nadir, alt_debug)
+            und, sig = _edges(crop, *refined[k], camera, cfg, nadir, alt_debug)
         und = und.clone()
         alt_debug["edges_raw"] = (
             und.numpy().copy() if camera is None or not camera.has_distortion

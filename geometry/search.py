@@ -164,6 +164,15 @@ class SearchConfig:
         keep_patches: also put the candidates' strip patches
             (:func:`ledgepose.geometry.ranker.pair_patches`) in ``LedgePair.candidates``
             (``"patches"``), e.g. to train a patch ranker on them.
+        alternative_max_gap: :func:`find_ledges` returns a further pair only when the
+            learned ranker's logit for it is within this of the best pair's (without the
+            ranker every further pair counts). Where the ranker is sure of its first pair
+            the second is rarely right, and measuring it costs a refinement and a
+            back-projection. Chosen on 300 + 300 tuning frames (seed 800000; with the
+            pipeline's two pairs, ``docs/experiments/s19/gate.py``): right poses at the
+            verifier's threshold 135 with one pair, 142 with a gap of 1.0 (the second pair
+            measured on 54 % of the frames with a pose), 144 with 2.0 (79 %) or none (100
+            %), 10 false poses of 300 each; held out (seed 950000) 129, 147, 149, 148.
     """
 
     delta_max_deg: float = 4.0
@@ -200,6 +209,7 @@ class SearchConfig:
     box_guided: bool = True
     use_ranker: bool = True
     keep_patches: bool = False
+    alternative_max_gap: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -508,7 +518,9 @@ def find_ledges(lines: Any, config: SearchConfig | None = None,
 
         k: how many pairs at most: the best candidates in turn, each with the corrections
             the best gets (wall split, edge move); they are alternatives for a verifier
-            that can tell a right pose from a wrong one better than the ranking can.
+            that can tell a right pose from a wrong one better than the ranking can. With
+            the learned ranker only those within ``config.alternative_max_gap`` of the best
+            pair's logit.
 
     Returns:
         list of :class:`LedgePair`, best first: ``k`` or fewer (only candidates that score
@@ -589,7 +601,10 @@ def find_ledges(lines: Any, config: SearchConfig | None = None,
         score = 2.0 * p.overlap * terms.get("prior", 1.0)
     img_u = img if image is not None and cfg.use_image else None
     out = []
-    for best in _best_k(score, hand, k):
+    picks = _best_k(score, hand, k)
+    if hand is not None and len(picks) > 1:  # the ranker's logits: close ones only
+        picks = [i for i in picks if score[picks[0]] - score[i] < cfg.alternative_max_gap]
+    for best in picks:
         best_score = float(score[best] if hand is None else hand[best])
         chosen = dict(cands, chosen=best) if cands else {}
         out.append(_finish(lines, p, best, best_score, terms, n_cand, chosen, cfg, rng,

@@ -28,14 +28,17 @@ OPSET = 17
 def export_onnx(model: torch.nn.Module, path: str | Path, input_shape: Sequence[int],
                 metadata: Mapping[str, Any] | None = None, input_name: str = "images",
                 output_names: Sequence[str] = ("output",), dynamic_hw: bool = False,
-                opset: int = OPSET) -> Path:
+                opset: int = OPSET, more_inputs: Mapping[str, Sequence[int]] | None = None
+                ) -> Path:
     """Export ``model`` (eval mode, float32) to ``path`` and check the file with ``onnx``.
 
     Args:
-        model: a module taking one ``(B, C, H, W)`` float tensor.
+        model: a module taking one ``(B, C, H, W)`` float tensor (and ``more_inputs``).
         input_shape: example ``(B, C, H, W)``; the batch axis is always dynamic.
         metadata: key/values stored as ONNX ``metadata_props`` (non-strings JSON-encoded).
         dynamic_hw: also make H and W dynamic (fully convolutional models).
+        more_inputs: further float inputs the model takes after the first, in order: name
+            -> example shape (``(B, ...)``, the batch axis dynamic).
 
     Returns:
         The path written.
@@ -46,12 +49,15 @@ def export_onnx(model: torch.nn.Module, path: str | Path, input_shape: Sequence[
     path.parent.mkdir(parents=True, exist_ok=True)
     was_training = model.training
     model = model.eval().float()
-    example = torch.zeros(tuple(input_shape), dtype=torch.float32)
+    shapes = {input_name: tuple(input_shape), **{k: tuple(v) for k, v in
+                                                  (more_inputs or {}).items()}}
+    examples = tuple(torch.zeros(sh, dtype=torch.float32) for sh in shapes.values())
     axes = {0: "batch", 2: "height", 3: "width"} if dynamic_hw else {0: "batch"}
-    dynamic_axes = {input_name: axes, **{n: {0: "batch"} for n in output_names}}
+    dynamic_axes = {input_name: axes, **{k: {0: "batch"} for k in list(shapes)[1:]},
+                    **{n: {0: "batch"} for n in output_names}}
     with warnings.catch_warnings(), torch.no_grad():
         warnings.simplefilter("ignore")
-        torch.onnx.export(model, (example,), str(path), input_names=[input_name],
+        torch.onnx.export(model, examples, str(path), input_names=list(shapes),
                           output_names=list(output_names), dynamic_axes=dynamic_axes,
                           opset_version=opset, dynamo=False, do_constant_folding=True)
     model.train(was_training)
@@ -241,8 +247,14 @@ class OnnxRunner:
 
     def __call__(self, x: np.ndarray | torch.Tensor) -> list[np.ndarray]:
         """Run on a ``(B, C, H, W)`` float32 batch; returns the outputs as numpy arrays."""
-        arr = x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
-        # no copy when it is float32 already (astype always copies); onnxruntime reads any
-        # C-contiguous float32 array
-        arr = np.ascontiguousarray(arr, dtype=np.float32)
-        return self.session.run(self.output_names, {self.input_name: arr})
+        return self.run({self.input_name: x})
+
+    def run(self, feeds: Mapping[str, np.ndarray | torch.Tensor]) -> list[np.ndarray]:
+        """Run on named float32 inputs (a model with several); the outputs as numpy arrays."""
+        arrays = {}
+        for name, x in feeds.items():
+            arr = x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
+            # no copy when it is float32 already (astype always copies); onnxruntime reads
+            # any C-contiguous float32 array
+            arrays[name] = np.ascontiguousarray(arr, dtype=np.float32)
+        return self.session.run(self.output_names, arrays)

@@ -126,10 +126,22 @@ class PipelineConfig:
         pair_alternatives: when the pose verifier can score (a camera and an altitude), the
             pair search's best this many candidates of a box are measured
             (``GeometryConfig.alternatives``) and the one the verifier rates highest is the
-            box's pose; 1 takes the search's best, as before the nineteenth session. The
-            ranking puts the right pair first in about 58 % of detector boxes, but it is
-            among the best two in many more, and the verifier tells them apart better.
-            Each alternative costs a refinement and a back-projection.
+            box's pose (the search's best on a tie); 1 takes the search's best, as before
+            the nineteenth session. The learned ranking puts the right pair first in about
+            58 % of detector boxes, but it is among the best two far more often, and the
+            verifier tells them apart. Every pose returned, at the shipped verifier's
+            threshold, right / false poses of 300 ledge + 300 empty frames (``ledgepose
+            bench pipeline --n 300 --negatives 300 --runtimes onnx --estimator
+            pvf19:altK``, ``docs/experiments/s19/alt_eval.sh``): 1: 135 / 10 on tuning
+            frames (seed 800000), 129 / 6 held out (seed 950000); 2: 144 / 10 and 148 / 7;
+            3: 147 / 11 and 155 / 8. A further pair costs a back-projection, a share of a
+            refinement (the pairs of a box are refined together) and a verifier row, about
+            4 ms a frame; the search offers one only when the ranker rates it close to its
+            best (``SearchConfig.alternative_max_gap``), which halves that for **142 / 10
+            and 147 / 7** (the default). On the pipeline bench (``ledgepose bench
+            pipeline``, seed 900000) 50.0 % success against 49.3 % with 1, at 56-59 frames/s
+            on two processes against 62 (interleaved rounds,
+            ``docs/experiments/s19/bench_rounds.sh``).
     """
 
     max_candidates: int = 3
@@ -570,47 +582,61 @@ class LedgePoseEstimator:
                      ) -> tuple[LedgePose, float, int | None]:
         """The pose with its final score (the verifier's probability when it can score it)
         and the threshold that score must reach. With the pair search's alternatives in
-        ``gdebug`` (:attr:`PipelineConfig.pair_alternatives`), the verifier scores each and
-        the one it rates highest is the pose; the third value says which (0 the search's
-        best; ``None`` when the verifier could not score)."""
+        ``gdebug`` (:attr:`PipelineConfig.pair_alternatives`), the verifier scores each (in
+        one call) and the one it rates highest is the pose (the first of ties); the third
+        value says which (0 the search's best; ``None`` when the verifier could not
+        score)."""
         cfg = self.config
         gd = gdebug if isinstance(gdebug, dict) else {}
         choices = [(pose, gd.get("pair"), gd.get("edges_raw"))]
         for a in gd.get("alternatives", ()):
             choices.append((replace(a["pose"], score=float(det.score) * float(a["pose"].score)),
                             a["pair"], a["edges_raw"]))
-        best: tuple[float, int] | None = None
+        scored: list[tuple[int, np.ndarray, np.ndarray | None]] = []
         for k, (p, pair, edges) in enumerate(choices):
-            prob = self._probability(p, det, pair, edges, gd, rank, frame, camera)
-            if prob is None and k == 0:
+            inputs = self._verifier_inputs(p, det, pair, edges, gd, rank, frame, camera)
+            if inputs is None and k == 0:
                 break  # the verifier cannot score this frame's poses
-            if prob is not None and (best is None or prob > best[0]):
-                best = (prob, k)
-        if best is None:
+            if inputs is not None:
+                scored.append((k, *inputs))
+        if not scored:
             thr = UNVERIFIED_MIN_SCORE if cfg.min_score is None else cfg.min_score
             return pose, thr, None
+        x = np.stack([f for _, f, _ in scored])
+        if getattr(self.verifier, "needs_patch", False):
+            prob = self.verifier(x, np.stack([q for _, _, q in scored]))
+        else:
+            prob = self.verifier(x)
+        prob = np.asarray(prob, np.float64).reshape(-1)
+        if len(prob) != len(scored):
+            raise RuntimeError(f"the pose verifier returned {len(prob)} probabilities for "
+                               f"{len(scored)} poses")
+        j = int(np.argmax(prob))
         thr = float(getattr(self.verifier, "threshold", 0.5)) if cfg.min_score is None \
             else cfg.min_score
-        return replace(choices[best[1]][0], score=best[0]), thr, best[1]
+        k = scored[j][0]
+        return replace(choices[k][0], score=float(prob[j])), thr, k
 
-    def _probability(self, pose: LedgePose, det: Detection, pair: Any, edges: Any,
-                     gdebug: dict[str, Any], rank: int, frame: np.ndarray,
-                     camera: Camera | None) -> float | None:
-        """The verifier's probability that ``pose`` (from ``pair``, raw-frame ``edges``) is
-        right, or None when there is no verifier or it cannot score the pose."""
+    def _verifier_inputs(self, pose: LedgePose, det: Detection, pair: Any, edges: Any,
+                         gdebug: dict[str, Any], rank: int, frame: np.ndarray,
+                         camera: Camera | None
+                         ) -> tuple[np.ndarray, np.ndarray | None] | None:
+        """What the verifier reads of ``pose`` (from ``pair``, raw-frame ``edges``): its
+        features and, for a patch verifier, its strip patch; None when there is no verifier
+        or it cannot score the pose (no camera or altitude, a non-finite feature)."""
         from ledgepose.verifier import pose_features, strip_patch
 
         if self.verifier is None or "width_range_px" not in gdebug:
             return None
         feats = pose_features(det, pose, pair, gdebug["width_range_px"], rank, frame.shape[:2])
-        needs_patch = getattr(self.verifier, "needs_patch", False)
-        if feats is None or (needs_patch and (edges is None or camera is None)):
+        if feats is None:
             return None
-        if needs_patch:
-            # the nadir side orders the patch's rows: the principal point, as in training
-            patch = strip_patch(frame, edges, (camera.cx, camera.cy))
-            return float(np.asarray(self.verifier(feats, patch)).reshape(-1)[0])
-        return float(np.asarray(self.verifier(feats)).reshape(-1)[0])
+        if not getattr(self.verifier, "needs_patch", False):
+            return feats, None
+        if edges is None or camera is None:
+            return None
+        # the nadir side orders the patch's rows: the principal point, as in training
+        return feats, strip_patch(frame, edges, (camera.cx, camera.cy))
 
     def _geometry_config(self, camera: Camera | None, altitude_m: float | None) -> Any:
         """The geometry config of one frame: with the pair search's alternatives when the

@@ -308,6 +308,10 @@ class PatchPoseVerifier:
         threshold: as :class:`PoseVerifier`'s.
         meta: the training recipe and measured numbers (kept in the file).
         companion: optional :class:`PoseVerifier` combined as above (kept in the file).
+        runtime: ``"onnx"`` (default): the networks run in onnxruntime, one thread,
+            exported to one graph on the first call (about 5 x faster than torch eager on
+            one pose: the pipeline scores one or two per frame); ``"torch"``: eager torch.
+            The two agree to about 1e-6.
     """
 
     #: the pipeline passes each pose's strip patch.
@@ -315,10 +319,14 @@ class PatchPoseVerifier:
 
     def __init__(self, nets: list[Any], mean: Any, std: Any, threshold: float = 0.5,
                  meta: dict[str, Any] | None = None,
-                 companion: PoseVerifier | None = None) -> None:
+                 companion: PoseVerifier | None = None, runtime: str = "onnx") -> None:
         if companion is not None and not isinstance(companion, PoseVerifier):
             raise TypeError(f"companion must be a PoseVerifier or None, got "
                             f"{type(companion).__name__}")
+        if runtime not in ("onnx", "torch"):
+            raise ValueError(f"runtime must be 'onnx' or 'torch', got {runtime!r}")
+        self.runtime = runtime
+        self._runner: Any = None
         self.companion = companion
         self.nets = [net.eval() for net in nets]
         self.mean, self.std = np.asarray(mean, np.float64), np.asarray(std, np.float64)
@@ -344,15 +352,39 @@ class PatchPoseVerifier:
 
         x = np.asarray(x, np.float64)
         one = x.ndim == 1
-        z = torch.from_numpy(((np.atleast_2d(x) - self.mean) / self.std).astype(np.float32))
+        z = ((np.atleast_2d(x) - self.mean) / self.std).astype(np.float32)
         p = np.asarray(patches, np.float32)
-        pt = torch.from_numpy(standardize_patches(p[None] if one else p))
-        with torch.inference_mode():
-            prob = torch.stack([torch.sigmoid(net(pt, z)) for net in self.nets]).mean(0)
-        out = prob.double().numpy()
+        pt = standardize_patches(p[None] if one else p)
+        if self.runtime == "onnx":
+            out = self._onnx().run({"patches": pt, "features": z})[0].astype(np.float64)
+        else:
+            with torch.inference_mode():
+                prob = self._ensemble()(torch.from_numpy(pt), torch.from_numpy(z))
+            out = prob.double().numpy()
         if self.companion is not None:
             out = np.sqrt(out * np.atleast_1d(self.companion(np.atleast_2d(x))))
         return out[0] if one else out
+
+    def _ensemble(self) -> Any:
+        from ledgepose.models.pose_verifier import PoseVerifierEnsemble
+
+        # in eval mode, so that exporting it (which restores the mode) leaves the nets so
+        return PoseVerifierEnsemble(self.nets).eval()
+
+    def _onnx(self) -> Any:
+        """The networks as one onnxruntime session (exported once, on the first call)."""
+        if self._runner is None:
+            import tempfile
+
+            from ledgepose.export import OnnxRunner, export_onnx
+
+            with tempfile.TemporaryDirectory(prefix="ledgepose-verifier-") as tmp:
+                path = export_onnx(self._ensemble(), Path(tmp) / "pose_verifier.onnx",
+                                   (1, 1, *PATCH_HW), input_name="patches",
+                                   output_names=("probability",),
+                                   more_inputs={"features": (1, len(FEATURES))})
+                self._runner = OnnxRunner(path, threads=1)
+        return self._runner
 
     def save(self, path: str | Path) -> None:
         import torch

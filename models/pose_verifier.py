@@ -27,7 +27,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-__all__ = ["PoseVerifierNet"]
+__all__ = ["PoseVerifierNet", "PoseVerifierEnsemble"]
 
 
 class PoseVerifierNet(nn.Module):
@@ -60,3 +60,20 @@ class PoseVerifierNet(nn.Module):
             patches = patches[:, None]
         z = self.conv(patches).mean(dim=(2, 3))
         return self.head(torch.cat([z, features], 1))[:, 0]
+
+
+class PoseVerifierEnsemble(nn.Module):
+    """The mean probability of several :class:`PoseVerifierNet`: one module, so that the
+    patch verifier's networks export to one ONNX graph and run in one onnxruntime call.
+
+    Args:
+        nets: the networks (their eval mode is the caller's).
+    """
+
+    def __init__(self, nets: list[PoseVerifierNet]) -> None:
+        super().__init__()
+        self.nets = nn.ModuleList(nets)
+
+    def forward(self, patches: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        """As :meth:`PoseVerifierNet.forward`, -> ``(B,)`` mean probability."""
+        return torch.stack([torch.sigmoid(net(patches, features)) for net in self.nets]).mean(0)

@@ -240,15 +240,19 @@ def test_undistorted_crop_stops_at_the_frame() -> None:
 
 
 def test_alternatives_are_measured_beside_the_pose() -> None:
-    """``alternatives=3``: the pose is the one of ``alternatives=1``; the search's next
-    pairs are refined and back-projected into the debug dict, each a pose of its own pair
-    (a parallel pipe beside the ledge gives other pairs to measure)."""
+    """``alternatives=3``: the pose is the one of ``alternatives=1`` (to rounding: the
+    pairs are refined together); the search's next pairs are refined and back-projected
+    into the debug dict, each a pose of its own pair (a parallel pipe beside the ledge
+    gives other pairs to measure; every further pair counts with an infinite logit gap)."""
     frame = _frame(30.0, 12.0, pipes=((26.0, 10.0, 0.95),))
     one, d1 = estimate(frame, BOX, CAM, 3.0, return_debug=True)
-    three, d3 = estimate(frame, BOX, CAM, 3.0, config=GeometryConfig(alternatives=3),
-                         return_debug=True)
-    assert one is not None and three == one and d1["alternatives"] == []
-    np.testing.assert_array_equal(d3["edges_raw"], d1["edges_raw"])
+    cfg = GeometryConfig(alternatives=3, search=SearchConfig(alternative_max_gap=np.inf))
+    three, d3 = estimate(frame, BOX, CAM, 3.0, config=cfg, return_debug=True)
+    assert one is not None and d1["alternatives"] == []
+    np.testing.assert_allclose(three.edges, one.edges, atol=1e-9)
+    assert three.width_m == pytest.approx(one.width_m, abs=1e-12)
+    assert three.sigma_width_m == pytest.approx(one.sigma_width_m, rel=1e-9)
+    np.testing.assert_allclose(d3["edges_raw"], d1["edges_raw"], atol=1e-9)
     alts = d3["alternatives"]
     assert len(alts) == 2
     indices = {d3["pair"].index, *(a["pair"].index for a in alts)}
@@ -259,5 +263,12 @@ def test_alternatives_are_measured_beside_the_pose() -> None:
         assert p.score == pytest.approx(a["pair"].score)
         assert a["edges_raw"].shape == (2, 4) and a["edges_crop"].shape == (2, 4)
         assert not np.allclose(a["edges_raw"], d3["edges_raw"])
+    # the default gap keeps only pairs the ranker rates close to the best
+    near, dn = estimate(frame, BOX, CAM, 3.0, config=GeometryConfig(alternatives=3),
+                        return_debug=True)
+    best = d3["pair"].candidates["score"][d3["pair"].candidates["chosen"]]
+    close = [a["pair"].index for a in alts if best - a["pair"].candidates["score"][
+        a["pair"].candidates["chosen"]] < SearchConfig().alternative_max_gap]
+    assert [a["pair"].index for a in dn["alternatives"]] == close
     with pytest.raises(ValueError, match="alternatives"):
         GeometryConfig(alternatives=0)

@@ -118,7 +118,8 @@ def test_find_ledges_alternatives_in_an_image() -> None:
                      pipes=((24.0, 10.0, 0.95),), noise=0.01, seed=1)
     lines = merge_segments(detect_segments(img))
     box = (20.0, 10.0, 159.0, 129.0)
-    pairs = find_ledges(lines, SearchConfig(), (6.0, 30.0), image=img, box=box, k=3)
+    every = SearchConfig(alternative_max_gap=np.inf)
+    pairs = find_ledges(lines, every, (6.0, 30.0), image=img, box=box, k=3)
     assert len(pairs) == 3 and len({p.index for p in pairs}) == 3
     one = find_ledge(lines, SearchConfig(), (6.0, 30.0), image=img, box=box)
     assert pairs[0].index == one.index and pairs[0].score == one.score
@@ -126,6 +127,11 @@ def test_find_ledges_alternatives_in_an_image() -> None:
     assert len(set(chosen)) == 3
     logits = pairs[0].candidates["score"]
     assert list(logits[chosen]) == sorted(logits[chosen], reverse=True)
+    # by default only pairs whose ranker logit is close to the best pair's
+    gap = SearchConfig().alternative_max_gap
+    close = find_ledges(lines, SearchConfig(), (6.0, 30.0), image=img, box=box, k=3)
+    want = [p.index for p in pairs if logits[chosen[0]] - logits[p.candidates["chosen"]] < gap]
+    assert [p.index for p in close] == want and 1 <= len(want) < 3
 
 
 def test_pixel_width_range_from_camera_and_altitude() -> None:

@@ -16,7 +16,13 @@ from ledgepose.geometry import estimate
 from ledgepose.pipeline import UNVERIFIED_MIN_SCORE, LedgePoseEstimator, PipelineConfig
 from ledgepose.synth.thermal import render_scene
 from ledgepose.types import Detection
-from ledgepose.verifier import FEATURES, PoseVerifier, default_verifier, pose_features
+from ledgepose.verifier import (
+    FEATURES,
+    PATCH_HW,
+    PoseVerifier,
+    default_verifier,
+    pose_features,
+)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ledge_doubles import (  # noqa: E402
@@ -176,17 +182,69 @@ def test_threshold_and_rates_by_hand():
     assert choose_threshold(sure, data, 0.0) == 1.0
 
 
+def test_frame_picks_choose_among_the_pair_alternatives_of_the_best_box():
+    """The pipeline's pick with ``pair_alternatives``: the box whose best pair has the best
+    detector x geometry score, and of that box's pairs the one the verifier rates highest
+    (never another box's pair, however well it is rated)."""
+    from ledgepose.train.pose_verifier import frame_picks
+
+    # frame 0: box 0 (pairs 0, 1), box 1 (pair 0); frame 1: box 0 (pairs 0, 1), tie
+    data = {"frame": np.array([0, 0, 0, 1, 1]), "rank": np.array([0, 0, 1, 0, 0]),
+            "alt": np.array([0, 1, 0, 0, 1]), "raw": np.array([.9, .2, .5, .6, .7]),
+            "label": np.array([False, True, False, True, False]),
+            "positive": np.array([True, True])}
+    s, y, _ = frame_picks(np.array([0.3, 0.8, 0.95, 0.5, 0.5]), data)
+    np.testing.assert_allclose(s, [0.8, 0.5])
+    assert list(y) == [True, True]  # frame 1: a tie keeps the search's best pair
+    # without "alt" every row is a box's best pair (the data of earlier collections)
+    old = {k: v for k, v in data.items() if k != "alt"}
+    s_old, _, _ = frame_picks(np.array([0.3, 0.8, 0.95, 0.5, 0.5]), old)
+    np.testing.assert_allclose(s_old, [0.3, 0.5])  # the best raw score's pose, as before
+
+
+def test_collect_with_pair_alternatives():
+    """``alternatives=2``: the best pairs' rows are the rows of ``alternatives=1`` (to
+    rounding: the pairs of a box are refined together); each box with a close second pair
+    adds its pose (alt 1), with its own features and patch; two workers give the same."""
+    from ledgepose.train.pose_verifier import collect
+
+    one = collect(4, 2, 830100, progress=False, patches=True)
+    two = collect(4, 2, 830100, progress=False, patches=True, alternatives=2)
+    assert set(np.unique(two["alt"])) == {0, 1} and (one["alt"] == 0).all()
+    best = two["alt"] == 0
+    for k in ("label", "frame", "rank"):
+        np.testing.assert_array_equal(two[k][best], one[k], err_msg=k)
+    for k in ("features", "raw", "patch"):
+        np.testing.assert_allclose(two[k][best], one[k], rtol=1e-9, atol=1e-9, err_msg=k)
+    for k in np.nonzero(~best)[0]:
+        # the box's best pair comes just before its alternatives
+        head = np.nonzero(best & (two["frame"] == two["frame"][k])
+                          & (two["rank"] == two["rank"][k]))[0]
+        assert len(head) == 1 and head[0] < k
+        assert not np.array_equal(two["features"][k], two["features"][head[0]])
+        assert not np.array_equal(two["patch"][k], two["patch"][head[0]])
+    par = collect(4, 2, 830100, progress=False, patches=True, alternatives=2, workers=2)
+    for k in two:
+        np.testing.assert_array_equal(par[k], two[k], err_msg=k)
+
+
 class _Recording:
-    """A verifier double: a fixed probability, recording the features it was given."""
+    """A verifier double: a fixed probability, recording the features of each pose it was
+    given (``seen``, one row per pose) and how many calls scored them (``calls``)."""
 
     threshold = 0.5
 
     def __init__(self, prob: float):
-        self.prob, self.seen = prob, []
+        self.prob, self.seen, self.calls = prob, [], 0
+
+    def _record(self, x) -> int:
+        self.calls += 1
+        rows = np.atleast_2d(np.asarray(x))
+        self.seen += list(rows)
+        return len(rows)
 
     def __call__(self, x):
-        self.seen.append(np.asarray(x))
-        return np.array([self.prob])
+        return np.full(self._record(x), self.prob)
 
 
 def _oracle(scene) -> OracleDetector:
@@ -222,8 +280,8 @@ class _Sequence(_Recording):
         self.probs = list(probs)
 
     def __call__(self, x):
-        self.seen.append(np.asarray(x))
-        return np.array([self.probs[len(self.seen) - 1]])
+        n = self._record(x)
+        return np.array(self.probs[len(self.seen) - n:len(self.seen)])
 
 
 def test_a_withheld_pose_is_searched_again_in_the_grown_box(scene):
@@ -275,7 +333,7 @@ def test_the_verifier_chooses_among_the_pair_alternatives(scene, probs, choice):
     pose, dbg = est(scene.frame, camera=scene.camera, altitude_m=scene.altitude_m,
                     return_debug=True)
     g = dbg.geometry[0]
-    assert len(g["alternatives"]) == 1 and len(rec.seen) == 2
+    assert len(g["alternatives"]) == 1 and len(rec.seen) == 2 and rec.calls == 1
     alt = g["alternatives"][0]
     assert alt["pair"].index != g["pair"].index  # another pair of lines
     # each alternative is scored on its own pair's features
@@ -523,8 +581,36 @@ class _RecordingPatch(_Recording):
     needs_patch = True
 
     def __call__(self, x, patch):
-        self.seen.append((np.asarray(x), np.asarray(patch)))
-        return np.array([self.prob])
+        self.calls += 1
+        self.seen += list(zip(np.atleast_2d(x), np.asarray(patch).reshape(-1, *PATCH_HW),
+                              strict=True))
+        return np.full(len(np.atleast_2d(x)), self.prob)
+
+
+def test_patch_verifier_runs_alike_in_onnxruntime_and_torch():
+    """The shipped patch verifier's networks exported to one onnxruntime graph (the default
+    runtime) give the torch networks' probabilities, for one pose and for a batch, and
+    leave the networks in eval mode."""
+    from ledgepose.verifier import PatchPoseVerifier
+
+    v = default_verifier()
+    assert isinstance(v, PatchPoseVerifier) and v.runtime == "onnx"
+    rng = np.random.default_rng(3)
+    x = v.mean + 0.7 * v.std * rng.normal(size=(40, len(FEATURES)))
+    rows = np.linspace(-1.0, 1.0, PATCH_HW[0])[None, :, None]
+    patches = 1200.0 + 40.0 * np.tanh(rng.normal(1.0, 2.0, (40, 1, 1)) * rows) \
+        + rng.normal(0.0, 2.0, (40, *PATCH_HW))
+    onnx_p = v(x, patches)
+    one = v(x[0], patches[0])
+    fresh = PatchPoseVerifier(v.nets, v.mean, v.std, v.threshold, companion=v.companion,
+                              runtime="torch")
+    torch_p = fresh(x, patches)
+    assert onnx_p.shape == (40,) and 0.05 < onnx_p.std()  # not all saturated
+    np.testing.assert_allclose(onnx_p, torch_p, atol=1e-6)
+    assert one == pytest.approx(torch_p[0], abs=1e-6)
+    assert all(not net.training for net in v.nets)
+    with pytest.raises(ValueError, match="runtime"):
+        PatchPoseVerifier(v.nets, v.mean, v.std, runtime="tensorrt")
 
 
 def test_read_torch_kind_checks_each_thing_it_is_given(tmp_path):
@@ -555,6 +641,7 @@ def test_pipeline_gives_the_patch_verifier_the_poses_strip(scene):
         scene.frame, camera=scene.camera, altitude_m=scene.altitude_m, return_debug=True)
     alts = dbg.geometry[0]["alternatives"]  # the pair search's second pair, scored too
     assert pose.score == pytest.approx(0.9) and len(alts) == 1 and len(rec.seen) == 2
+    assert rec.calls == 1  # both poses in one call
     for (x, p), edges in zip(rec.seen, [dbg.geometry[0]["edges_raw"], alts[0]["edges_raw"]],
                              strict=True):
         assert x.shape == (len(FEATURES),) and p.shape == PATCH_HW

@@ -1,7 +1,8 @@
 """Training of the pose verifier (:mod:`ledgepose.verifier`).
 
 ``ledgepose train pose-verifier [--n N --negatives M --seed S] [--val-n ...] [--members K]
-[--patch [--patch-members P] [--patch-epochs E]] [--workers W] [--cache F.npz] [--out F]``:
+[--patch [--patch-members P] [--patch-epochs E]] [--alternatives K] [--workers W]
+[--cache F.npz] [--out F]``:
 
 1. renders ``N`` frames with a ledge and ``M`` without (``render_scene(S + i)``, every
    camera preset in turn, ``--presets`` to choose) and the validation frames from
@@ -11,7 +12,9 @@
    detections with its features (:func:`ledgepose.verifier.pose_features`) and whether it
    is right (orientation within 2 deg and width within 10 % of the truth; every pose on a
    frame without a ledge is wrong; ``--workers`` processes share the frames, with the same
-   result);
+   result); with ``--alternatives K`` (default 1) also the poses of the pair search's next
+   ``K - 1`` pairs of each box, which the pipeline's verifier chooses among
+   (``PipelineConfig.pair_alternatives``);
 3. fits ``--members`` perceptrons (full-batch Adam on the logistic loss, seeds 0, 1, ...;
    their mean probability is the verifier's); with ``--patch`` also ``--patch-members``
    small CNNs that read each pose's strip patch beside its features
@@ -21,7 +24,8 @@
    ``--max-false`` of the frames without a ledge;
 4. prints, on the validation frames, success (a right pose returned) against false poses
    for thresholds on the detector x geometry score and on the verifier, with the pose
-   ranked first by detector x geometry as the pipeline returns it.
+   the pipeline returns: the box ranked first by detector x geometry, and of its pairs
+   the one scored highest (:func:`frame_picks`).
 
 Use seeds that no benchmark uses (pipeline bench 900000+, tuning 800000+).
 """
@@ -32,6 +36,7 @@ import argparse
 import json
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -53,12 +58,14 @@ PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80", "flir-lep
 
 def collect(n: int, negatives: int, seed: int, estimator: Any = None,
             presets: tuple[str, ...] = PRESETS, progress: bool = True, workers: int = 1,
-            patches: bool = False, detector: str | Path | None = None) -> dict[str, np.ndarray]:
+            patches: bool = False, detector: str | Path | None = None,
+            alternatives: int = 1) -> dict[str, np.ndarray]:
     """Poses of rendered frames (``render_scene(seed + i, preset=presets[i % len(presets)],
     negative=i >= n)``): ``features (R, F)``, ``label (R,)`` (right pose), ``frame (R,)``,
-    ``rank (R,)``, ``raw (R,)`` (detector x geometry score), with ``patches`` also
-    ``patch (R, rows, cols)`` (:func:`ledgepose.verifier.strip_patch`, float32), and per
-    frame ``positive (n + negatives,)``.
+    ``rank (R,)`` (the box's), ``alt (R,)`` (which of the box's pairs: 0 the pair search's
+    best, up to ``alternatives - 1``), ``raw (R,)`` (detector x geometry score), with
+    ``patches`` also ``patch (R, rows, cols)`` (:func:`ledgepose.verifier.strip_patch`,
+    float32), and per frame ``positive (n + negatives,)``.
 
     ``workers > 1`` splits the frames between that many spawned processes (each with its own
     shipped estimator on one thread; ``estimator`` must then be ``None``); the result is the
@@ -77,7 +84,8 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
         # worker loads the shipped estimator on one thread
         chunks = [list(range(a, min(a + _CHUNK, total))) for a in range(0, total, _CHUNK)]
         rows, t0 = [], time.time()
-        jobs = [(fs, n, seed, None, presets, False, patches, detector) for fs in chunks]
+        jobs = [(fs, n, seed, None, presets, False, patches, detector, alternatives)
+                for fs in chunks]
         for k, part in enumerate(spawn_map(_collect_frames, jobs, workers), 1):
             rows += part
             if progress and (k % 5 == 0 or k == len(chunks)):
@@ -85,26 +93,31 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
                       f"{time.time() - t0:.0f} s", flush=True)
     else:
         rows = _collect_frames(range(total), n, seed, estimator, presets, progress, patches,
-                               detector)
+                               detector, alternatives)
     if not rows:
         raise ValueError("no poses were collected")
-    feats, labels, frames, ranks, raws, strips = zip(*rows, strict=True)
+    feats, labels, frames, ranks, alts, raws, strips = zip(*rows, strict=True)
     out = {"features": np.stack(feats), "label": np.array(labels), "frame": np.array(frames),
-           "rank": np.array(ranks), "raw": np.array(raws), "positive": np.arange(total) < n}
+           "rank": np.array(ranks), "alt": np.array(alts), "raw": np.array(raws),
+           "positive": np.arange(total) < n}
     if patches:
         out["patch"] = np.stack(strips).astype(np.float32)
     return out
 
 
-def candidate_estimator(detector: str | Path | None = None, threads: int = 1) -> Any:
+def candidate_estimator(detector: str | Path | None = None, threads: int = 1,
+                        alternatives: int = 1) -> Any:
     """The estimator poses are collected with: the shipped one (onnxruntime, every pose
     returned, no verifier), with the detector of the weights file ``detector`` in place of
-    the shipped detector when given (at the shipped detector's score threshold)."""
+    the shipped detector when given (at the shipped detector's score threshold), measuring
+    the pair search's best ``alternatives`` pairs of each box."""
     from ledgepose.detector import DetectorConfig, LedgeDetector
-    from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
+    from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig, default_geometry_config
 
-    est = LedgePoseEstimator.from_pretrained(runtime="onnx", config=PipelineConfig(
-        min_score=0.0), verify_poses=False, threads=threads)
+    est = LedgePoseEstimator.from_pretrained(
+        runtime="onnx", config=PipelineConfig(min_score=0.0), verify_poses=False,
+        threads=threads,
+        geometry_config=replace(default_geometry_config(), alternatives=alternatives))
     if detector is not None:
         thr = est.detector.config.score_threshold
         est.detector = LedgeDetector.from_weights(detector, runtime="onnx", config=DetectorConfig(
@@ -114,14 +127,14 @@ def candidate_estimator(detector: str | Path | None = None, threads: int = 1) ->
 
 def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
                     presets: tuple[str, ...], progress: bool, patches: bool = False,
-                    detector: str | Path | None = None) -> list[tuple]:
-    """``(features, right, frame, rank, raw score, strip patch or None)`` of each pose of
-    the frames ``frames``."""
+                    detector: str | Path | None = None, alternatives: int = 1) -> list[tuple]:
+    """``(features, right, frame, rank, alt, raw score, strip patch or None)`` of each pose
+    of the frames ``frames`` (``estimator``: one from :func:`candidate_estimator`)."""
     from ledgepose.synth.thermal import render_scene
     from ledgepose.verifier import pose_features, strip_patch
 
     if estimator is None:
-        estimator = candidate_estimator(detector, threads=1)
+        estimator = candidate_estimator(detector, threads=1, alternatives=alternatives)
     t0 = time.time()
     rows: list[tuple] = []
     frames = list(frames)
@@ -133,16 +146,21 @@ def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
                                                strict=False)):
             if r >= _MAX_RANK:
                 break
-            x = None if pose is None else pose_features(det, pose, g.get("pair"),
-                                                        g["width_range_px"], r,
-                                                        sc.frame.shape)
-            if x is None:
+            if pose is None:
                 continue
-            right = sc.ledge is not None and pose_is_right(
-                pose.orientation_deg, pose.width_m, sc.ledge.orientation_deg, sc.ledge.width_m)
-            strip = strip_patch(sc.frame, g["edges_raw"], (sc.camera.cx, sc.camera.cy)) \
-                if patches else None
-            rows.append((x, right, f, r, float(pose.score), strip))
+            # the box's pose, then its other pairs' (scored detector x geometry alike)
+            looks = [(pose, g.get("pair"), g["edges_raw"])]
+            looks += [(replace(a["pose"], score=float(det.score) * float(a["pose"].score)),
+                       a["pair"], a["edges_raw"]) for a in g.get("alternatives", ())]
+            for a, (p, pair, edges) in enumerate(looks):
+                x = pose_features(det, p, pair, g["width_range_px"], r, sc.frame.shape)
+                if x is None:
+                    continue
+                right = sc.ledge is not None and pose_is_right(
+                    p.orientation_deg, p.width_m, sc.ledge.orientation_deg, sc.ledge.width_m)
+                strip = strip_patch(sc.frame, edges, (sc.camera.cx, sc.camera.cy)) \
+                    if patches else None
+                rows.append((x, right, f, r, a, float(p.score), strip))
         if progress and done % 250 == 0:
             print(f"  {done}/{len(frames)} frames, {len(rows)} poses, {time.time() - t0:.0f} s",
                   flush=True)
@@ -258,16 +276,27 @@ def _fit_patch_member(x: np.ndarray, patch: np.ndarray, label: np.ndarray, mean:
 
 def frame_picks(score: np.ndarray, data: dict[str, np.ndarray]
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per frame the pose the pipeline returns (the best detector x geometry score):
-    ``(score of it, it is right, frame has a ledge)``; frames without a pose score -inf."""
+    """Per frame the pose the pipeline returns: of the box whose pose (the pair search's
+    best, ``alt`` 0) has the best detector x geometry score, the pair that ``score`` rates
+    highest (the first of ties; data without ``alt``: one pose per box). ``(score of it, it
+    is right, frame has a ledge)``; frames without a pose score -inf."""
     n_frames = len(data["positive"])
+    rows = len(data["frame"])
+    alt = data["alt"] if "alt" in data else np.zeros(rows, int)
+    # the box a row belongs to (without alternatives every row is a box of its own)
+    group = data["rank"] if "alt" in data else np.arange(rows)
     best_raw = np.full(n_frames, -np.inf)
-    pick_s = np.full(n_frames, -np.inf)
-    pick_y = np.zeros(n_frames, bool)
-    for k in range(len(data["frame"])):
+    box = np.full(n_frames, -1)
+    for k in np.nonzero(alt == 0)[0]:
         f = int(data["frame"][k])
         if data["raw"][k] > best_raw[f]:
-            best_raw[f], pick_s[f], pick_y[f] = data["raw"][k], score[k], data["label"][k]
+            best_raw[f], box[f] = data["raw"][k], group[k]
+    pick_s = np.full(n_frames, -np.inf)
+    pick_y = np.zeros(n_frames, bool)
+    for k in range(rows):
+        f = int(data["frame"][k])
+        if group[k] == box[f] and score[k] > pick_s[f]:
+            pick_s[f], pick_y[f] = score[k], data["label"][k]
     return pick_s, pick_y, data["positive"]
 
 
@@ -319,6 +348,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="camera presets the frames cycle through (default: all five)")
     p.add_argument("--max-false", type=float, default=0.02,
                    help="false poses (share of frames without a ledge) the threshold allows")
+    p.add_argument("--alternatives", type=int, default=1, metavar="K",
+                   help="also collect the poses of the pair search's next K - 1 pairs of each "
+                        "box, which the pipeline's verifier chooses among "
+                        "(PipelineConfig.pair_alternatives; default 1: the best pair only)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--workers", type=int, default=1,
                    help="processes rendering and running the pipeline (one thread each)")
@@ -358,6 +391,7 @@ def _collect_cached(args: argparse.Namespace, detector_sha256: str | None = None
                     ) -> tuple[dict[str, np.ndarray], ...]:
     key = (f"{args.n}-{args.negatives}-{args.seed}-{args.val_n}-{args.val_negatives}-"
            f"{args.val_seed}-{args.presets}" + ("-patch" if args.patch else "")
+           + (f"-alt{args.alternatives}" if args.alternatives > 1 else "")
            + "-source-" + poses_source(detector_sha256))
     cache = Path(args.cache) if args.cache else None
     if cache is not None and cache.is_file():
@@ -367,16 +401,18 @@ def _collect_cached(args: argparse.Namespace, detector_sha256: str | None = None
                         {k[3:]: z[k] for k in z.files if k.startswith("va_")})
         print(f"--cache {cache}: it holds the poses of other frames, models or settings; "
               f"collecting again (it will be overwritten)", flush=True)
-    est = candidate_estimator(args.detector, args.threads) if args.workers <= 1 else None
+    est = candidate_estimator(args.detector, args.threads, args.alternatives) \
+        if args.workers <= 1 else None
     det = None if est is not None else args.detector  # the workers load it themselves
     print(f"collecting poses of {args.n} + {args.negatives} training frames", flush=True)
     presets = tuple(args.presets.split(","))
     tr = collect(args.n, args.negatives, args.seed, est, presets, workers=args.workers,
-                 patches=args.patch, detector=det)
+                 patches=args.patch, detector=det, alternatives=args.alternatives)
     print(f"collecting poses of {args.val_n} + {args.val_negatives} validation frames",
           flush=True)
     va = collect(args.val_n, args.val_negatives, args.val_seed, est, presets,
-                 workers=args.workers, patches=args.patch, detector=det)
+                 workers=args.workers, patches=args.patch, detector=det,
+                 alternatives=args.alternatives)
     if cache is not None:
         np.savez(cache, key=key, **{f"tr_{k}": v for k, v in tr.items()},
                  **{f"va_{k}": v for k, v in va.items()})
@@ -399,6 +435,10 @@ def cli(argv: list[str]) -> int:
         return 2
     if args.workers < 1:
         print(f"ledgepose train pose-verifier: --workers must be at least 1, got {args.workers}")
+        return 2
+    if args.alternatives < 1:
+        print(f"ledgepose train pose-verifier: --alternatives must be at least 1, got "
+              f"{args.alternatives}")
         return 2
     if args.members < 1:
         print(f"ledgepose train pose-verifier: --members must be at least 1, got {args.members}")
@@ -434,7 +474,7 @@ def cli(argv: list[str]) -> int:
     tr, va = _collect_cached(args, detector_sha)
     meta = {"command": "ledgepose train pose-verifier " + " ".join(argv),
             "train_poses": len(tr["label"]), "train_right": int(tr["label"].sum()),
-            "members": args.members}
+            "members": args.members, "alternatives": args.alternatives}
     if detector_sha:
         meta["detector_sha256"] = detector_sha
     ver = fit_verifier(tr, hidden=args.hidden, epochs=args.epochs, meta=meta,

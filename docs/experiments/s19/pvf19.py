@@ -35,3 +35,18 @@ def k1(runtime="onnx", threads=1):
     before the nineteenth session: the pipeline bench's baseline."""
     return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
                                               config=PipelineConfig(pair_alternatives=1))
+
+
+def k1_torch(runtime="onnx", threads=1):
+    """The estimator as shipped before the nineteenth session: the search's best pair, the
+    patch verifier's networks in torch eager."""
+    est = k1(runtime, threads)
+    est.verifier.runtime = "torch"
+    return est
+
+
+def k2_torch(runtime="onnx", threads=1):
+    """The verifier choosing among two pairs, its networks in torch eager."""
+    est = LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads)
+    est.verifier.runtime = "torch"
+    return est
