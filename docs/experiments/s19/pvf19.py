@@ -50,3 +50,15 @@ def k2_torch(runtime="onnx", threads=1):
     est = LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads)
     est.verifier.runtime = "torch"
     return est
+
+
+def pv19(runtime="onnx", threads=1):
+    """alt2 with the verifier refit on both pairs' poses (``train pose-verifier
+    --alternatives 2``; the file in ``PV19``, default runs/pv19/pose_verifier.pt)."""
+    import os
+
+    from ledgepose.verifier import load_verifier
+
+    est = _est(runtime, threads, 2)
+    est.verifier = load_verifier(os.environ.get("PV19", "runs/pv19/pose_verifier.pt"))
+    return est
