@@ -515,7 +515,6 @@ def find_ledges(lines: Any, config: SearchConfig | None = None,
             ``fit`` factor.
         ranker: a :class:`ledgepose.geometry.ranker.PairRanker` to rank the image-scored
             candidates with (default: the shipped one when ``config.use_ranker``).
-
         k: how many pairs at most: the best candidates in turn, each with the corrections
             the best gets (wall split, edge move); they are alternatives for a verifier
             that can tell a right pose from a wrong one better than the ranking can. With

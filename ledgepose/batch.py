@@ -505,17 +505,6 @@ _unit = _in_range(0.0, 1.0)
 _growth = _in_range(0.0, MAX_RETRY_GROWTH)
 
 
-def _alternatives(text: str) -> int:
-    """An argparse ``type``: an integer >= 1 (``--pair-alternatives``)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return v
-
-
 def _positive(text: str) -> float:
     try:
         v = float(text)
@@ -526,7 +515,8 @@ def _positive(text: str) -> float:
     return v
 
 
-def _workers(text: str) -> int:
+def _count(text: str) -> int:
+    """An argparse ``type``: an integer >= 1 (``--workers``, ``--pair-alternatives``)."""
     try:
         v = int(text)
     except ValueError:
@@ -561,7 +551,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                         "fraction of its size) once more (default 0: off; 0.3 raised success "
                         "from 45.7 to 49.7 %% on the rendered pipeline bench, at ~25 %% less "
                         "throughput)")
-    p.add_argument("--pair-alternatives", type=_alternatives, default=None, metavar="K",
+    p.add_argument("--pair-alternatives", type=_count, default=None, metavar="K",
                    help="with --camera and an altitude, the pose verifier chooses among the "
                         "pair search's K best pairs of a box (default 2; 1 is faster and "
                         "returns the search's best pair)")
@@ -581,7 +571,7 @@ def _batch_parser() -> argparse.ArgumentParser:
     alt.add_argument("--altitude", type=_positive, metavar="M", help="altitude, metres")
     alt.add_argument("--altitude-file", metavar="F.csv",
                      help="CSV of 'file name, altitude_m' rows (per frame)")
-    p.add_argument("--workers", type=_workers, default=1, metavar="N",
+    p.add_argument("--workers", type=_count, default=1, metavar="N",
                    help="worker processes (default 1)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted --out file")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
