@@ -311,7 +311,8 @@ class PatchPoseVerifier:
         runtime: ``"onnx"`` (default): the networks run in onnxruntime, one thread,
             exported to one graph on the first call (about 5 x faster than torch eager on
             one pose: the pipeline scores one or two per frame); ``"torch"``: eager torch.
-            The two agree to about 1e-6.
+            The two agree to about 1e-6. Should the export or onnxruntime fail, the
+            verifier warns and runs in torch.
     """
 
     #: the pipeline passes each pose's strip patch.
@@ -355,8 +356,9 @@ class PatchPoseVerifier:
         z = ((np.atleast_2d(x) - self.mean) / self.std).astype(np.float32)
         p = np.asarray(patches, np.float32)
         pt = standardize_patches(p[None] if one else p)
-        if self.runtime == "onnx":
-            out = self._onnx().run({"patches": pt, "features": z})[0].astype(np.float64)
+        runner = self._onnx() if self.runtime == "onnx" else None
+        if runner is not None:
+            out = runner.run({"patches": pt, "features": z})[0].astype(np.float64)
         else:
             with torch.inference_mode():
                 prob = self._ensemble()(torch.from_numpy(pt), torch.from_numpy(z))
@@ -372,18 +374,26 @@ class PatchPoseVerifier:
         return PoseVerifierEnsemble(self.nets).eval()
 
     def _onnx(self) -> Any:
-        """The networks as one onnxruntime session (exported once, on the first call)."""
+        """The networks as one onnxruntime session (exported once, on the first call), or
+        None when that fails: the verifier then runs in torch, with a warning."""
         if self._runner is None:
             import tempfile
+            import warnings
 
             from ledgepose.export import OnnxRunner, export_onnx
 
-            with tempfile.TemporaryDirectory(prefix="ledgepose-verifier-") as tmp:
-                path = export_onnx(self._ensemble(), Path(tmp) / "pose_verifier.onnx",
-                                   (1, 1, *PATCH_HW), input_name="patches",
-                                   output_names=("probability",),
-                                   more_inputs={"features": (1, len(FEATURES))})
-                self._runner = OnnxRunner(path, threads=1)
+            try:
+                with tempfile.TemporaryDirectory(prefix="ledgepose-verifier-") as tmp:
+                    path = export_onnx(self._ensemble(), Path(tmp) / "pose_verifier.onnx",
+                                       (1, 1, *PATCH_HW), input_name="patches",
+                                       output_names=("probability",),
+                                       more_inputs={"features": (1, len(FEATURES))})
+                    self._runner = OnnxRunner(path, threads=1)
+            except Exception as exc:  # torch.onnx and onnxruntime raise their own types
+                warnings.warn(f"pose verifier: onnxruntime unavailable ({exc}); running its "
+                              f"networks in torch", RuntimeWarning, stacklevel=3)
+                self.runtime = "torch"
+                return None
         return self._runner
 
     def save(self, path: str | Path) -> None:

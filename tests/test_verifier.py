@@ -613,6 +613,30 @@ def test_patch_verifier_runs_alike_in_onnxruntime_and_torch():
         PatchPoseVerifier(v.nets, v.mean, v.std, runtime="tensorrt")
 
 
+def test_patch_verifier_falls_back_to_torch_when_the_export_fails(monkeypatch):
+    """A failed ONNX export (or onnxruntime session) is a warning, not an error: the
+    networks run in torch and give the same probabilities."""
+    import ledgepose.export
+    from ledgepose.verifier import PatchPoseVerifier
+
+    v = default_verifier()
+    fresh = PatchPoseVerifier(v.nets, v.mean, v.std, v.threshold, companion=v.companion)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no exporter here")
+
+    monkeypatch.setattr(ledgepose.export, "export_onnx", broken)
+    rng = np.random.default_rng(5)
+    x = v.mean + 0.5 * v.std * rng.normal(size=(3, len(FEATURES)))
+    patches = 1200.0 + rng.normal(0.0, 5.0, (3, *PATCH_HW))
+    with pytest.warns(RuntimeWarning, match="no exporter here"):
+        got = fresh(x, patches)
+    assert fresh.runtime == "torch"
+    ref = PatchPoseVerifier(v.nets, v.mean, v.std, v.threshold, companion=v.companion,
+                            runtime="torch")(x, patches)
+    np.testing.assert_allclose(got, ref, atol=1e-12)
+
+
 def test_read_torch_kind_checks_each_thing_it_is_given(tmp_path):
     """Features and patch size are each checked when given (the patch size also without
     features), and a file that lacks them is a ValueError, not a KeyError."""

@@ -62,3 +62,8 @@ def pv19(runtime="onnx", threads=1):
     est = _est(runtime, threads, 2)
     est.verifier = load_verifier(os.environ.get("PV19", "runs/pv19/pose_verifier.pt"))
     return est
+
+
+def int8(runtime="onnx", threads=1):
+    """alt2 on the shipped INT8 detector (``runtime="onnx-int8"``, whatever the bench asks)."""
+    return _est("onnx-int8", threads, 2)
