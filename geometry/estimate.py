@@ -315,7 +315,7 @@ def estimate(frame: Any, box: Any, camera: Camera | None = None, altitude_m: flo
             the learned edge offset) and ``edge_shift_px`` (that offset, when applied);
             ``alternatives``: with ``config.alternatives`` > 1, the further pairs' dicts
             (``pair``, ``edges_raw``, ``edges_crop``, ``pose`` scored by its pair), best
-            first.
+            first (empty otherwise).
 
     Returns:
         :class:`ledgepose.LedgePose`, or ``None`` when no ledge is found (not an error);
@@ -332,7 +332,7 @@ def estimate(frame: Any, box: Any, camera: Camera | None = None, altitude_m: flo
     timings: dict[str, float] = {}
     debug: dict[str, Any] = {"segments": np.zeros((0, 4), np.float32),
                              "merged": np.zeros((0, 4), np.float32), "pair": None,
-                             "edges_raw": None, "timings_ms": timings}
+                             "edges_raw": None, "alternatives": [], "timings_ms": timings}
     t0 = time.perf_counter()
     crop = _make_crop(img, box_t, camera, cfg)
     wr = _width_range(camera, alt, cfg.search)
@@ -433,27 +433,24 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
     debug["pair"] = pairs[0] if pairs else None
     if not pairs:
         return None
-    pose = None
     with torch.inference_mode():
         refined = _refined(crop, pairs, cfg)
+    poses = []
     for k, pair in enumerate(pairs):
         # the best pair's edges and debug go to ``debug``, the others' to its alternatives
-        alt_debug: dict[str, Any] = debug if k == 0 else {"pair": pair}
+        d: dict[str, Any] = debug if k == 0 else {"pair": pair}
         with torch.inference_mode():
-            und, sig = _edges(crop, *refined[k], camera, cfg, nadir, alt_debug)
+            und, sig = _edges(crop, *refined[k], camera, cfg, nadir, d)
         und = und.clone()
-        alt_debug["edges_raw"] = (
-            und.numpy().copy() if camera is None or not camera.has_distortion
-            else distort_np(camera, und.numpy().reshape(-1, 2)).reshape(2, 4))
+        d["edges_raw"] = (und.numpy().copy() if camera is None or not camera.has_distortion
+                          else distort_np(camera, und.numpy().reshape(-1, 2)).reshape(2, 4))
         lap("refine")
-        alt_debug["pose"] = _pose(box, pair, und, sig, camera, alt, attitude_deg)
+        poses.append(_pose(box, pair, und, sig, camera, alt, attitude_deg))
         lap("projection")
-        if k == 0:
-            pose = debug.pop("pose")
-            debug["alternatives"] = []
-        else:
-            debug["alternatives"].append(alt_debug)
-    return pose
+        if k > 0:
+            d["pose"] = poses[-1]
+            debug["alternatives"].append(d)
+    return poses[0]
 
 
 def _pose(box: tuple[float, ...], pair: LedgePair, und: torch.Tensor, sig: torch.Tensor,

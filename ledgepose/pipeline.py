@@ -42,7 +42,7 @@ from ledgepose.types import Detection, LedgePose
 
 __all__ = [
     "PipelineConfig", "LedgePoseEstimator", "PipelineDebug", "STAGES", "same_ledge",
-    "default_geometry_config", "UNVERIFIED_MIN_SCORE",
+    "default_geometry_config", "UNVERIFIED_MIN_SCORE", "box_poses",
 ]
 
 # Stage names of ``last_timings`` (ms), in pipeline order.
@@ -280,6 +280,19 @@ def same_ledge(a: LedgePose, b: LedgePose, angle_deg: float = 8.0,
     normal = np.array([-math.sin(t), math.cos(t)])
     offset = abs(float((cb - ca) @ normal))
     return offset <= offset_frac * max(a.width_px, b.width_px, 2.0)
+
+
+def box_poses(pose: LedgePose, det: Detection, gdebug: dict[str, Any]
+              ) -> list[tuple[LedgePose, Any, Any]]:
+    """``(pose, pair, raw-frame edges)`` of a box's pose and of the pair search's further
+    pairs measured beside it (``gdebug["alternatives"]``, geometry's debug of the box),
+    best first, each scored detector x geometry as ``pose`` is: what the verifier chooses
+    among (:attr:`PipelineConfig.pair_alternatives`), and what its trainer collects."""
+    out = [(pose, gdebug.get("pair"), gdebug.get("edges_raw"))]
+    for a in gdebug.get("alternatives", ()):
+        out.append((replace(a["pose"], score=float(det.score) * float(a["pose"].score)),
+                    a["pair"], a["edges_raw"]))
+    return out
 
 
 def _as_scalar(frame: Any, name: str) -> np.ndarray:
@@ -588,10 +601,7 @@ class LedgePoseEstimator:
         score)."""
         cfg = self.config
         gd = gdebug if isinstance(gdebug, dict) else {}
-        choices = [(pose, gd.get("pair"), gd.get("edges_raw"))]
-        for a in gd.get("alternatives", ()):
-            choices.append((replace(a["pose"], score=float(det.score) * float(a["pose"].score)),
-                            a["pair"], a["edges_raw"]))
+        choices = box_poses(pose, det, gd)
         scored: list[tuple[int, np.ndarray, np.ndarray | None]] = []
         for k, (p, pair, edges) in enumerate(choices):
             inputs = self._verifier_inputs(p, det, pair, edges, gd, rank, frame, camera)

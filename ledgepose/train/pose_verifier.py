@@ -130,6 +130,7 @@ def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
                     detector: str | Path | None = None, alternatives: int = 1) -> list[tuple]:
     """``(features, right, frame, rank, alt, raw score, strip patch or None)`` of each pose
     of the frames ``frames`` (``estimator``: one from :func:`candidate_estimator`)."""
+    from ledgepose.pipeline import box_poses
     from ledgepose.synth.thermal import render_scene
     from ledgepose.verifier import pose_features, strip_patch
 
@@ -148,11 +149,7 @@ def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
                 break
             if pose is None:
                 continue
-            # the box's pose, then its other pairs' (scored detector x geometry alike)
-            looks = [(pose, g.get("pair"), g["edges_raw"])]
-            looks += [(replace(a["pose"], score=float(det.score) * float(a["pose"].score)),
-                       a["pair"], a["edges_raw"]) for a in g.get("alternatives", ())]
-            for a, (p, pair, edges) in enumerate(looks):
+            for a, (p, pair, edges) in enumerate(box_poses(pose, det, g)):
                 x = pose_features(det, p, pair, g["width_range_px"], r, sc.frame.shape)
                 if x is None:
                     continue
