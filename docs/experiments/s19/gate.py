@@ -1,13 +1,14 @@
 """Which frames need the second pair measured? Per frame of a bench set (the bench's cache,
 the same frames as alt_eval.sh's runs), the ranker's logit gap between the best two pairs
 of the box the pipeline returns (with one pair per box). Then the pipeline's answer with
-two pairs (alt_SEED_alt2.json) where the gap is below G and with one (alt_SEED_alt1.json)
+two pairs, every second pair offered
+(alt_SEED_alt2_nogap.json) where the gap is below G and with one (alt_SEED_alt1.json)
 elsewhere, for several G: right / false poses at the verifier's threshold.
 usage: python gate.py CACHE.npz N NEG SEED DIR"""
-import json
 import sys
 
 import numpy as np
+from runs import load
 
 from ledgepose.bench.pipeline import _cached_set
 from ledgepose.camera import Camera
@@ -30,11 +31,7 @@ for i in range(len(data["frames"])):
         continue
     sc = np.sort(cand["score"][np.isfinite(cand["score"])])[::-1]
     gap[i] = sc[0] - sc[1] if len(sc) > 1 else np.inf
-runs = [json.load(open(f"{d}/alt_{seed}_alt{k}.json"))["results"][0]["per_frame"]
-        for k in (1, 2)]
-pos = np.array([p["positive"] for p in runs[0]])
-sc = np.array([[-1.0 if p["score"] is None else p["score"] for p in r] for r in runs])
-ok = np.array([[bool(p["ok"]) for p in r] for r in runs])
+pos, sc, ok = load([f"{d}/alt_{seed}_{k}.json" for k in ("alt1", "alt2_nogap")])
 thr = 0.497
 print(f"frames with a pose: {int((~np.isnan(gap)).sum())}; gap quantiles "
       f"{np.nanpercentile(gap[np.isfinite(gap)], [10, 25, 50, 75, 90]).round(2)}")

@@ -1,17 +1,13 @@
 """Offline: the second pair taken only when the verifier rates it at least M above the
 best pair (rank_SEED_rank{0,1}.json of the first, offline experiment; no gap gate).
 usage: python margin.py DIR SEED"""
-import json
 import sys
 
 import numpy as np
+from runs import load
 
 d, seed = sys.argv[1], sys.argv[2]
-runs = [json.load(open(f"{d}/rank_{seed}_rank{k}.json"))["results"][0]["per_frame"]
-        for k in (0, 1)]
-pos = np.array([p["positive"] for p in runs[0]])
-sc = np.array([[-1.0 if p["score"] is None else p["score"] for p in r] for r in runs])
-ok = np.array([[bool(p["ok"]) for p in r] for r in runs])
+pos, sc, ok = load([f"{d}/rank_{seed}_rank{k}.json" for k in (0, 1)])
 thr = 0.497
 print("margin | right | false | at 3 / 6 false")
 for m in (0.0, 0.05, 0.1, 0.2, 0.3, np.inf):

@@ -3,14 +3,21 @@
 JSON's per-frame scores can be swept offline (docs/experiments/s18/sweep.py).
 
 altK: the verifier chooses among the pair search's K best candidates of a box
-(PipelineConfig(pair_alternatives=K)); alt1 is the search's best, as before."""
+(PipelineConfig(pair_alternatives=K)); alt1 is the search's best, as before; altK_nogap
+without the ranker gap (SearchConfig.alternative_max_gap)."""
 
-from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
+from dataclasses import replace
+
+from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig, default_geometry_config
 
 
-def _est(runtime, threads, k):
+def _est(runtime, threads, k, max_gap=None):
+    gcfg = None
+    if max_gap is not None:  # the ranker gap of the further pairs (default: the shipped one)
+        base = default_geometry_config()
+        gcfg = replace(base, search=replace(base.search, alternative_max_gap=max_gap))
     return LedgePoseEstimator.from_pretrained(
-        runtime=runtime, threads=threads,
+        runtime=runtime, threads=threads, geometry_config=gcfg,
         config=PipelineConfig(min_score=0.0, pair_alternatives=k))
 
 
@@ -28,6 +35,15 @@ def alt3(runtime="onnx", threads=1):
 
 def alt4(runtime="onnx", threads=1):
     return _est(runtime, threads, 4)
+
+
+def alt2_nogap(runtime="onnx", threads=1):
+    """alt2 with every second pair offered (no ranker gap): gate.py's input."""
+    return _est(runtime, threads, 2, float("inf"))
+
+
+def alt3_nogap(runtime="onnx", threads=1):
+    return _est(runtime, threads, 3, float("inf"))
 
 
 def k1(runtime="onnx", threads=1):

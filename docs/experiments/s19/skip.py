@@ -2,17 +2,13 @@
 best pair's verifier score is below SKIP (rank_SEED_rank{0,1}.json from the first
 version of the experiment: the pair search's K-th candidate, every pose returned).
 usage: python skip.py DIR SEED"""
-import json
 import sys
 
 import numpy as np
+from runs import load
 
 d, seed = sys.argv[1], sys.argv[2]
-runs = [json.load(open(f"{d}/rank_{seed}_rank{k}.json"))["results"][0]["per_frame"]
-        for k in (0, 1)]
-pos = np.array([p["positive"] for p in runs[0]])
-sc = np.array([[-1.0 if p["score"] is None else p["score"] for p in r] for r in runs])
-ok = np.array([[bool(p["ok"]) for p in r] for r in runs])
+pos, sc, ok = load([f"{d}/rank_{seed}_rank{k}.json" for k in (0, 1)])
 thr = 0.497
 print("skip at | right | false | frames measuring the second pair")
 for skip in (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 1.01):
