@@ -1,10 +1,14 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
+from ledgepose.models.landmark_net import PAPER_CONFIG, LandmarkNet
 
+import ledgepose.weights
 from ledgepose.bench.landmarks import LEVELS, make_scenes, time_processes
 from ledgepose.cli import main
 
@@ -65,3 +69,41 @@ def test_time_processes_names_a_failing_process():
         time_processes(frames, processes=2, rounds=1)
     with pytest.raises(ValueError, match="processes"):
         time_processes(frames, processes=0)
+
+
+def test_bench_landmarks_names_a_bad_paper_checkpoint(tmp_path, capsys):
+    """A wrong --paper-checkpoint is an error naming it, not a row of random weights."""
+    missing = tmp_path / "nope.pt"
+    argv = ["bench", "landmarks", "--n-per-level", "1", "--n-fake", "0", "--n-empty", "0",
+            "--n-time", "1", "--n-stream", "1", "--processes", "0", "--threads", "1"]
+    assert main(argv + ["--paper-checkpoint", str(missing)]) == 2
+    assert f"no such file {missing}" in capsys.readouterr().err
+    # a file of the shipped FC-128 network is not an FC-4096 checkpoint
+    shipped = Path(ledgepose.weights.weights_dir()) / "landmark_net_fc128.pt"
+    assert main(argv + ["--paper-checkpoint", str(shipped)]) == 2
+    err = capsys.readouterr().err
+    assert "is not a checkpoint of the paper's FC-4096 network: its fc1.weight is of shape" in err
+
+
+def test_bench_landmarks_scores_a_paper_checkpoint_behind_the_refiner(tmp_path, capsys):
+    """A paper checkpoint is scored alone and behind the shipped refiner, with progress."""
+    torch.manual_seed(0)
+    ckpt = tmp_path / "best.pt"
+    torch.save({"model": LandmarkNet(PAPER_CONFIG).state_dict(), "epoch": 3,
+                "metrics": {"accuracy": 0.5}}, ckpt)
+    rc = main(["bench", "landmarks", "--n-per-level", "1", "--n-fake", "1", "--n-empty", "1",
+               "--n-time", "2", "--n-stream", "2", "--processes", "0", "--threads", "1",
+               "--paper-checkpoint", str(ckpt), "--json", str(tmp_path / "b.json")])
+    assert rc == 0
+    out, err = capsys.readouterr()
+    assert "rendering scenes" in err and "scoring paper FC-4096 + refiner" in err
+    rows = json.loads((tmp_path / "b.json").read_text())["models"]
+    paper, cascade = rows["paper FC-4096"], rows["paper FC-4096 + refiner"]
+    assert paper["trained"] and paper["training"] == {"epoch": 3, "val": {"accuracy": 0.5}}
+    assert cascade["refiner"] and cascade["frames"] == paper["frames"] == len(LEVELS)
+    shipped = next(r for name, r in rows.items() if name.startswith("shipped") and r["refiner"])
+    assert cascade["parameters"] - paper["parameters"] == \
+        shipped["parameters"] - rows["shipped (landmark_net_fc128)"]["parameters"]
+    for key in ("refiner_threshold", "tile_fraction", "tile_threshold", "refiner_passes"):
+        assert cascade[key] == shipped[key]
+    assert "| paper FC-4096 + refiner |" in out and "not trained" not in out

@@ -101,7 +101,7 @@ def test_levels_source_and_cli_errors(tmp_path, capsys):
     rows, frames = load_scenes("levels:71")
     assert len(rows) == len(frames) == 740
     assert sum(r["label"] >= 0 for r in rows) == 540 and rows[-1]["box"] is None
-    for seven in ("levels:7", "levels:07"):
+    for seven in ("levels:7", "levels:07", "levels:101"):
         assert main(["train", "landmark-thresholds", "--val", seven]) == 1
         assert "bench's own seed" in capsys.readouterr().out
     assert main(["train", "landmark-thresholds", "--val", str(tmp_path / "none")]) == 1

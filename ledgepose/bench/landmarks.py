@@ -16,8 +16,10 @@ processes of one thread each sharing the stream (one core each, as a folder is b
 on two cores: the Python work between the network calls then overlaps the other process's
 network call). The processes' detections are checked to equal the single process's.
 
-The scenes come from seeds the training never used (``--seed``, default 7); every landmark
-kind appears equally often at every brightness level.
+The scenes come from seeds the training never used (``--seed``, default 101; see
+:data:`BENCH_SEEDS`); every landmark kind appears equally often at every brightness level.
+By default the paper's test size: 556 boards per level (5,004), 500 fakes, 500 empty scenes
+(about 8 minutes on two cores; progress bars on stderr, ``--quiet`` for none).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import json
 import multiprocessing as mp
 import os
 import queue as queue_module
+import sys
 import threading
 import time
 from pathlib import Path
@@ -51,38 +54,50 @@ __all__ = ["make_scenes", "score_detector", "time_detector", "time_batched", "ti
            "run", "table", "cli"]
 
 LEVELS = tuple(range(10, 100, 10))
+# the command's defaults: the paper's test size (5,004 boards, 556 per level; the paper
+# counted 4,973 right of 5,000) on a seed first used in the twentieth session
+DEFAULT_SEED, DEFAULT_PER_LEVEL, DEFAULT_FAKE, DEFAULT_EMPTY = 101, 556, 500, 500
+# seeds the bench has reported on (7: the README's 540-board runs up to the nineteenth
+# session), never to choose thresholds on (``ledgepose train landmark-thresholds`` refuses
+# them)
+BENCH_SEEDS = (7, DEFAULT_SEED)
 
 
-def make_scenes(n_per_level: int, n_fake: int, seed: int = 7, n_empty: int = 0
-                ) -> tuple[list[np.ndarray], list[Any]]:
+def _bar(total: int, desc: str, enabled: bool) -> Any:
+    """A tqdm bar on stderr (a no-op one when not ``enabled``)."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="frame", file=sys.stderr, disable=not enabled,
+                leave=False, mininterval=2.0)
+
+
+def make_scenes(n_per_level: int, n_fake: int, seed: int = 7, n_empty: int = 0,
+                progress: bool = False) -> tuple[list[np.ndarray], list[Any]]:
     """Landmark scenes at each brightness of :data:`LEVELS` (kinds cycled), then fakes, then
-    empty scenes (brightness levels cycled for both)."""
+    empty scenes (brightness levels cycled for both); ``progress``: a bar on stderr."""
     frames, truths = [], []
-    i = 0
-    for level in LEVELS:
-        cfg = LandmarkSceneConfig(brightness=float(level))
-        for j in range(n_per_level):
-            rgb, t = render_scene(seed * 1_000_003 + i, cfg, kind=LANDMARK_CLASSES[j % 5])
-            frames.append(rgb)
-            truths.append(t)
-            i += 1
-    for kind, n in (("fake", n_fake), ("none", n_empty)):
-        for j in range(n):
-            cfg = LandmarkSceneConfig(brightness=float(LEVELS[j % len(LEVELS)]))
+    jobs = [(LandmarkSceneConfig(brightness=float(level)), LANDMARK_CLASSES[j % 5])
+            for level in LEVELS for j in range(n_per_level)]
+    jobs += [(LandmarkSceneConfig(brightness=float(LEVELS[j % len(LEVELS)])), kind)
+             for kind, n in (("fake", n_fake), ("none", n_empty)) for j in range(n)]
+    with _bar(len(jobs), "rendering scenes", progress) as bar:
+        for i, (cfg, kind) in enumerate(jobs):
             rgb, t = render_scene(seed * 1_000_003 + i, cfg, kind=kind)
             frames.append(rgb)
             truths.append(t)
-            i += 1
+            bar.update(1)
     return frames, truths
 
 
 def score_detector(det: LandmarkDetector, frames: list[np.ndarray], truths: list[Any],
-                   batch_size: int = 64) -> dict[str, Any]:
+                   batch_size: int = 64, progress: str | None = None) -> dict[str, Any]:
     """Accuracy, mean IoU, per-brightness accuracy, fake and empty-scene statistics of one
-    detector."""
+    detector (``progress``: a bar on stderr with this name)."""
     preds = []
-    for i in range(0, len(frames), batch_size):
-        preds += det.batch(frames[i:i + batch_size])
+    with _bar(len(frames), f"scoring {progress}", progress is not None) as bar:
+        for i in range(0, len(frames), batch_size):
+            preds += det.batch(frames[i:i + batch_size])
+            bar.update(len(frames[i:i + batch_size]))
     ok, ious, per_level, fake_circles, fake_rejected, n_fake = [], [], {}, 0, 0, 0
     n_empty = empty_accepted = 0
     confusion = np.zeros((5, 6), np.int64)  # truth x (prediction, or 5: none)
@@ -260,40 +275,103 @@ def _differ(a: list[Any] | None, b: list[Any] | None) -> bool:
 
 
 def _paper_model(checkpoint: str | None) -> tuple[LandmarkNet, bool, dict]:
-    if checkpoint and Path(checkpoint).is_file():
+    """The FC-4096 network of a training run's checkpoint, or random weights without one.
+
+    Raises:
+        ValueError: ``checkpoint`` is given but missing, unreadable or not of an FC-4096
+            :class:`LandmarkNet` (a wrong path must not give a row of random weights).
+    """
+    if not checkpoint:
+        return LandmarkNet(PAPER_CONFIG), False, {}
+    if not Path(checkpoint).is_file():
+        raise ValueError(f"--paper-checkpoint: no such file {checkpoint}")
+    what = f"--paper-checkpoint {checkpoint} is not a checkpoint of the paper's FC-4096 network"
+    try:
         blob = torch.load(checkpoint, map_location="cpu", weights_only=True)
-        state = blob["model"]
-        if "n_averaged" in state:
-            state = {k: v for k, v in state.items() if k != "n_averaged"}
-        model = LandmarkNet(PAPER_CONFIG)
-        model.load_state_dict(state)
-        return model, True, {"epoch": blob.get("epoch"), "val": blob.get("metrics")}
-    return LandmarkNet(PAPER_CONFIG), False, {}
+        state = {k: v for k, v in blob["model"].items() if k != "n_averaged"}
+    except Exception as exc:  # unpickling errors vary: any of them means an unreadable file
+        raise ValueError(f"{what}: {type(exc).__name__}: {exc}") from None
+    model = LandmarkNet(PAPER_CONFIG)
+    want = model.state_dict()
+    for key, value in want.items():
+        got = state.get(key)
+        if got is None or tuple(got.shape) != tuple(value.shape):
+            seen = "missing" if got is None else f"of shape {tuple(got.shape)}"
+            raise ValueError(f"{what}: its {key} is {seen}, the network's is "
+                             f"{tuple(value.shape)}")
+    extra = sorted(set(state) - set(want))
+    if extra:
+        raise ValueError(f"{what}: it holds {extra[0]}, which the network has not")
+    model.load_state_dict(state)
+    return model, True, {"epoch": blob.get("epoch"), "val": blob.get("metrics")}
+
+
+# the second stage's settings a detector hands to another network (:func:`_with_network`)
+_CASCADE = ("proposal_threshold", "refiner_threshold", "refiner_passes", "fallback_proposals",
+            "fallback_threshold", "tile_fraction", "tile_candidates", "tile_proposals",
+            "tile_threshold")
+
+
+def _with_network(model: LandmarkNet, like: LandmarkDetector, runtime: str,
+                  threads: int) -> LandmarkDetector:
+    """``like``'s refiner, tiles and thresholds behind another network ``model``."""
+    return LandmarkDetector(model, runtime=runtime, threads=threads,
+                            refiner=copy.deepcopy(like.refiner),
+                            score_threshold=like.score_threshold,
+                            **{k: getattr(like, k) for k in _CASCADE})
 
 
 def _model_row(det_torch: LandmarkDetector, det_onnx: LandmarkDetector, frames, truths,
-               frame, trained: bool, n_time: int, stream: list[np.ndarray]) -> dict[str, Any]:
+               frame, trained: bool, n_time: int, stream: list[np.ndarray],
+               progress: str | None = None) -> dict[str, Any]:
     params = count_parameters(det_torch.model)
     if det_torch.refiner is not None:
         params += count_parameters(det_torch.refiner)
     row: dict[str, Any] = {"parameters": params, "size_mb_fp32": params * 4 / 1e6,
                            "fc_features": det_torch.model.config.fc_features, "trained": trained,
                            "refiner": det_torch.refiner is not None}
-    row.update(score_detector(det_torch, frames, truths) if trained else {})
+    row.update(score_detector(det_torch, frames, truths, progress=progress) if trained else {})
     row["torch"] = time_detector(det_torch, frame, n_time)
     row["onnxruntime"] = time_detector(det_onnx, frame, n_time)
     row["onnxruntime_batched"] = time_batched(det_onnx, stream)
     return row
 
 
-def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int = 2,
+def _second_stage(row: dict[str, Any], det_torch: LandmarkDetector, det_onnx: LandmarkDetector,
+                  frame: np.ndarray, seed: int, n_time: int) -> None:
+    """Add a refined detector's second-stage settings and its slow-path timing to ``row``."""
+    # the timing frame must reach the second stage, or its cost is not measured
+    row["timing_frame_refined"] = bool(
+        float(decode_landmarks(det_onnx.raw(det_onnx.preprocess(frame)[None]))[1][0])
+        >= det_onnx.proposal_threshold)
+    for key in ("proposal_threshold", "refiner_threshold", "refiner_passes",
+                "fallback_proposals", "fallback_threshold", "tile_fraction", "tile_threshold"):
+        row[key] = getattr(det_torch, key)
+    # the slow path: a fake the refiner rejects, so its fallback boxes and tiles are looked
+    # at too
+    fake, _ = render_scene(seed + 1, LandmarkSceneConfig(image_sizes_px=((640, 480),)),
+                           kind="fake")
+    row["onnxruntime_fake_frame"] = time_detector(det_onnx, fake, n_time)
+
+
+def run(n_per_level: int = DEFAULT_PER_LEVEL, n_fake: int = DEFAULT_FAKE,
+        seed: int = DEFAULT_SEED, threads: int = 2,
         paper_checkpoint: str | None = None, n_time: int = 200, n_stream: int = 64,
-        n_empty: int = 0, processes: int = 2) -> dict[str, Any]:
+        n_empty: int = DEFAULT_EMPTY, processes: int = 2, progress: bool = False
+        ) -> dict[str, Any]:
     """The whole benchmark; returns the JSON-ready result (``processes`` 0 or 1: no
-    multi-process stream timing)."""
+    multi-process stream timing; ``progress``: bars on stderr while rendering and scoring).
+
+    With a ``paper_checkpoint`` the FC-4096 network is also scored behind the shipped
+    refiner (its tiles and thresholds as shipped): the row ``paper FC-4096 + refiner``.
+
+    Raises:
+        ValueError: a ``paper_checkpoint`` that is missing or of another network.
+    """
     torch.set_num_threads(threads)
+    paper, trained, info = _paper_model(paper_checkpoint)  # a bad path fails before the work
     t0 = time.time()
-    frames, truths = make_scenes(n_per_level, n_fake, seed, n_empty)
+    frames, truths = make_scenes(n_per_level, n_fake, seed, n_empty, progress)
     render_s = time.time() - t0
     frame, _ = render_scene(seed, LandmarkSceneConfig(image_sizes_px=((640, 480),)))
     # frames of 640 x 480 (every kind in turn) for the batched throughput
@@ -301,42 +379,39 @@ def run(n_per_level: int = 100, n_fake: int = 200, seed: int = 7, threads: int =
                            kind=LANDMARK_CLASSES[k % 5])[0] for k in range(n_stream)]
     shipped_t = LandmarkDetector.from_pretrained(threads=threads, refine=False)
     shipped_o = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads, refine=False)
-    rows = {f"shipped ({shipped_t.name})": _model_row(shipped_t, shipped_o, frames, truths,
-                                                       frame, True, n_time, stream)}
+    name = f"shipped ({shipped_t.name})"
+    rows = {name: _model_row(shipped_t, shipped_o, frames, truths, frame, True, n_time, stream,
+                             name if progress else None)}
     if processes > 1:
         rows[f"shipped ({shipped_t.name})"]["onnxruntime_processes"] = time_processes(
             stream, processes, 1, refine=False, expected=_stream_landmarks(shipped_o, stream))
     refined_t = LandmarkDetector.from_pretrained(threads=threads)
     if refined_t.refiner is not None:
         refined_o = LandmarkDetector.from_pretrained(runtime="onnx", threads=threads)
-        row = _model_row(refined_t, refined_o, frames, truths, frame, True, n_time, stream)
+        name = f"shipped ({shipped_t.name}) + refiner"
+        row = _model_row(refined_t, refined_o, frames, truths, frame, True, n_time, stream,
+                         name if progress else None)
         if processes > 1:
             row["onnxruntime_processes"] = time_processes(
                 stream, processes, 1, expected=_stream_landmarks(refined_o, stream))
-        # the timing frame must reach the second stage, or its cost is not measured
-        row["timing_frame_refined"] = bool(
-            float(decode_landmarks(refined_o.raw(refined_o.preprocess(frame)[None]))[1][0])
-            >= refined_o.proposal_threshold)
-        row["proposal_threshold"] = refined_t.proposal_threshold
-        row["refiner_threshold"] = refined_t.refiner_threshold
-        row["refiner_passes"] = refined_t.refiner_passes
-        row["fallback_proposals"] = refined_t.fallback_proposals
-        row["fallback_threshold"] = refined_t.fallback_threshold
-        row["tile_fraction"] = refined_t.tile_fraction
-        row["tile_threshold"] = refined_t.tile_threshold
-        # the slow path: a fake the refiner rejects, so its fallback boxes and tiles are
-        # looked at too
-        fake, _ = render_scene(seed + 1, LandmarkSceneConfig(image_sizes_px=((640, 480),)),
-                               kind="fake")
-        row["onnxruntime_fake_frame"] = time_detector(refined_o, fake, n_time)
-        rows[f"shipped ({shipped_t.name}) + refiner"] = row
-    paper, trained, info = _paper_model(paper_checkpoint)
+        _second_stage(row, refined_t, refined_o, frame, seed, n_time)
+        rows[name] = row
     paper_o = LandmarkDetector(copy.deepcopy(paper), runtime="onnx", threads=threads)
-    paper_t = LandmarkDetector(paper, threads=threads)
-    row = _model_row(paper_t, paper_o, frames, truths, frame, trained, n_time, stream)
+    paper_t = LandmarkDetector(copy.deepcopy(paper), threads=threads)
+    row = _model_row(paper_t, paper_o, frames, truths, frame, trained, n_time, stream,
+                     "paper FC-4096" if progress else None)
     row["checkpoint"] = paper_checkpoint if trained else None
     row["training"] = info
     rows["paper FC-4096"] = row
+    if trained and refined_t.refiner is not None:
+        name = "paper FC-4096 + refiner"
+        cascade = [_with_network(copy.deepcopy(paper), refined_t, rt, threads)
+                   for rt in ("torch", "onnx")]
+        row = _model_row(*cascade, frames, truths, frame, True, n_time, stream,
+                         name if progress else None)
+        _second_stage(row, *cascade, frame, seed, n_time)
+        row["checkpoint"] = paper_checkpoint
+        rows[name] = row
     return {"seed": seed, "n_per_level": n_per_level, "n_fake": n_fake, "n_empty": n_empty,
             "threads": threads,
             "cpu_count": os.cpu_count(), "load_average_1min": os.getloadavg()[0],
@@ -406,12 +481,14 @@ def cli(argv: list[str]) -> int:
     """``ledgepose bench landmarks [--n-per-level N] [--n-fake N] [--json F] ...``."""
     p = argparse.ArgumentParser(prog="ledgepose bench landmarks",
                                 description="Benchmark the landmark detector.")
-    p.add_argument("--n-per-level", type=int, default=100,
-                   help="landmark frames per brightness level 10..90")
-    p.add_argument("--n-fake", type=int, default=200, help="fake-landmark frames")
-    p.add_argument("--n-empty", type=int, default=100,
+    p.add_argument("--n-per-level", type=int, default=DEFAULT_PER_LEVEL,
+                   help="landmark frames per brightness level 10..90 (default: 556, the "
+                        "paper's 5,000 test frames)")
+    p.add_argument("--n-fake", type=int, default=DEFAULT_FAKE, help="fake-landmark frames")
+    p.add_argument("--n-empty", type=int, default=DEFAULT_EMPTY,
                    help="empty frames (no board), counted when they get a landmark")
-    p.add_argument("--seed", type=int, default=7)
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED,
+                   help="scene seed (never trained or tuned on)")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--n-time", type=int, default=200, help="timed calls per runtime")
     p.add_argument("--n-stream", type=int, default=64,
@@ -420,9 +497,11 @@ def cli(argv: list[str]) -> int:
                    help="also time the stream in this many processes of one thread each "
                         "(0 or 1: not)")
     p.add_argument("--paper-checkpoint", default=None,
-                   help="checkpoint of an FC-4096 training run (best.pt); without it the paper "
-                        "size is measured for size and speed only")
+                   help="checkpoint of an FC-4096 training run (best.pt): scored alone and "
+                        "behind the shipped refiner; without it the paper size is measured "
+                        "for size and speed only")
     p.add_argument("--json", default=None, help="write the result here")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     args = p.parse_args(argv)
     if args.processes < 0:
         p.error(f"--processes must be >= 0, got {args.processes}")
@@ -431,8 +510,13 @@ def cli(argv: list[str]) -> int:
     for name in ("n_per_level", "n_fake", "n_empty"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
-    result = run(args.n_per_level, args.n_fake, args.seed, args.threads, args.paper_checkpoint,
-                 args.n_time, args.n_stream, args.n_empty, args.processes)
+    try:
+        result = run(args.n_per_level, args.n_fake, args.seed, args.threads,
+                     args.paper_checkpoint, args.n_time, args.n_stream, args.n_empty,
+                     args.processes, progress=not args.quiet)
+    except ValueError as exc:
+        print(f"ledgepose bench landmarks: {exc}", file=sys.stderr)
+        return 2
     print(table(result))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -225,8 +225,12 @@ def cli(argv: list[str]) -> int:
     p.add_argument("--json", default=None, help="write the grid and every outcome here")
     args = p.parse_args(argv)
     try:
-        if any(v.startswith("levels:") and int(v[7:]) == 7 for v in args.val):
-            raise ValueError("levels:7 is the bench's own seed; choose on another")
+        from ledgepose.bench.landmarks import BENCH_SEEDS
+
+        for v in args.val:
+            if v.startswith("levels:") and int(v[7:]) in BENCH_SEEDS:
+                raise ValueError(f"{v} is one of the bench's own seeds {BENCH_SEEDS}; choose "
+                                 "on another")
         det = candidate_detector(args.refiner, args.threads, args.network)
         res = refiner_outcomes(det, args.val, log=lambda s: print(s, flush=True))
     except (ValueError, FileNotFoundError) as exc:
