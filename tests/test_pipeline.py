@@ -314,7 +314,8 @@ def test_bench_pipeline_command(tmp_path, monkeypatch, capsys):
     from ledgepose.bench.pipeline import _cached_set, cli
 
     cache = tmp_path / "set.npz"
-    data = _cached_set(str(cache), 2, 1, 555)
+    data = _cached_set(str(cache), 2, 1, 555, progress=True)
+    assert "rendering frames" in capsys.readouterr().err
     table = {}
     for i, frame in enumerate(data["frames"][:2]):
         preset = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80")[i % 3]
@@ -337,8 +338,9 @@ def test_bench_pipeline_command(tmp_path, monkeypatch, capsys):
         assert r["frames_per_s"] > 0 and r["p99_ms"] >= r["p50_ms"] > 0
         assert r["peak_rss_mib"] > 50 and r["false_pose_rate"] == 0.0
         assert set(STAGES) <= set(r["stage_ms"])
-    printed = capsys.readouterr().out
+    printed, progress = capsys.readouterr()
     assert "| onnx |" in printed and "| onnx-int8 |" in printed
+    assert "measured 3 of 3: torch, 1 process(es), 3 frames" in progress
     # two processes sharing the frames: every frame once, in order, the same poses
     assert cli(["--n", "2", "--negatives", "1", "--seed", "555", "--cache", str(cache),
                 "--warmup", "1", "--out", str(out), "--runtimes", "onnx", "--processes", "2",

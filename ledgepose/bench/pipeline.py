@@ -50,13 +50,18 @@ _ORIENT_TOL_DEG = 2.0
 _WIDTH_TOL = 0.10
 
 
-def render_bench_set(n: int, negatives: int, seed: int) -> dict[str, Any]:
+def render_bench_set(n: int, negatives: int, seed: int, progress: bool = False
+                     ) -> dict[str, Any]:
     """Rendered frames and their truth: ``frames (N, 288, 382) uint16``, per-frame camera
-    dicts, altitudes, true orientation/width (NaN for negatives) and a positive mask."""
+    dicts, altitudes, true orientation/width (NaN for negatives) and a positive mask
+    (``progress``: a bar on stderr)."""
+    from tqdm import tqdm
+
     from ledgepose.synth.thermal import render_scene
 
     frames, cams, alts, orient, width, pos = [], [], [], [], [], []
-    for i in range(n + negatives):
+    for i in tqdm(range(n + negatives), desc="rendering frames", unit="frame", file=sys.stderr,
+                  disable=not progress, leave=False, mininterval=2.0):
         negative = i >= n
         scene = render_scene(seed + i, preset=_PRESETS_382[i % 3], negative=negative)
         frames.append(scene.frame)
@@ -71,7 +76,8 @@ def render_bench_set(n: int, negatives: int, seed: int) -> dict[str, Any]:
             "positive": np.array(pos)}
 
 
-def _cached_set(cache: str | None, n: int, negatives: int, seed: int) -> dict[str, Any]:
+def _cached_set(cache: str | None, n: int, negatives: int, seed: int,
+                progress: bool = False) -> dict[str, Any]:
     """:func:`render_bench_set`, read from / written to ``cache`` when given."""
     key = f"{n}-{negatives}-{seed}"
     if cache and Path(cache).is_file():
@@ -80,7 +86,7 @@ def _cached_set(cache: str | None, n: int, negatives: int, seed: int) -> dict[st
                 meta = json.loads(str(z["meta"]))
                 return {"frames": z["frames"], **{k: np.asarray(v) if k != "cameras" else v
                                                   for k, v in meta.items()}}
-    data = render_bench_set(n, negatives, seed)
+    data = render_bench_set(n, negatives, seed, progress)
     if cache:
         meta = {k: (v if k == "cameras" else np.asarray(v).tolist())
                 for k, v in data.items() if k != "frames"}
@@ -319,6 +325,8 @@ def _parser() -> argparse.ArgumentParser:
                         "second table gives success / false poses at the --sweep thresholds")
     p.add_argument("--sweep", default="0.05,0.1,0.2,0.3,0.4,0.5", metavar="T1,T2,...",
                    help="score thresholds of the --min-score table")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress on stderr (the rendering bar, a line per measurement)")
     return p
 
 
@@ -341,22 +349,24 @@ def cli(argv: list[str]) -> int:
               f"[0, 1], got {args.min_score} and {args.sweep!r}", file=sys.stderr)
         return 2
     load_before = os.getloadavg()
-    truth = _cached_set(args.cache, args.n, args.negatives, args.seed)
+    truth = _cached_set(args.cache, args.n, args.negatives, args.seed, not args.quiet)
     rows = []
+    runs = [(rt, 1) for rt in runtimes]
+    runs += [(rt, args.processes) for rt in runtimes] if args.processes > 1 else []
     with tempfile.TemporaryDirectory() as tmp:
         npz, meta = os.path.join(tmp, "frames.npz"), os.path.join(tmp, "meta.json")
         np.savez(npz, frames=truth["frames"])
         Path(meta).write_text(json.dumps({"cameras": truth["cameras"],
                                           "altitude_m": truth["altitude_m"].tolist()}))
-        for rt in runtimes:
+        for k, (rt, procs) in enumerate(runs):
+            t0 = time.perf_counter()
             rows.append(summarize(measure(rt, npz, meta, args.threads, args.warmup,
-                                          args.estimator, 1, args.without, args.min_score),
+                                          args.estimator, procs, args.without, args.min_score),
                                   truth))
-        if args.processes > 1:
-            for rt in runtimes:
-                rows.append(summarize(measure(rt, npz, meta, args.threads, args.warmup,
-                                              args.estimator, args.processes, args.without,
-                                              args.min_score), truth))
+            if not args.quiet:  # between the timed runs, so it costs them nothing
+                print(f"measured {k + 1} of {len(runs)}: {rt}, {procs} process(es), "
+                      f"{len(truth['frames'])} frames in {time.perf_counter() - t0:.0f} s",
+                      file=sys.stderr, flush=True)
     print(format_table(rows))
     if args.min_score is not None:
         print("\n" + format_sweep(rows, [t for t in sweep if t >= args.min_score]))
