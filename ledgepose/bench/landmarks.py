@@ -383,7 +383,7 @@ def run(n_per_level: int = DEFAULT_PER_LEVEL, n_fake: int = DEFAULT_FAKE,
     rows = {name: _model_row(shipped_t, shipped_o, frames, truths, frame, True, n_time, stream,
                              name if progress else None)}
     if processes > 1:
-        rows[f"shipped ({shipped_t.name})"]["onnxruntime_processes"] = time_processes(
+        rows[name]["onnxruntime_processes"] = time_processes(
             stream, processes, 1, refine=False, expected=_stream_landmarks(shipped_o, stream))
     refined_t = LandmarkDetector.from_pretrained(threads=threads)
     if refined_t.refiner is not None:

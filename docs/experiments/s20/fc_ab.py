@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import torch
-from ledgepose.models.landmark_net import LandmarkNet, count_parameters
+from ledgepose.models.landmark_net import LandmarkNet, LandmarkNetConfig, count_parameters
 
 from ledgepose.bench.landmarks import (
     DEFAULT_EMPTY,
@@ -28,7 +28,7 @@ from ledgepose.bench.landmarks import (
     make_scenes,
     score_detector,
 )
-from ledgepose.landmarks import LandmarkDetector, load_weights
+from ledgepose.landmarks import LandmarkDetector
 
 
 def main() -> int:
@@ -48,9 +48,9 @@ def main() -> int:
     info = {"shipped": {}}
     for run in args.runs:
         blob = torch.load(Path(run) / "best.pt", map_location="cpu", weights_only=True)
-        state, cfg = load_weights(Path(run) / "best.pt")
+        cfg = LandmarkNetConfig(**blob["config"])
         net = LandmarkNet(cfg)
-        net.load_state_dict({k: v for k, v in state.items() if k != "n_averaged"})
+        net.load_state_dict({k: v for k, v in blob["model"].items() if k != "n_averaged"})
         nets[run] = net
         info[run] = {"epoch": blob["epoch"], "val": blob["metrics"], "fc": cfg.fc_features}
     out = {}
