@@ -646,7 +646,10 @@ class LedgePoseEstimator:
         if edges is None or camera is None:
             return None
         # the nadir side orders the patch's rows: the principal point, as in training
-        return feats, strip_patch(frame, edges, (camera.cx, camera.cy))
+        nadir = (camera.cx, camera.cy)
+        make = getattr(self.verifier, "patch", None)
+        return feats, make(frame, edges, nadir) if callable(make) \
+            else strip_patch(frame, edges, nadir)
 
     def _geometry_config(self, camera: Camera | None, altitude_m: float | None) -> Any:
         """The geometry config of one frame: with the pair search's alternatives when the

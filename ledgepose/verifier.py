@@ -52,7 +52,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FEATURES", "PATCH_HW", "pose_features", "strip_patch", "PoseVerifier",
+__all__ = ["FEATURES", "PATCH_HW", "STRIP_CONTEXT", "WIDE_CONTEXT", "pose_features",
+           "strip_patch", "PoseVerifier",
            "PatchPoseVerifier", "load_verifier", "default_verifier", "ship_verifier"]
 
 _TERMS = ("centrality", "coverage", "prior", "width", "fit", "contrast", "homogeneity", "sides")
@@ -238,15 +239,23 @@ class PoseVerifier:
 #: ``(rows, cols)`` of a pose's strip patch (:func:`strip_patch`).
 PATCH_HW: tuple[int, int] = (40, 32)
 
+#: ``(k, px)`` context of the strip patch: ``k w + px`` pixels beyond each edge.
+STRIP_CONTEXT: tuple[float, float] = (2.0, 8.0)
+
+#: The wide patch's context (a second patch channel of a verifier trained with ``--wide``).
+WIDE_CONTEXT: tuple[float, float] = (6.0, 24.0)
+
 
 def strip_patch(frame: np.ndarray, edges: Any, nadir_px: Any,
-                hw: tuple[int, int] = PATCH_HW) -> np.ndarray:
+                hw: tuple[int, int] = PATCH_HW,
+                context: tuple[float, float] = STRIP_CONTEXT) -> np.ndarray:
     """``(rows, cols)`` float32 strip patch of a pose: ``frame`` resampled (bilinear, border
     replicated) into the pose's own frame, so that every pose looks alike whatever its
     angle, length and width.
 
-    Columns run along the overlap of the two edges; rows run across them, from ``2 w + 8``
-    px beyond one edge to as far beyond the other (``w`` the pixel width), starting on the
+    Columns run along the overlap of the two edges; rows run across them, from ``k w + px``
+    pixels beyond one edge to as far beyond the other (``w`` the pixel width, ``(k, px) =
+    context``, by default ``2 w + 8``), starting on the
     side that faces ``nadir_px`` (so a wall, which a nadir camera sees on the far side, is
     always in the lower rows). The values are the frame's own (not normalised; the patch
     verifier standardises each patch, so the frame's units do not matter).
@@ -257,6 +266,9 @@ def strip_patch(frame: np.ndarray, edges: Any, nadir_px: Any,
             geometry stage's ``edges_raw``).
         nadir_px: ``(u, v)`` of the nadir point in the same pixels (for a level camera the
             principal point).
+        hw: ``(rows, cols)`` of the patch.
+        context: ``(k, px)``: the rows reach ``k w + px`` pixels beyond each edge
+            (:data:`STRIP_CONTEXT`; :data:`WIDE_CONTEXT` for the wide patch).
     """
     from ledgepose.geometry.ranker import sample_strips
 
@@ -275,7 +287,7 @@ def strip_patch(frame: np.ndarray, edges: Any, nadir_px: Any,
     if s1 - s0 < 4:  # edges that barely overlap: their whole extent
         s0, s1 = s.min(), s.max()
     lo, hi = rho.min(), rho.max()
-    margin = 2.0 * max(hi - lo, 1.0) + 8.0
+    margin = float(context[0]) * max(hi - lo, 1.0) + float(context[1])
     r = np.linspace(lo - margin, hi + margin, rows)
     if n @ np.asarray(nadir_px, np.float64).reshape(2) > 0.5 * (lo + hi):
         r = r[::-1]
@@ -284,10 +296,16 @@ def strip_patch(frame: np.ndarray, edges: Any, nadir_px: Any,
 
 def standardize_patches(patches: np.ndarray) -> np.ndarray:
     """``(N, rows, cols)`` strip patches -> ``(N, 1, rows, cols)`` float32, each to zero mean
-    and unit standard deviation (+ 1e-3): the patch verifier's input."""
+    and unit standard deviation (+ 1e-3): the patch verifier's input; ``(N, C, rows,
+    cols)`` (one channel per context) -> the same shape, each channel on its own."""
     p = np.asarray(patches, np.float32)
-    p = p - p.mean(axis=(1, 2), keepdims=True)
-    return (p / (p.std(axis=(1, 2), keepdims=True) + 1e-3))[:, None]
+    if p.ndim == 3:
+        p = p[:, None]
+    if p.ndim != 4:
+        raise ValueError(f"patches must have shape (N, rows, cols) or (N, C, rows, cols), "
+                         f"got {p.shape}")
+    p = p - p.mean(axis=(2, 3), keepdims=True)
+    return p / (p.std(axis=(2, 3), keepdims=True) + 1e-3)
 
 
 class PatchPoseVerifier:
@@ -308,6 +326,10 @@ class PatchPoseVerifier:
         threshold: as :class:`PoseVerifier`'s.
         meta: the training recipe and measured numbers (kept in the file).
         companion: optional :class:`PoseVerifier` combined as above (kept in the file).
+        contexts: the strip contexts ``(k, px)`` the networks read, one patch channel
+            each (:meth:`patch`): ``(STRIP_CONTEXT,)`` (default, files from before the
+            wide patch) or ``(STRIP_CONTEXT, WIDE_CONTEXT)`` (``train pose-verifier
+            --wide``).
         runtime: ``"onnx"`` (default): the networks run in onnxruntime, one thread,
             exported to one graph on the first call (about 5 x faster than torch eager on
             one pose: the pipeline scores one or two per frame); ``"torch"``: eager torch.
@@ -320,7 +342,8 @@ class PatchPoseVerifier:
 
     def __init__(self, nets: list[Any], mean: Any, std: Any, threshold: float = 0.5,
                  meta: dict[str, Any] | None = None,
-                 companion: PoseVerifier | None = None, runtime: str = "onnx") -> None:
+                 companion: PoseVerifier | None = None, runtime: str = "onnx",
+                 contexts: Any = (STRIP_CONTEXT,)) -> None:
         if companion is not None and not isinstance(companion, PoseVerifier):
             raise TypeError(f"companion must be a PoseVerifier or None, got "
                             f"{type(companion).__name__}")
@@ -338,16 +361,33 @@ class PatchPoseVerifier:
                              f"{self.std.shape}; expected ({len(FEATURES)},)")
         self.threshold = _threshold(threshold)
         self.meta = meta or {}
+        try:
+            self.contexts = tuple((float(k), float(px)) for k, px in contexts)
+        except (TypeError, ValueError):
+            raise ValueError(f"contexts must be (k, px) pairs, got {contexts!r}") from None
+        if not self.contexts:
+            raise ValueError("contexts must name at least one (k, px) strip context")
+        chans = {int(net.config.get("in_channels", 1)) for net in self.nets}
+        if chans != {len(self.contexts)}:
+            raise ValueError(f"the networks read {sorted(chans)} patch channel(s) but "
+                             f"{len(self.contexts)} context(s) were given")
 
     @property
     def members(self) -> int:
         """How many networks the verifier averages."""
         return len(self.nets)
 
+    def patch(self, frame: np.ndarray, edges: Any, nadir_px: Any) -> np.ndarray:
+        """What the networks read of one pose (:func:`strip_patch` at each of
+        :attr:`contexts`): ``(rows, cols)`` for one context, ``(C, rows, cols)`` for more."""
+        ps = [strip_patch(frame, edges, nadir_px, PATCH_HW, c) for c in self.contexts]
+        return ps[0] if len(ps) == 1 else np.stack(ps)
+
     def __call__(self, x: np.ndarray, patches: np.ndarray) -> np.ndarray:
         """Probability that each pose is right (the mean over the networks, with a
         companion its geometric mean with the companion's): ``(N, F)`` features + ``(N,
-        rows, cols)`` patches (:func:`strip_patch`) -> ``(N,)``; ``(F,)`` + ``(rows, cols)``
+        rows, cols)`` patches (:func:`strip_patch`; ``(N, C, rows, cols)`` with several
+        :attr:`contexts`, as :meth:`patch` gives) -> ``(N,)``; ``(F,)`` + one pose's patch
         -> scalar."""
         import torch
 
@@ -356,6 +396,9 @@ class PatchPoseVerifier:
         z = ((np.atleast_2d(x) - self.mean) / self.std).astype(np.float32)
         p = np.asarray(patches, np.float32)
         pt = standardize_patches(p[None] if one else p)
+        if pt.shape[1:] != (len(self.contexts), *PATCH_HW):
+            raise ValueError(f"patches must be {len(self.contexts)} channel(s) of "
+                             f"{PATCH_HW} per pose, got shape {p.shape}")
         runner = self._onnx() if self.runtime == "onnx" else None
         if runner is not None:
             out = runner.run({"patches": pt, "features": z})[0].astype(np.float64)
@@ -385,7 +428,8 @@ class PatchPoseVerifier:
             try:
                 with tempfile.TemporaryDirectory(prefix="ledgepose-verifier-") as tmp:
                     path = export_onnx(self._ensemble(), Path(tmp) / "pose_verifier.onnx",
-                                       (1, 1, *PATCH_HW), input_name="patches",
+                                       (1, len(self.contexts), *PATCH_HW),
+                                       input_name="patches",
                                        output_names=("probability",),
                                        more_inputs={"features": (1, len(FEATURES))})
                     self._runner = OnnxRunner(path, threads=1)
@@ -404,7 +448,8 @@ class PatchPoseVerifier:
                     "state_dicts": [net.state_dict() for net in self.nets],
                     "mean": self.mean.tolist(), "std": self.std.tolist(),
                     "threshold": self.threshold, "meta": self.meta,
-                    "companion": None if self.companion is None else self.companion.to_dict()},
+                    "companion": None if self.companion is None else self.companion.to_dict(),
+                    "contexts": [list(c) for c in self.contexts]},
                    path)
 
     @classmethod
@@ -420,12 +465,16 @@ class PatchPoseVerifier:
         nets = []
         for sd in d["state_dicts"]:
             net = PoseVerifierNet(cfg["n_features"], tuple(cfg["channels"]), cfg["hidden"],
-                                  cfg.get("dropout", 0.1))
+                                  cfg.get("dropout", 0.1), cfg.get("in_channels", 1))
             net.load_state_dict(sd)
             nets.append(net)
         comp = d.get("companion")
-        return cls(nets, d["mean"], d["std"], float(d.get("threshold", 0.5)), d.get("meta"),
-                   None if comp is None else PoseVerifier.from_dict(comp))
+        try:
+            return cls(nets, d["mean"], d["std"], float(d.get("threshold", 0.5)), d.get("meta"),
+                       None if comp is None else PoseVerifier.from_dict(comp),
+                       contexts=d.get("contexts", [STRIP_CONTEXT]))
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
 
 
 def load_verifier(path: str | Path) -> PoseVerifier | PatchPoseVerifier:
@@ -465,6 +514,7 @@ def ship_verifier(path: str | Path, out_dir: str | Path | None = None) -> Path:
         fields["hidden"] = verifier.hidden
     else:
         fields["patch_hw"] = list(PATCH_HW)
+        fields["contexts"] = [list(c) for c in verifier.contexts]
         fields["network"] = verifier.nets[0].config
         fields["companion_members"] = None if verifier.companion is None \
             else verifier.companion.members

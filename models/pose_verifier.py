@@ -38,24 +38,28 @@ class PoseVerifierNet(nn.Module):
         channels: widths of the three convolutions.
         hidden: width of the fully connected layer.
         dropout: dropout after FC1 while training.
+        in_channels: patch channels: one per strip context the verifier reads (1: the
+            strip patch; 2: it and the wide patch, see
+            :attr:`ledgepose.verifier.PatchPoseVerifier.contexts`).
     """
 
     def __init__(self, n_features: int, channels: tuple[int, int, int] = (16, 32, 64),
-                 hidden: int = 64, dropout: float = 0.1) -> None:
+                 hidden: int = 64, dropout: float = 0.1, in_channels: int = 1) -> None:
         super().__init__()
         c1, c2, c3 = (int(c) for c in channels)
         self.config = {"n_features": int(n_features), "channels": [c1, c2, c3],
-                       "hidden": int(hidden), "dropout": float(dropout)}
+                       "hidden": int(hidden), "dropout": float(dropout),
+                       "in_channels": int(in_channels)}
         self.conv = nn.Sequential(
-            nn.Conv2d(1, c1, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(int(in_channels), c1, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
             nn.Conv2d(c1, c2, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
             nn.Conv2d(c2, c3, 3, padding=1), nn.ReLU())
         self.head = nn.Sequential(nn.Linear(c3 + int(n_features), int(hidden)), nn.ReLU(),
                                   nn.Dropout(float(dropout)), nn.Linear(int(hidden), 1))
 
     def forward(self, patches: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
-        """``(B, 1, rows, cols)`` (or ``(B, rows, cols)``) normalised patches + ``(B, F)``
-        normalised features -> ``(B,)`` logits."""
+        """``(B, C, rows, cols)`` (or ``(B, rows, cols)`` for one channel) normalised
+        patches + ``(B, F)`` normalised features -> ``(B,)`` logits."""
         if patches.dim() == 3:
             patches = patches[:, None]
         z = self.conv(patches).mean(dim=(2, 3))

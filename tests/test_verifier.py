@@ -597,13 +597,14 @@ def test_patch_verifier_runs_alike_in_onnxruntime_and_torch():
     assert isinstance(v, PatchPoseVerifier) and v.runtime == "onnx"
     rng = np.random.default_rng(3)
     x = v.mean + 0.7 * v.std * rng.normal(size=(40, len(FEATURES)))
-    rows = np.linspace(-1.0, 1.0, PATCH_HW[0])[None, :, None]
-    patches = 1200.0 + 40.0 * np.tanh(rng.normal(1.0, 2.0, (40, 1, 1)) * rows) \
-        + rng.normal(0.0, 2.0, (40, *PATCH_HW))
+    c = len(v.contexts)   # the shipped file reads the strip and the wide patch
+    rows = np.linspace(-1.0, 1.0, PATCH_HW[0])[None, None, :, None]
+    patches = 1200.0 + 40.0 * np.tanh(rng.normal(1.0, 2.0, (40, c, 1, 1)) * rows) \
+        + rng.normal(0.0, 2.0, (40, c, *PATCH_HW))
     onnx_p = v(x, patches)
     one = v(x[0], patches[0])
     fresh = PatchPoseVerifier(v.nets, v.mean, v.std, v.threshold, companion=v.companion,
-                              runtime="torch")
+                              runtime="torch", contexts=v.contexts)
     torch_p = fresh(x, patches)
     assert onnx_p.shape == (40,) and 0.05 < onnx_p.std()  # not all saturated
     np.testing.assert_allclose(onnx_p, torch_p, atol=1e-6)
@@ -620,7 +621,8 @@ def test_patch_verifier_falls_back_to_torch_when_the_export_fails(monkeypatch):
     from ledgepose.verifier import PatchPoseVerifier
 
     v = default_verifier()
-    fresh = PatchPoseVerifier(v.nets, v.mean, v.std, v.threshold, companion=v.companion)
+    fresh = PatchPoseVerifier(v.nets, v.mean, v.std, v.threshold, companion=v.companion,
+                              contexts=v.contexts)
 
     def broken(*args, **kwargs):
         raise RuntimeError("no exporter here")
@@ -628,12 +630,12 @@ def test_patch_verifier_falls_back_to_torch_when_the_export_fails(monkeypatch):
     monkeypatch.setattr(ledgepose.export, "export_onnx", broken)
     rng = np.random.default_rng(5)
     x = v.mean + 0.5 * v.std * rng.normal(size=(3, len(FEATURES)))
-    patches = 1200.0 + rng.normal(0.0, 5.0, (3, *PATCH_HW))
+    patches = 1200.0 + rng.normal(0.0, 5.0, (3, len(v.contexts), *PATCH_HW))
     with pytest.warns(RuntimeWarning, match="no exporter here"):
         got = fresh(x, patches)
     assert fresh.runtime == "torch"
     ref = PatchPoseVerifier(v.nets, v.mean, v.std, v.threshold, companion=v.companion,
-                            runtime="torch")(x, patches)
+                            runtime="torch", contexts=v.contexts)(x, patches)
     np.testing.assert_allclose(got, ref, atol=1e-12)
 
 
@@ -744,3 +746,169 @@ def test_train_cli_patch_fits_ships_a_torch_file_and_replaces_the_json(tmp_path,
     assert dst.name == "pose_verifier.pt" and man["pose_verifier"]["file"] == dst.name
     assert not (wdir / "pose_verifier.json").exists()
     _loads_then_fails_when_damaged(monkeypatch, wdir, dst, PatchPoseVerifier)
+
+
+# ------------------------------------------- the wide patch (a second context channel)
+
+
+def test_strip_patch_context_sets_how_far_its_rows_reach():
+    import cv2
+
+    from ledgepose.verifier import PATCH_HW, STRIP_CONTEXT, WIDE_CONTEXT, strip_patch
+
+    frame = np.zeros((300, 300), np.float32)
+    frame[150:161, :] = 10.0
+    frame[100:120, :] = 4.0   # a band well beyond the strip patch's reach
+    frame = cv2.GaussianBlur(frame, (0, 0), 2.0)
+    edges = np.array([[100.0, 150.0, 200.0, 150.0], [200.0, 160.0, 100.0, 160.0]])
+    nadir = (150.0, 5.0)
+    assert np.array_equal(strip_patch(frame, edges, nadir),
+                          strip_patch(frame, edges, nadir, context=STRIP_CONTEXT))
+    wide = strip_patch(frame, edges, nadir, context=WIDE_CONTEXT)
+    k, px = WIDE_CONTEXT
+    reach = k * 10 + px   # 84 px beyond each edge of the 10 px strip
+    rows = np.linspace(150 - reach, 160 + reach, PATCH_HW[0])
+    np.testing.assert_allclose(wide[:, 16], np.interp(rows, np.arange(300), frame[:, 150]),
+                               atol=1e-4)
+    # the far band (rows 100-119) shows in the wide patch; the strip patch stops at row 122
+    assert wide[np.argmin(np.abs(rows - 110.0)), 16] == pytest.approx(4.0, abs=0.05)
+    assert wide[:, 16].max() > 9.0
+
+
+def _two_context_verifier(seed: int = 0):
+    import torch
+    from ledgepose.models.pose_verifier import PoseVerifierNet
+
+    from ledgepose.verifier import STRIP_CONTEXT, WIDE_CONTEXT, PatchPoseVerifier
+
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    f = len(FEATURES)
+    return PatchPoseVerifier([PoseVerifierNet(f, in_channels=2) for _ in range(2)],
+                             rng.normal(size=f), rng.uniform(0.5, 2, f), 0.55,
+                             contexts=(STRIP_CONTEXT, WIDE_CONTEXT))
+
+
+def test_two_context_verifier_reads_both_patches_round_trips_and_names_bad_input(tmp_path):
+    import torch
+
+    from ledgepose.verifier import (
+        PATCH_HW,
+        STRIP_CONTEXT,
+        WIDE_CONTEXT,
+        PatchPoseVerifier,
+        load_verifier,
+        strip_patch,
+    )
+
+    v = _two_context_verifier()
+    rng = np.random.default_rng(4)
+    frame = rng.normal(300.0, 5.0, (120, 160)).astype(np.float32)
+    edges = np.array([[20.0, 50.0, 140.0, 55.0], [20.0, 60.0, 140.0, 65.0]])
+    p = v.patch(frame, edges, (80.0, 110.0))
+    assert p.shape == (2, *PATCH_HW)
+    for c, ctx in enumerate((STRIP_CONTEXT, WIDE_CONTEXT)):
+        np.testing.assert_array_equal(p[c], strip_patch(frame, edges, (80.0, 110.0),
+                                                        context=ctx))
+    x = rng.normal(size=(4, len(FEATURES)))
+    ps = rng.normal(size=(4, 2, *PATCH_HW)).astype(np.float32)
+    prob = v(x, ps)   # onnxruntime
+    torch_v = PatchPoseVerifier(v.nets, v.mean, v.std, v.threshold, runtime="torch",
+                                contexts=v.contexts)
+    np.testing.assert_allclose(prob, torch_v(x, ps), atol=1e-6)
+    assert v(x[2], ps[2]) == pytest.approx(prob[2], abs=1e-6)
+    # each channel is standardised on its own: scaling one leaves the probability
+    scaled = ps.copy()
+    scaled[:, 1] = 3.0 * scaled[:, 1] + 7.0
+    np.testing.assert_allclose(v(x, scaled), prob, rtol=1e-4)
+    path = tmp_path / "wide.pt"
+    v.save(path)
+    back = load_verifier(path)
+    assert back.contexts == v.contexts and back.nets[0].config["in_channels"] == 2
+    np.testing.assert_allclose(back(x, ps), prob, rtol=1e-6)
+    with pytest.raises(ValueError, match=r"2 channel\(s\)"):
+        v(x, ps[:, 0])   # one channel for a two-context verifier
+    with pytest.raises(ValueError, match=r"networks read \[2\] patch channel"):
+        PatchPoseVerifier(v.nets, v.mean, v.std, contexts=(STRIP_CONTEXT,))
+    with pytest.raises(ValueError, match="contexts"):
+        PatchPoseVerifier(v.nets, v.mean, v.std, contexts=(1.0, 2.0))
+    d = torch.load(path, weights_only=True)
+    d["contexts"] = [list(STRIP_CONTEXT)]
+    torch.save(d, path)
+    with pytest.raises(ValueError, match="wide.pt"):
+        load_verifier(path)
+
+
+class _RecordingTwoPatch(_Recording):
+    """A two-context patch verifier double: it makes its own patches (``patch``)."""
+
+    needs_patch = True
+
+    def patch(self, frame, edges, nadir_px):
+        from ledgepose.verifier import STRIP_CONTEXT, WIDE_CONTEXT, strip_patch
+
+        return np.stack([strip_patch(frame, edges, nadir_px, context=c)
+                         for c in (STRIP_CONTEXT, WIDE_CONTEXT)])
+
+    def __call__(self, x, patch):
+        self.calls += 1
+        self.seen += list(zip(np.atleast_2d(x), np.asarray(patch).reshape(-1, 2, *PATCH_HW),
+                              strict=True))
+        return np.full(len(np.atleast_2d(x)), self.prob)
+
+
+def test_pipeline_gives_a_two_context_verifier_its_own_patches(scene):
+    from ledgepose.verifier import WIDE_CONTEXT, strip_patch
+
+    rec = _RecordingTwoPatch(0.9)
+    pose, dbg = LedgePoseEstimator(_oracle(scene), verifier=rec)(
+        scene.frame, camera=scene.camera, altitude_m=scene.altitude_m, return_debug=True)
+    assert pose.score == pytest.approx(0.9) and len(rec.seen) >= 1
+    _, p = rec.seen[0]
+    nadir = (scene.camera.cx, scene.camera.cy)
+    np.testing.assert_allclose(p[1], strip_patch(scene.frame, dbg.geometry[0]["edges_raw"],
+                                                 nadir, context=WIDE_CONTEXT), rtol=1e-6)
+
+
+def test_fit_patch_verifier_reads_the_second_channel_and_checks_the_contexts():
+    from ledgepose.train.pose_verifier import choose_threshold, fit_patch_verifier, rates_at
+    from ledgepose.verifier import STRIP_CONTEXT, WIDE_CONTEXT
+
+    def two(d, seed):
+        rng = np.random.default_rng(seed)
+        one = _toy_patches(d, seed)
+        # the signal only in the second channel: the first is noise
+        noise = rng.normal(size=one["patch"].shape).astype(np.float32)
+        return dict(one, patch=np.stack([noise, one["patch"]], 1))
+
+    tr, va = two(_toy(300, 0), 2), two(_toy(200, 1), 3)
+    ctx = (STRIP_CONTEXT, WIDE_CONTEXT)
+    v = fit_patch_verifier(tr, members=1, epochs=12, progress=False, contexts=ctx)
+    assert v.contexts == ctx
+    s = v(va["features"], va["patch"])
+    right = (va["label"][0::2] & va["positive"]).sum() / va["positive"].sum()
+    success, false = rates_at(s, va, choose_threshold(s, va, 0.02))
+    assert false <= 0.02 and success >= 0.7 * right
+    # the same fit on the first (noise) channel alone learns next to nothing
+    first = fit_patch_verifier(dict(tr, patch=tr["patch"][:, 0]), members=1, epochs=12,
+                               progress=False)
+    s1 = first(va["features"], va["patch"][:, 0])
+    assert rates_at(s1, va, choose_threshold(s1, va, 0.02))[0] < 0.5 * success
+    with pytest.raises(ValueError, match=r"2 channel\(s\) but 1 context"):
+        fit_patch_verifier(tr, members=1, epochs=1, progress=False)
+
+
+def test_train_cli_wide_needs_patch_and_writes_a_two_context_verifier(tmp_path, capsys):
+    from ledgepose.train.pose_verifier import cli
+    from ledgepose.verifier import WIDE_CONTEXT, PatchPoseVerifier
+
+    base = ["--n", "12", "--negatives", "12", "--seed", "830300", "--val-n", "10",
+            "--val-negatives", "10", "--val-seed", "831300", "--members", "1",
+            "--epochs", "50"]
+    assert cli([*base, "--wide"]) == 2
+    assert "--wide needs --patch" in capsys.readouterr().out
+    out = tmp_path / "w.pt"
+    assert cli([*base, "--patch", "--wide", "--patch-epochs", "2", "--patch-members", "1",
+                "--out", str(out)]) == 0
+    v = PatchPoseVerifier.load(out)
+    assert v.contexts[1] == WIDE_CONTEXT and v.nets[0].config["in_channels"] == 2

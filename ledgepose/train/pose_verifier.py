@@ -1,7 +1,7 @@
 """Training of the pose verifier (:mod:`ledgepose.verifier`).
 
 ``ledgepose train pose-verifier [--n N --negatives M --seed S] [--val-n ...] [--members K]
-[--patch [--patch-members P] [--patch-epochs E]] [--alternatives K] [--workers W]
+[--patch [--wide] [--patch-members P] [--patch-epochs E]] [--alternatives K] [--workers W]
 [--cache F.npz] [--out F]``:
 
 1. renders ``N`` frames with a ledge and ``M`` without (``render_scene(S + i)``, every
@@ -59,13 +59,14 @@ PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80", "flir-lep
 def collect(n: int, negatives: int, seed: int, estimator: Any = None,
             presets: tuple[str, ...] = PRESETS, progress: bool = True, workers: int = 1,
             patches: bool = False, detector: str | Path | None = None,
-            alternatives: int = 1) -> dict[str, np.ndarray]:
+            alternatives: int = 1, contexts: Any = None) -> dict[str, np.ndarray]:
     """Poses of rendered frames (``render_scene(seed + i, preset=presets[i % len(presets)],
     negative=i >= n)``): ``features (R, F)``, ``label (R,)`` (right pose), ``frame (R,)``,
     ``rank (R,)`` (the box's), ``alt (R,)`` (which of the box's pairs: 0 the pair search's
     best, up to ``alternatives - 1``), ``raw (R,)`` (detector x geometry score), with
     ``patches`` also ``patch (R, rows, cols)`` (:func:`ledgepose.verifier.strip_patch`,
-    float32), and per frame ``positive (n + negatives,)``.
+    float32; with several ``contexts`` ``(R, C, rows, cols)``, one channel per ``(k, px)``
+    context, default the strip patch's alone), and per frame ``positive (n + negatives,)``.
 
     ``workers > 1`` splits the frames between that many spawned processes (each with its own
     shipped estimator on one thread; ``estimator`` must then be ``None``); the result is the
@@ -84,8 +85,8 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
         # worker loads the shipped estimator on one thread
         chunks = [list(range(a, min(a + _CHUNK, total))) for a in range(0, total, _CHUNK)]
         rows, t0 = [], time.time()
-        jobs = [(fs, n, seed, None, presets, False, patches, detector, alternatives)
-                for fs in chunks]
+        jobs = [(fs, n, seed, None, presets, False, patches, detector, alternatives,
+                 contexts) for fs in chunks]
         for k, part in enumerate(spawn_map(_collect_frames, jobs, workers), 1):
             rows += part
             if progress and (k % 5 == 0 or k == len(chunks)):
@@ -93,7 +94,7 @@ def collect(n: int, negatives: int, seed: int, estimator: Any = None,
                       f"{time.time() - t0:.0f} s", flush=True)
     else:
         rows = _collect_frames(range(total), n, seed, estimator, presets, progress, patches,
-                               detector, alternatives)
+                               detector, alternatives, contexts)
     if not rows:
         raise ValueError("no poses were collected")
     feats, labels, frames, ranks, alts, raws, strips = zip(*rows, strict=True)
@@ -127,12 +128,15 @@ def candidate_estimator(detector: str | Path | None = None, threads: int = 1,
 
 def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
                     presets: tuple[str, ...], progress: bool, patches: bool = False,
-                    detector: str | Path | None = None, alternatives: int = 1) -> list[tuple]:
+                    detector: str | Path | None = None, alternatives: int = 1,
+                    contexts: Any = None) -> list[tuple]:
     """``(features, right, frame, rank, alt, raw score, strip patch or None)`` of each pose
     of the frames ``frames`` (``estimator``: one from :func:`candidate_estimator`)."""
     from ledgepose.pipeline import box_poses
     from ledgepose.synth.thermal import render_scene
-    from ledgepose.verifier import pose_features, strip_patch
+    from ledgepose.verifier import STRIP_CONTEXT, pose_features, strip_patch
+
+    ctx = [tuple(c) for c in contexts] if contexts else [STRIP_CONTEXT]
 
     if estimator is None:
         estimator = candidate_estimator(detector, threads=1, alternatives=alternatives)
@@ -155,8 +159,11 @@ def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
                     continue
                 right = sc.ledge is not None and pose_is_right(
                     p.orientation_deg, p.width_m, sc.ledge.orientation_deg, sc.ledge.width_m)
-                strip = strip_patch(sc.frame, edges, (sc.camera.cx, sc.camera.cy)) \
-                    if patches else None
+                strip = None
+                if patches:
+                    nadir = (sc.camera.cx, sc.camera.cy)
+                    ps = [strip_patch(sc.frame, edges, nadir, context=c) for c in ctx]
+                    strip = ps[0] if len(ps) == 1 else np.stack(ps)
                 rows.append((x, right, f, r, a, float(p.score), strip))
         if progress and done % 250 == 0:
             print(f"  {done}/{len(frames)} frames, {len(rows)} poses, {time.time() - t0:.0f} s",
@@ -198,18 +205,25 @@ def fit_verifier(data: dict[str, np.ndarray], hidden: int = 16, epochs: int = 15
 def fit_patch_verifier(data: dict[str, np.ndarray], members: int = 3, epochs: int = 30,
                        lr: float = 2e-3, weight_decay: float = 1e-3, batch: int = 256,
                        seed: int = 0, workers: int = 1, meta: dict[str, Any] | None = None,
-                       progress: bool = True, companion: Any = None) -> Any:
+                       progress: bool = True, companion: Any = None,
+                       contexts: Any = None) -> Any:
     """A :class:`ledgepose.verifier.PatchPoseVerifier` fitted to collected poses with
     patches (``collect(..., patches=True)``): ``members`` networks (seeds ``seed``, ``seed +
     1``, ...), each by AdamW with a one-cycle schedule (peak ``lr``) on the logistic loss
     for ``epochs`` passes, the patches flipped along the edges at random; ``workers``
     spawned processes fit members side by side (the same networks as one process);
     ``companion`` (a feature verifier, :func:`fit_verifier`) is combined with them (see
-    :class:`ledgepose.verifier.PatchPoseVerifier`). The threshold stays 0.5 until
-    :func:`choose_threshold`."""
+    :class:`ledgepose.verifier.PatchPoseVerifier`). ``contexts``: the strip contexts the
+    patches were collected at (one channel each; default the strip patch's alone). The
+    threshold stays 0.5 until :func:`choose_threshold`."""
     from ledgepose.models.pose_verifier import PoseVerifierNet
-    from ledgepose.verifier import PatchPoseVerifier
+    from ledgepose.verifier import STRIP_CONTEXT, PatchPoseVerifier
 
+    contexts = [tuple(c) for c in contexts] if contexts else [STRIP_CONTEXT]
+    chans = 1 if data.get("patch") is None or data["patch"].ndim == 3 else data["patch"].shape[1]
+    if chans != len(contexts):
+        raise ValueError(f"the patches have {chans} channel(s) but {len(contexts)} "
+                         f"context(s) were given")
     if not (isinstance(members, int) and members >= 1):
         raise ValueError(f"members must be an integer >= 1, got {members!r}")
     if "patch" not in data:
@@ -227,10 +241,11 @@ def fit_patch_verifier(data: dict[str, np.ndarray], members: int = 3, epochs: in
     nets = []
     for cfg, sd in states:
         net = PoseVerifierNet(cfg["n_features"], tuple(cfg["channels"]), cfg["hidden"],
-                              cfg["dropout"])
+                              cfg["dropout"], cfg["in_channels"])
         net.load_state_dict(sd)
         nets.append(net)
-    return PatchPoseVerifier(nets, mean, std, meta=meta, companion=companion)
+    return PatchPoseVerifier(nets, mean, std, meta=meta, companion=companion,
+                             contexts=contexts)
 
 
 def _fit_patch_member(x: np.ndarray, patch: np.ndarray, label: np.ndarray, mean: np.ndarray,
@@ -245,7 +260,7 @@ def _fit_patch_member(x: np.ndarray, patch: np.ndarray, label: np.ndarray, mean:
     feats = torch.tensor((x - mean) / std, dtype=torch.float32)
     pt = torch.from_numpy(standardize_patches(patch))
     y = torch.tensor(np.asarray(label, np.float32))
-    net = PoseVerifierNet(feats.shape[1])
+    net = PoseVerifierNet(feats.shape[1], in_channels=pt.shape[1])
     opt = torch.optim.AdamW(net.parameters(), lr, weight_decay=weight_decay)  # lr: OneCycle's
     per_epoch = (len(y) + batch - 1) // batch
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, lr, total_steps=epochs * per_epoch)
@@ -341,6 +356,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--patch-members", type=int, default=4,
                    help="patch networks averaged; the --members perceptrons are combined "
                         "with them (geometric mean of the two probabilities)")
+    p.add_argument("--wide", action="store_true",
+                   help="with --patch: the networks also read each pose's wide patch (6 w + "
+                        "24 px of context beyond each edge, against the strip patch's 2 w + 8)"
+                        " as a second channel")
     p.add_argument("--presets", default=",".join(PRESETS),
                    help="camera presets the frames cycle through (default: all five)")
     p.add_argument("--max-false", type=float, default=0.02,
@@ -388,6 +407,7 @@ def _collect_cached(args: argparse.Namespace, detector_sha256: str | None = None
                     ) -> tuple[dict[str, np.ndarray], ...]:
     key = (f"{args.n}-{args.negatives}-{args.seed}-{args.val_n}-{args.val_negatives}-"
            f"{args.val_seed}-{args.presets}" + ("-patch" if args.patch else "")
+           + ("-wide" if args.wide else "")
            + (f"-alt{args.alternatives}" if args.alternatives > 1 else "")
            + "-source-" + poses_source(detector_sha256))
     cache = Path(args.cache) if args.cache else None
@@ -403,17 +423,25 @@ def _collect_cached(args: argparse.Namespace, detector_sha256: str | None = None
     det = None if est is not None else args.detector  # the workers load it themselves
     print(f"collecting poses of {args.n} + {args.negatives} training frames", flush=True)
     presets = tuple(args.presets.split(","))
+    ctx = _contexts(args)
     tr = collect(args.n, args.negatives, args.seed, est, presets, workers=args.workers,
-                 patches=args.patch, detector=det, alternatives=args.alternatives)
+                 patches=args.patch, detector=det, alternatives=args.alternatives,
+                 contexts=ctx)
     print(f"collecting poses of {args.val_n} + {args.val_negatives} validation frames",
           flush=True)
     va = collect(args.val_n, args.val_negatives, args.val_seed, est, presets,
                  workers=args.workers, patches=args.patch, detector=det,
-                 alternatives=args.alternatives)
+                 alternatives=args.alternatives, contexts=ctx)
     if cache is not None:
         np.savez(cache, key=key, **{f"tr_{k}": v for k, v in tr.items()},
                  **{f"va_{k}": v for k, v in va.items()})
     return tr, va
+
+
+def _contexts(args: argparse.Namespace) -> list[tuple[float, float]]:
+    from ledgepose.verifier import STRIP_CONTEXT, WIDE_CONTEXT
+
+    return [STRIP_CONTEXT, WIDE_CONTEXT] if args.wide else [STRIP_CONTEXT]
 
 
 def cli(argv: list[str]) -> int:
@@ -443,6 +471,10 @@ def cli(argv: list[str]) -> int:
     if args.patch and (args.patch_epochs < 1 or args.patch_members < 1):
         print(f"ledgepose train pose-verifier: --patch-epochs and --patch-members must be at "
               f"least 1, got {args.patch_epochs} and {args.patch_members}")
+        return 2
+    if args.wide and not args.patch:
+        print("ledgepose train pose-verifier: --wide needs --patch (the wide patch is read by "
+              "the patch networks)")
         return 2
     if args.out and (Path(args.out).suffix == ".json") == args.patch:
         print(f"ledgepose train pose-verifier: --out {args.out}: the patch verifier is a torch "
@@ -481,7 +513,8 @@ def cli(argv: list[str]) -> int:
               flush=True)
         meta["patch_members"] = args.patch_members
         ver = fit_patch_verifier(tr, members=args.patch_members, epochs=args.patch_epochs,
-                                 workers=args.workers, meta=meta, companion=ver)
+                                 workers=args.workers, meta=meta, companion=ver,
+                                 contexts=_contexts(args))
         v_score = ver(va["features"], va["patch"])
     else:
         v_score = ver(va["features"])
