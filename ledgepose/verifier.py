@@ -36,6 +36,18 @@ perceptrons alone refit on the same poses and 37.2 % (2.5 %) for the earlier shi
 at <= 5 % and 10 % the gain is smaller (49.8 against 49.6 %, 56.8 against 56.2 %). The
 numbers of the shipped file are in its ``meta`` and in ``manifest.json``.
 
+**The wide patch** (``train pose-verifier --patch --wide``; shipped since 2026-12-20): the
+networks read a second channel, the same resampling with six widths and 24 px of context
+beyond each edge (:data:`WIDE_CONTEXT`), so that they see how far the surfaces beside the
+strip reach (a roof on one side and the ground on the other, or the same ground on both
+sides of a walkway or a road, the likeliest poses on frames without a ledge). On the
+pipeline's tuning frames (seed 800000, 300 + 300, the pipeline choosing between two pairs)
+it returned 153 right poses and 6 false against 142 and 10 for the strip patch alone; on
+500 + 2000 held-out frames (seed 880000, the best pair's poses) at 10 / 20 / 40 false poses
+it keeps 146 / 185 / 222 right poses against 91 / 146 / 190 (README, "Pose verifier").
+:attr:`PatchPoseVerifier.contexts` says which patches a file reads; files from before read
+the strip patch alone and load as they did.
+
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
 detector x geometry score. Shipped as the file the ``pose_verifier`` entry of
 ``models/weights/manifest.json`` names (``pose_verifier.pt``, a torch file read with

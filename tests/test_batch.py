@@ -343,10 +343,11 @@ def test_demo_runs_the_shipped_model(tmp_path, capsys):
             continue
         d = abs(r["pose"]["orientation_deg"] - truth["orientation_deg"]) % 180
         hits += min(d, 180 - d) < 2.0 and abs(r["pose"]["width_m"] / truth["width_m"] - 1) < 0.1
-    # Regression floor below the shipped model's measured level (6 of 8 at 2026-12-18 with
-    # the patch pose verifier: 6 poses, 5 right (frame_00's width is 12 % off), frame_02
-    # withheld, the negative rejected; the five-perceptron feature verifier before it: 4 of
-    # 8); the issue's target (>= 97 % success) is not met: see README "Pipeline end to end".
+    # Regression floor below the shipped model's measured level (6 of 8 at 2026-12-20 with
+    # the wide-patch pose verifier: 6 poses, 5 right (frame_00's width is 12 % off),
+    # frame_01 withheld, the negative rejected; 6 of 8 at 2026-12-18 with the strip patch
+    # alone (frame_02 withheld instead); the five-perceptron feature verifier: 4 of 8); the
+    # issue's target (>= 97 % success) is not met: see README "Pipeline end to end".
     assert hits >= 5, capsys.readouterr().out  # of 8 (7 ledges, 1 negative)
     assert len(list((out / "overlays").glob("*.png"))) == len(rows)
     assert "orient" in capsys.readouterr().out
