@@ -10,6 +10,7 @@ one that reads the shipped patch alone, same recipe, same poses.
 
 usage: python wide.py collect N NEG SEED OUT.npz [WORKERS]
        python wide.py fit TRAIN.npz VAL.npz [MEMBERS] [EPOCHS]
+       python wide.py collect3 ... / fit3 ...: also a third, wider patch (12 w + 48 px)
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ import torch
 from torch import nn
 
 WIDE_K, WIDE_PX = 6.0, 24.0
+WIDER = (12.0, 48.0)   # a third, wider context (the second round: `collect3`, `fit3`)
 
 
-def wide_patch(frame, edges, nadir_px, hw=(40, 32)):
+def wide_patch(frame, edges, nadir_px, hw=(40, 32), context=None):
     """strip_patch with 6 w + 24 px of context beyond each edge (same orientation rules)."""
     from ledgepose.geometry.ranker import sample_strips
 
@@ -43,14 +45,15 @@ def wide_patch(frame, edges, nadir_px, hw=(40, 32)):
     if s1 - s0 < 4:
         s0, s1 = s.min(), s.max()
     lo, hi = rho.min(), rho.max()
-    margin = WIDE_K * max(hi - lo, 1.0) + WIDE_PX
+    k, px = context or (WIDE_K, WIDE_PX)
+    margin = k * max(hi - lo, 1.0) + px
     r = np.linspace(lo - margin, hi + margin, rows)
     if n @ np.asarray(nadir_px, np.float64).reshape(2) > 0.5 * (lo + hi):
         r = r[::-1]
     return sample_strips(frame, t[None], np.linspace(s0, s1, cols)[None], r[None])[0]
 
 
-def _collect(frames, n, seed):
+def _collect(frames, n, seed, third=False):
     from ledgepose.pipeline import box_poses
     from ledgepose.synth.thermal import render_scene
     from ledgepose.train.pose_verifier import _MAX_RANK, PRESETS, candidate_estimator, pose_is_right
@@ -75,27 +78,30 @@ def _collect(frames, n, seed):
                 right = sc.ledge is not None and pose_is_right(
                     p.orientation_deg, p.width_m, sc.ledge.orientation_deg, sc.ledge.width_m)
                 nadir = (sc.camera.cx, sc.camera.cy)
+                more = (wide_patch(sc.frame, edges, nadir, context=WIDER),) if third else ()
                 rows.append((x, right, f, r, a, float(p.score),
                              strip_patch(sc.frame, edges, nadir),
-                             wide_patch(sc.frame, edges, nadir)))
+                             wide_patch(sc.frame, edges, nadir), *more))
     return rows
 
 
-def collect(n, neg, seed, out, workers=2):
+def collect(n, neg, seed, out, workers=2, third=False):
     from ledgepose.workers import spawn_map
 
     total = n + neg
     chunks = [list(range(a, min(a + 250, total))) for a in range(0, total, 250)]
     rows, t0 = [], time.time()
-    for k, part in enumerate(spawn_map(_collect, [(c, n, seed) for c in chunks], workers), 1):
+    jobs = [(c, n, seed, third) for c in chunks]
+    for k, part in enumerate(spawn_map(_collect, jobs, workers), 1):
         rows += part
         print(f"  {chunks[k - 1][-1] + 1}/{total} frames, {len(rows)} poses, "
               f"{time.time() - t0:.0f} s", flush=True)
-    x, y, fr, rk, al, raw, p, w = zip(*rows, strict=True)
+    x, y, fr, rk, al, raw, p, w, *more = zip(*rows, strict=True)
+    extra = {"wider": np.stack(more[0]).astype(np.float32)} if more else {}
     np.savez_compressed(out, features=np.stack(x), label=np.array(y), frame=np.array(fr),
                         rank=np.array(rk), alt=np.array(al), raw=np.array(raw),
                         positive=np.arange(total) < n, patch=np.stack(p).astype(np.float32),
-                        wide=np.stack(w).astype(np.float32))
+                        wide=np.stack(w).astype(np.float32), **extra)
 
 
 class Net2(nn.Module):
@@ -158,14 +164,14 @@ def _job(which, tr_path, va_path, epochs, seed):
         return torch.sigmoid(net(_patches(va, which), xv)).numpy()
 
 
-def fit(tr_path, va_path, members=2, epochs=30):
+def fit(tr_path, va_path, members=2, epochs=30, variants=None):
     from ledgepose.train.pose_verifier import choose_threshold, rates_at
     from ledgepose.verifier import default_verifier
     from ledgepose.workers import spawn_map
 
     va = dict(np.load(va_path))
-    variants = {"shipped patch": ("patch",), "shipped + wide": ("patch", "wide"),
-                "wide alone": ("wide",)}
+    variants = variants or {"shipped patch": ("patch",), "shipped + wide": ("patch", "wide"),
+                            "wide alone": ("wide",)}
     jobs = [(w, tr_path, va_path, epochs, s) for w in variants.values() for s in range(members)]
     t0 = time.time()
     probs = list(spawn_map(_job, jobs, 2))
@@ -184,8 +190,13 @@ def fit(tr_path, va_path, members=2, epochs=30):
 
 
 if __name__ == "__main__":
-    if sys.argv[1] == "collect":
+    if sys.argv[1] in ("collect", "collect3"):
         collect(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5],
-                int(sys.argv[6]) if len(sys.argv) > 6 else 2)
+                int(sys.argv[6]) if len(sys.argv) > 6 else 2, third=sys.argv[1] == "collect3")
+    elif sys.argv[1] == "fit3":   # the second round: does a third, wider context add more?
+        fit(sys.argv[2], sys.argv[3], *(int(a) for a in sys.argv[4:6]),
+            variants={"strip + wide": ("patch", "wide"),
+                      "strip + wide + wider": ("patch", "wide", "wider"),
+                      "strip + wider": ("patch", "wider")})
     else:
         fit(sys.argv[2], sys.argv[3], *(int(a) for a in sys.argv[4:6]))
