@@ -177,7 +177,8 @@ def fit(tr_path, va_path, members=2, epochs=30, variants=None):
     probs = list(spawn_map(_job, jobs, 2))
     print(f"fitted {len(jobs)} networks in {time.time() - t0:.0f} s")
     v = default_verifier()
-    res = {"shipped verifier file": v(va["features"], va["patch"])}
+    shipped_p = va["patch"] if len(v.contexts) == 1 else np.stack([va["patch"], va["wide"]], 1)
+    res = {"shipped verifier file": v(va["features"], shipped_p)}
     for k, name in enumerate(variants):
         res[name] = np.mean(probs[k * members:(k + 1) * members], 0)
     for name, s in res.items():
