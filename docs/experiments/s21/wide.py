@@ -22,86 +22,20 @@ import numpy as np
 import torch
 from torch import nn
 
-WIDE_K, WIDE_PX = 6.0, 24.0
 WIDER = (12.0, 48.0)   # a third, wider context (the second round: `collect3`, `fit3`)
 
 
-def wide_patch(frame, edges, nadir_px, hw=(40, 32), context=None):
-    """strip_patch with 6 w + 24 px of context beyond each edge (same orientation rules)."""
-    from ledgepose.geometry.ranker import sample_strips
-
-    rows, cols = hw
-    e = np.asarray(edges, np.float64).reshape(2, 4)
-    d = e[:, 2:] - e[:, :2]
-    d = d / (np.linalg.norm(d, axis=1, keepdims=True) + 1e-12)
-    if d[0] @ d[1] < 0:
-        d[1] = -d[1]
-    t = d.mean(0)
-    t = t / (np.linalg.norm(t) + 1e-12)
-    n = np.array([-t[1], t[0]])
-    rho = 0.5 * (e[:, :2] + e[:, 2:]) @ n
-    s = np.stack([e[:, :2] @ t, e[:, 2:] @ t], 1)
-    s0, s1 = s.min(1).max(), s.max(1).min()
-    if s1 - s0 < 4:
-        s0, s1 = s.min(), s.max()
-    lo, hi = rho.min(), rho.max()
-    k, px = context or (WIDE_K, WIDE_PX)
-    margin = k * max(hi - lo, 1.0) + px
-    r = np.linspace(lo - margin, hi + margin, rows)
-    if n @ np.asarray(nadir_px, np.float64).reshape(2) > 0.5 * (lo + hi):
-        r = r[::-1]
-    return sample_strips(frame, t[None], np.linspace(s0, s1, cols)[None], r[None])[0]
-
-
-def _collect(frames, n, seed, third=False):
-    from ledgepose.pipeline import box_poses
-    from ledgepose.synth.thermal import render_scene
-    from ledgepose.train.pose_verifier import _MAX_RANK, PRESETS, candidate_estimator, pose_is_right
-    from ledgepose.verifier import pose_features, strip_patch
-
-    est = candidate_estimator(None, threads=1, alternatives=1)
-    rows = []
-    for f in frames:
-        sc = render_scene(seed + f, preset=PRESETS[f % len(PRESETS)], negative=f >= n)
-        _, dbg = est(sc.frame, camera=sc.camera, altitude_m=sc.altitude_m, all=True,
-                     return_debug=True)
-        for r, (det, pose, g) in enumerate(zip(dbg.refined, dbg.poses, dbg.geometry,
-                                               strict=False)):
-            if r >= _MAX_RANK:
-                break
-            if pose is None:
-                continue
-            for a, (p, pair, edges) in enumerate(box_poses(pose, det, g)):
-                x = pose_features(det, p, pair, g["width_range_px"], r, sc.frame.shape)
-                if x is None:
-                    continue
-                right = sc.ledge is not None and pose_is_right(
-                    p.orientation_deg, p.width_m, sc.ledge.orientation_deg, sc.ledge.width_m)
-                nadir = (sc.camera.cx, sc.camera.cy)
-                more = (wide_patch(sc.frame, edges, nadir, context=WIDER),) if third else ()
-                rows.append((x, right, f, r, a, float(p.score),
-                             strip_patch(sc.frame, edges, nadir),
-                             wide_patch(sc.frame, edges, nadir), *more))
-    return rows
-
-
 def collect(n, neg, seed, out, workers=2, third=False):
-    from ledgepose.workers import spawn_map
+    """The best pair's poses of n + neg frames with the strip patch, the wide patch and with
+    ``third`` the wider one (the package's collect, its channels split into named arrays)."""
+    from ledgepose.train.pose_verifier import collect as collect_poses
+    from ledgepose.verifier import STRIP_CONTEXT, WIDE_CONTEXT
 
-    total = n + neg
-    chunks = [list(range(a, min(a + 250, total))) for a in range(0, total, 250)]
-    rows, t0 = [], time.time()
-    jobs = [(c, n, seed, third) for c in chunks]
-    for k, part in enumerate(spawn_map(_collect, jobs, workers), 1):
-        rows += part
-        print(f"  {chunks[k - 1][-1] + 1}/{total} frames, {len(rows)} poses, "
-              f"{time.time() - t0:.0f} s", flush=True)
-    x, y, fr, rk, al, raw, p, w, *more = zip(*rows, strict=True)
-    extra = {"wider": np.stack(more[0]).astype(np.float32)} if more else {}
-    np.savez_compressed(out, features=np.stack(x), label=np.array(y), frame=np.array(fr),
-                        rank=np.array(rk), alt=np.array(al), raw=np.array(raw),
-                        positive=np.arange(total) < n, patch=np.stack(p).astype(np.float32),
-                        wide=np.stack(w).astype(np.float32), **extra)
+    ctx = [STRIP_CONTEXT, WIDE_CONTEXT] + ([WIDER] if third else [])
+    d = collect_poses(n, neg, seed, workers=workers, patches=True, contexts=ctx)
+    p = d.pop("patch")
+    extra = {"wider": p[:, 2]} if third else {}
+    np.savez_compressed(out, **d, patch=p[:, 0], wide=p[:, 1], **extra)
 
 
 class Net2(nn.Module):
