@@ -8,21 +8,30 @@ every alternative of a box at once (the verifier's logit, the pose features, eac
 box's best pair's) and is trained with a listwise loss (softmax over the box's
 alternatives, the probability mass on the right ones) on rendered frames with a ledge.
 
-usage: python chooser.py fit TRAIN.npz[,TRAIN2.npz] VAL.npz OUT.pt
-       python chooser.py eval OUT.pt VAL.npz
+usage: PV=prev.pt python chooser.py fit TRAIN.npz[,TRAIN2.npz] VAL.npz OUT.pt
+       PV=prev.pt python chooser.py eval OUT.pt VAL.npz
+
+PV: the verifier whose choice it is compared with; the session's runs used the one shipped
+before the wide patch (`git show 61d629f:models/weights/pose_verifier.pt > prev.pt`), which
+reads the strip patch that `collect_alts.py` collects.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 
 import numpy as np
 import torch
 from torch import nn
 
-from ledgepose.verifier import default_verifier
+from ledgepose.verifier import load_verifier
 
 K = 3
+
+
+def default_verifier():
+    return load_verifier(os.environ["PV"])
 
 
 def _logit(p):

@@ -20,7 +20,6 @@ import time
 
 import numpy as np
 import torch
-from torch import nn
 
 WIDER = (12.0, 48.0)   # a third, wider context (the second round: `collect3`, `fit3`)
 
@@ -38,64 +37,19 @@ def collect(n, neg, seed, out, workers=2, third=False):
     np.savez_compressed(out, **d, patch=p[:, 0], wide=p[:, 1], **extra)
 
 
-class Net2(nn.Module):
-    """PoseVerifierNet's layout with ``cin`` patch channels."""
-
-    def __init__(self, nf, cin, channels=(16, 32, 64), hidden=64, dropout=0.1):
-        super().__init__()
-        c1, c2, c3 = channels
-        self.conv = nn.Sequential(
-            nn.Conv2d(cin, c1, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
-            nn.Conv2d(c1, c2, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
-            nn.Conv2d(c2, c3, 3, padding=1), nn.ReLU())
-        self.head = nn.Sequential(nn.Linear(c3 + nf, hidden), nn.ReLU(), nn.Dropout(dropout),
-                                  nn.Linear(hidden, 1))
-
-    def forward(self, p, f):
-        return self.head(torch.cat([self.conv(p).mean(dim=(2, 3)), f], 1))[:, 0]
-
-
-def _patches(d, which):
-    from ledgepose.verifier import standardize_patches
-
-    ps = [standardize_patches(d[k]) for k in which]
-    return torch.from_numpy(np.concatenate(ps, 1))
-
-
-def _fit_member(x, pt, y, epochs, seed, lr=2e-3, wd=1e-3, batch=256):
-    torch.manual_seed(seed)
-    g = torch.Generator().manual_seed(seed)
-    net = Net2(x.shape[1], pt.shape[1])
-    opt = torch.optim.AdamW(net.parameters(), lr, weight_decay=wd)
-    per = (len(y) + batch - 1) // batch
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, lr, total_steps=epochs * per)
-    for _ in range(epochs):
-        net.train()
-        perm = torch.randperm(len(y), generator=g)
-        for b in range(0, len(y), batch):
-            i = perm[b:b + batch]
-            p = pt[i]
-            flip = torch.rand(len(i), generator=g) < 0.5
-            p = torch.where(flip[:, None, None, None], p.flip(3), p)
-            loss = nn.functional.binary_cross_entropy_with_logits(net(p, x[i]), y[i])
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            sched.step()
-    net.eval()
-    return net
-
-
 def _job(which, tr_path, va_path, epochs, seed):
+    """One network (the package's recipe, ``fit_patch_verifier``) on the patches ``which``
+    (one channel each): its probabilities on the validation poses."""
+    from ledgepose.train.pose_verifier import fit_patch_verifier
+
     torch.set_num_threads(1)
     tr, va = dict(np.load(tr_path)), dict(np.load(va_path))
-    mean, std = tr["features"].mean(0), tr["features"].std(0) + 1e-9
-    xt = torch.tensor((tr["features"] - mean) / std, dtype=torch.float32)
-    xv = torch.tensor((va["features"] - mean) / std, dtype=torch.float32)
-    net = _fit_member(xt, _patches(tr, which), torch.tensor(tr["label"].astype(np.float32)),
-                      epochs, seed)
-    with torch.no_grad():
-        return torch.sigmoid(net(_patches(va, which), xv)).numpy()
+    ctx = [(float(i), 0.0) for i in range(len(which))]   # labels only: one per channel
+    stack = (lambda d: np.stack([d[k] for k in which], 1)) if len(which) > 1 \
+        else (lambda d: d[which[0]])
+    v = fit_patch_verifier(dict(tr, patch=stack(tr)), members=1, epochs=epochs, seed=seed,
+                           progress=False, contexts=ctx)
+    return v(va["features"], stack(va))
 
 
 def fit(tr_path, va_path, members=2, epochs=30, variants=None):
