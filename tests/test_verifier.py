@@ -597,7 +597,10 @@ def test_patch_verifier_runs_alike_in_onnxruntime_and_torch():
     assert isinstance(v, PatchPoseVerifier) and v.runtime == "onnx"
     rng = np.random.default_rng(3)
     x = v.mean + 0.7 * v.std * rng.normal(size=(40, len(FEATURES)))
-    c = len(v.contexts)   # the shipped file reads the strip and the wide patch
+    from ledgepose.verifier import STRIP_CONTEXT, WIDE_CONTEXT
+
+    assert v.contexts == (STRIP_CONTEXT, WIDE_CONTEXT)  # the shipped file reads both patches
+    c = len(v.contexts)
     rows = np.linspace(-1.0, 1.0, PATCH_HW[0])[None, None, :, None]
     patches = 1200.0 + 40.0 * np.tanh(rng.normal(1.0, 2.0, (40, c, 1, 1)) * rows) \
         + rng.normal(0.0, 2.0, (40, c, *PATCH_HW))
