@@ -36,7 +36,8 @@ perceptrons alone refit on the same poses and 37.2 % (2.5 %) for the earlier shi
 at <= 5 % and 10 % the gain is smaller (49.8 against 49.6 %, 56.8 against 56.2 %). The
 numbers of the shipped file are in its ``meta`` and in ``manifest.json``.
 
-**The wide patch** (``train pose-verifier --patch --wide``; shipped since 2026-12-20): the
+**The wide patch** (``train pose-verifier --patch``, ``--no-wide`` to leave it out; shipped
+since 2026-12-20): the
 networks read a second channel, the same resampling with six widths and 24 px of context
 beyond each edge (:data:`WIDE_CONTEXT`), so that they see how far the surfaces beside the
 strip reach (a roof on one side and the ground on the other, or the same ground on both
@@ -254,7 +255,7 @@ PATCH_HW: tuple[int, int] = (40, 32)
 #: ``(k, px)`` context of the strip patch: ``k w + px`` pixels beyond each edge.
 STRIP_CONTEXT: tuple[float, float] = (2.0, 8.0)
 
-#: The wide patch's context (a second patch channel of a verifier trained with ``--wide``).
+#: The wide patch's context (the second patch channel of the shipped verifier).
 WIDE_CONTEXT: tuple[float, float] = (6.0, 24.0)
 
 
@@ -340,8 +341,8 @@ class PatchPoseVerifier:
         companion: optional :class:`PoseVerifier` combined as above (kept in the file).
         contexts: the strip contexts ``(k, px)`` the networks read, one patch channel
             each (:meth:`patch`): ``(STRIP_CONTEXT,)`` (default, files from before the
-            wide patch) or ``(STRIP_CONTEXT, WIDE_CONTEXT)`` (``train pose-verifier
-            --wide``).
+            wide patch, or ``train pose-verifier --patch --no-wide``) or
+            ``(STRIP_CONTEXT, WIDE_CONTEXT)`` (``train pose-verifier --patch``).
         runtime: ``"onnx"`` (default): the networks run in onnxruntime, one thread,
             exported to one graph on the first call (about 5 x faster than torch eager on
             one pose: the pipeline scores one or two per frame); ``"torch"``: eager torch.

@@ -901,17 +901,22 @@ def test_fit_patch_verifier_reads_the_second_channel_and_checks_the_contexts():
         fit_patch_verifier(tr, members=1, epochs=1, progress=False)
 
 
-def test_train_cli_wide_needs_patch_and_writes_a_two_context_verifier(tmp_path, capsys):
+def test_train_cli_patch_reads_the_wide_patch_unless_no_wide(tmp_path, capsys):
     from ledgepose.train.pose_verifier import cli
     from ledgepose.verifier import WIDE_CONTEXT, PatchPoseVerifier
 
     base = ["--n", "12", "--negatives", "12", "--seed", "830300", "--val-n", "10",
             "--val-negatives", "10", "--val-seed", "831300", "--members", "1",
             "--epochs", "50"]
-    assert cli([*base, "--wide"]) == 2
-    assert "--wide needs --patch" in capsys.readouterr().out
+    assert cli([*base, "--wide"]) == 2 and cli([*base, "--no-wide"]) == 2
+    assert "--wide / --no-wide need --patch" in capsys.readouterr().out
     out = tmp_path / "w.pt"
-    assert cli([*base, "--patch", "--wide", "--patch-epochs", "2", "--patch-members", "1",
+    # --patch reads the wide patch too by default (as the shipped file); --no-wide does not
+    assert cli([*base, "--patch", "--patch-epochs", "2", "--patch-members", "1",
                 "--out", str(out)]) == 0
     v = PatchPoseVerifier.load(out)
     assert v.contexts[1] == WIDE_CONTEXT and v.nets[0].config["in_channels"] == 2
+    assert cli([*base, "--patch", "--no-wide", "--patch-epochs", "2", "--patch-members", "1",
+                "--out", str(out)]) == 0
+    v = PatchPoseVerifier.load(out)
+    assert len(v.contexts) == 1 and v.nets[0].config["in_channels"] == 1

@@ -1,7 +1,7 @@
 """Training of the pose verifier (:mod:`ledgepose.verifier`).
 
 ``ledgepose train pose-verifier [--n N --negatives M --seed S] [--val-n ...] [--members K]
-[--patch [--wide] [--patch-members P] [--patch-epochs E]] [--alternatives K] [--workers W]
+[--patch [--no-wide] [--patch-members P] [--patch-epochs E]] [--alternatives K] [--workers W]
 [--cache F.npz] [--out F]``:
 
 1. renders ``N`` frames with a ledge and ``M`` without (``render_scene(S + i)``, every
@@ -17,7 +17,8 @@
    (``PipelineConfig.pair_alternatives``);
 3. fits ``--members`` perceptrons (full-batch Adam on the logistic loss, seeds 0, 1, ...;
    their mean probability is the verifier's); with ``--patch`` also ``--patch-members``
-   small CNNs that read each pose's strip patch beside its features
+   small CNNs that read each pose's strip patch and its wide patch (``--no-wide``: the
+   strip patch alone) beside its features
    (:func:`fit_patch_verifier`; the patches are collected in step 2), whose mean
    probability is combined with the perceptrons' (geometric mean); and picks its
    threshold on the validation frames: the lowest that lets through at most
@@ -356,10 +357,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--patch-members", type=int, default=4,
                    help="patch networks averaged; the --members perceptrons are combined "
                         "with them (geometric mean of the two probabilities)")
-    p.add_argument("--wide", action="store_true",
-                   help="with --patch: the networks also read each pose's wide patch (6 w + "
-                        "24 px of context beyond each edge, against the strip patch's 2 w + 8)"
-                        " as a second channel")
+    p.add_argument("--wide", action=argparse.BooleanOptionalAction, default=None,
+                   help="with --patch (on by default there, as shipped): the networks also "
+                        "read each pose's wide patch (6 w + 24 px of context beyond each "
+                        "edge, against the strip patch's 2 w + 8) as a second channel; "
+                        "--no-wide: the strip patch alone")
     p.add_argument("--presets", default=",".join(PRESETS),
                    help="camera presets the frames cycle through (default: all five)")
     p.add_argument("--max-false", type=float, default=0.02,
@@ -472,10 +474,11 @@ def cli(argv: list[str]) -> int:
         print(f"ledgepose train pose-verifier: --patch-epochs and --patch-members must be at "
               f"least 1, got {args.patch_epochs} and {args.patch_members}")
         return 2
-    if args.wide and not args.patch:
-        print("ledgepose train pose-verifier: --wide needs --patch (the wide patch is read by "
-              "the patch networks)")
+    if args.wide is not None and not args.patch:
+        print("ledgepose train pose-verifier: --wide / --no-wide need --patch (the wide patch "
+              "is read by the patch networks)")
         return 2
+    args.wide = bool(args.patch if args.wide is None else args.wide)
     if args.out and (Path(args.out).suffix == ".json") == args.patch:
         print(f"ledgepose train pose-verifier: --out {args.out}: the patch verifier is a torch "
               f"file (not .json), the feature verifier a .json file")
