@@ -9,9 +9,9 @@ nadir-facing side first), columns along the edges' overlap. A ledge top between 
 the ground far below, a pipe or a seam on a roof, and a facade strip differ there in ways
 the pipeline's factors summarise poorly.
 
-The shipped verifier (``train pose-verifier --patch``) gives it two patch channels (``in_channels = 2``): the
-strip patch and the wide patch (six widths and 24 px of context beyond each edge), each
-standardised on its own; the layout is otherwise the same.
+The shipped verifier (``train pose-verifier --patch``) gives it two patch channels
+(``in_channels = 2``): the strip patch and the wide patch (six widths and 24 px of context
+beyond each edge), each standardised on its own; the layout is otherwise the same.
 
 Layout (patch ``40 x 32``, ``channels = (16, 32, 64)``):
 
