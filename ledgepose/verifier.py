@@ -66,7 +66,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["FEATURES", "PATCH_HW", "STRIP_CONTEXT", "WIDE_CONTEXT", "pose_features",
-           "strip_patch", "PoseVerifier",
+           "strip_patch", "context_patches", "PoseVerifier",
            "PatchPoseVerifier", "load_verifier", "default_verifier", "ship_verifier"]
 
 _TERMS = ("centrality", "coverage", "prior", "width", "fit", "contrast", "homogeneity", "sides")
@@ -307,6 +307,15 @@ def strip_patch(frame: np.ndarray, edges: Any, nadir_px: Any,
     return sample_strips(frame, t[None], np.linspace(s0, s1, cols)[None], r[None])[0]
 
 
+def context_patches(frame: np.ndarray, edges: Any, nadir_px: Any,
+                    contexts: Any = (STRIP_CONTEXT,)) -> np.ndarray:
+    """One pose's :func:`strip_patch` at each ``(k, px)`` of ``contexts``: ``(rows, cols)``
+    for one context, ``(C, rows, cols)`` for more (what a :class:`PatchPoseVerifier` with
+    those contexts reads)."""
+    ps = [strip_patch(frame, edges, nadir_px, PATCH_HW, tuple(c)) for c in contexts]
+    return ps[0] if len(ps) == 1 else np.stack(ps)
+
+
 def standardize_patches(patches: np.ndarray) -> np.ndarray:
     """``(N, rows, cols)`` strip patches -> ``(N, 1, rows, cols)`` float32, each to zero mean
     and unit standard deviation (+ 1e-3): the patch verifier's input; ``(N, C, rows,
@@ -393,8 +402,7 @@ class PatchPoseVerifier:
     def patch(self, frame: np.ndarray, edges: Any, nadir_px: Any) -> np.ndarray:
         """What the networks read of one pose (:func:`strip_patch` at each of
         :attr:`contexts`): ``(rows, cols)`` for one context, ``(C, rows, cols)`` for more."""
-        ps = [strip_patch(frame, edges, nadir_px, PATCH_HW, c) for c in self.contexts]
-        return ps[0] if len(ps) == 1 else np.stack(ps)
+        return context_patches(frame, edges, nadir_px, self.contexts)
 
     def __call__(self, x: np.ndarray, patches: np.ndarray) -> np.ndarray:
         """Probability that each pose is right (the mean over the networks, with a

@@ -135,9 +135,9 @@ def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
     of the frames ``frames`` (``estimator``: one from :func:`candidate_estimator`)."""
     from ledgepose.pipeline import box_poses
     from ledgepose.synth.thermal import render_scene
-    from ledgepose.verifier import STRIP_CONTEXT, pose_features, strip_patch
+    from ledgepose.verifier import STRIP_CONTEXT, context_patches, pose_features
 
-    ctx = [tuple(c) for c in contexts] if contexts else [STRIP_CONTEXT]
+    ctx = contexts or [STRIP_CONTEXT]
 
     if estimator is None:
         estimator = candidate_estimator(detector, threads=1, alternatives=alternatives)
@@ -160,11 +160,8 @@ def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
                     continue
                 right = sc.ledge is not None and pose_is_right(
                     p.orientation_deg, p.width_m, sc.ledge.orientation_deg, sc.ledge.width_m)
-                strip = None
-                if patches:
-                    nadir = (sc.camera.cx, sc.camera.cy)
-                    ps = [strip_patch(sc.frame, edges, nadir, context=c) for c in ctx]
-                    strip = ps[0] if len(ps) == 1 else np.stack(ps)
+                strip = context_patches(sc.frame, edges, (sc.camera.cx, sc.camera.cy),
+                                        ctx) if patches else None
                 rows.append((x, right, f, r, a, float(p.score), strip))
         if progress and done % 250 == 0:
             print(f"  {done}/{len(frames)} frames, {len(rows)} poses, {time.time() - t0:.0f} s",
@@ -220,15 +217,15 @@ def fit_patch_verifier(data: dict[str, np.ndarray], members: int = 3, epochs: in
     from ledgepose.models.pose_verifier import PoseVerifierNet
     from ledgepose.verifier import STRIP_CONTEXT, PatchPoseVerifier
 
-    contexts = [tuple(c) for c in contexts] if contexts else [STRIP_CONTEXT]
-    chans = 1 if data.get("patch") is None or data["patch"].ndim == 3 else data["patch"].shape[1]
-    if chans != len(contexts):
-        raise ValueError(f"the patches have {chans} channel(s) but {len(contexts)} "
-                         f"context(s) were given")
     if not (isinstance(members, int) and members >= 1):
         raise ValueError(f"members must be an integer >= 1, got {members!r}")
     if "patch" not in data:
         raise ValueError("fit_patch_verifier needs poses collected with patches=True")
+    contexts = list(contexts or [STRIP_CONTEXT])
+    chans = 1 if data["patch"].ndim == 3 else data["patch"].shape[1]
+    if chans != len(contexts):
+        raise ValueError(f"the patches have {chans} channel(s) but {len(contexts)} "
+                         f"context(s) were given")
     x = data["features"].astype(np.float64)
     mean, std = x.mean(0), x.std(0) + 1e-9
     jobs = [(x, data["patch"], data["label"], mean, std, epochs, lr, weight_decay, batch,

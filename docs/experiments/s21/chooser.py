@@ -148,7 +148,7 @@ if __name__ == "__main__":
     if sys.argv[1] == "fit":
         fit(sys.argv[2], sys.argv[3], sys.argv[4])
     else:
-        ck = torch.load(sys.argv[2])
+        ck = torch.load(sys.argv[2], weights_only=True)
         d = dict(np.load(sys.argv[3]))
         net = Chooser(ck["nf"], np.zeros(ck["nf"]), np.ones(ck["nf"]))
         net.load_state_dict(ck["state"])

@@ -9,10 +9,11 @@ import sys
 
 import numpy as np
 
-from ledgepose.train.pose_verifier import rates_at
+from ledgepose.train.pose_verifier import frame_picks, rates_at
 from ledgepose.verifier import load_verifier
 
 d = dict(np.load(sys.argv[1]))
+matched = []
 for name, path in (("previous", sys.argv[2]), ("wide patch", sys.argv[3])):
     v = load_verifier(path)
     p = d["patch"] if len(v.contexts) == 1 else np.stack([d["patch"], d["wide"]], 1)
@@ -23,17 +24,10 @@ for name, path in (("previous", sys.argv[2]), ("wide patch", sys.argv[3])):
         ok, fp = rates_at(s, d, rows[mf])
         out.append(f"<= {mf:.0%} (thr {rows[mf]:.3f}): {100 * ok:.1f} % ({100 * fp:.1f} %)")
     print(f"{name:12s}", " | ".join(out))
-
-# at the same number of false poses (the threshold just above the k-th best negative)
-from ledgepose.train.pose_verifier import frame_picks  # noqa: E402
-
-for name, path in (("previous", sys.argv[2]), ("wide patch", sys.argv[3])):
-    v = load_verifier(path)
-    p = d["patch"] if len(v.contexts) == 1 else np.stack([d["patch"], d["wide"]], 1)
-    ps, py, pos = frame_picks(v(d["features"], p), d)
+    # at the same number of false poses (the threshold just above the k-th best negative)
+    ps, py, pos = frame_picks(s, d)
     neg = np.sort(ps[~pos])[::-1]
-    line = []
-    for k in (10, 20, 40, 100):
-        t = np.nextafter(neg[k], np.inf)
-        line.append(f"{k} false: {int((py & pos & (ps >= t)).sum())}")
-    print(f"{name:12s} right poses of {int(pos.sum())} at", ", ".join(line))
+    line = [f"{k} false: {int((py & pos & (ps >= np.nextafter(neg[k], np.inf))).sum())}"
+            for k in (10, 20, 40, 100)]
+    matched.append(f"{name:12s} right poses of {int(pos.sum())} at " + ", ".join(line))
+print("\n".join(matched))
