@@ -42,6 +42,14 @@ class GeometryConfig:
         crop_margin_frac: the crop grows by this fraction of the box size on every side.
         crop_margin_px: ... and by at least this many pixels.
         use_refine: run :func:`refine_edges` (off: the LSD edges are used as they are).
+        refine_max_turn_deg: a pair whose refined edge turned by more than this (degrees)
+            from its merged line keeps its unrefined edges, as when the refinement finds no
+            support: a long merged line has its angle right, and a refinement that tilts it
+            has been pulled by an occluder or a neighbouring band. Chosen on 500 geometry
+            bench scenes of seed 1 (83.4 % success without the guard, 84.8 % at 1 deg,
+            84.4 / 84.2 / 84.2 % at 2 / 3 / 5 deg) and confirmed on the bench's scenes
+            (seed 0: 84.4 -> 85.4 %, orientation failures 16 -> 5;
+            ``docs/experiments/s22/refine_guard.py``). ``math.inf``: no guard.
         unrefined_sigma_px: endpoint noise assumed for unrefined edges (uncertainty only).
         wall_correction: move the nadir-side edge to the top/wall corner when a wall
             broadens its step (:func:`correct_wall_edge`; needs a camera). Off by default:
@@ -86,6 +94,7 @@ class GeometryConfig:
     crop_margin_frac: float = 0.1
     crop_margin_px: float = 10.0
     use_refine: bool = True
+    refine_max_turn_deg: float = 1.0
     unrefined_sigma_px: float = 0.5
     undistort_crop: bool = True
     wall_correction: bool = False
@@ -104,6 +113,10 @@ class GeometryConfig:
         if isinstance(self.alternatives, bool) or not isinstance(self.alternatives, int) \
                 or self.alternatives < 1:
             raise ValueError(f"alternatives must be an integer >= 1, got {self.alternatives!r}")
+        t = self.refine_max_turn_deg
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not t > 0:
+            raise ValueError(f"refine_max_turn_deg must be a number > 0 (math.inf: no guard), "
+                             f"got {t!r}")
 
 
 def check_inputs(frame: Any, box: Any, camera: Any, altitude_m: Any, attitude_deg: Any,
@@ -251,11 +264,16 @@ def _refined(crop: _Crop, pairs: list[LedgePair], cfg: GeometryConfig
         return out
     lines = torch.cat([e for e, _ in out])
     ref, det = refine_edges(crop.image, lines, cfg.refine, return_details=True)
-    # a pair is kept only when each of its edges had support and none collapsed (an edge
-    # fitted to nothing can shrink to a point; its angle is then undefined)
+    # a pair is kept only when each of its edges had support, none collapsed (an edge
+    # fitted to nothing can shrink to a point; its angle is then undefined) and none turned
+    # by more than refine_max_turn_deg
     length = torch.hypot(ref[:, 2] - ref[:, 0], ref[:, 3] - ref[:, 1])
     before = torch.hypot(lines[:, 2] - lines[:, 0], lines[:, 3] - lines[:, 1])
-    good = (det["weights"].sum(1) > 0) & torch.isfinite(ref).all(1) & (length >= 0.5 * before)
+    turn = torch.rad2deg(torch.atan2(ref[:, 3] - ref[:, 1], ref[:, 2] - ref[:, 0])
+                         - torch.atan2(lines[:, 3] - lines[:, 1], lines[:, 2] - lines[:, 0]))
+    turn = (turn + 90.0) % 180.0 - 90.0
+    good = (det["weights"].sum(1) > 0) & torch.isfinite(ref).all(1) & (length >= 0.5 * before) \
+        & (turn.abs() <= cfg.refine_max_turn_deg)
     for k in range(len(pairs)):
         if bool(good[2 * k:2 * k + 2].all()):
             out[k] = (ref[2 * k:2 * k + 2], det["endpoint_sigma_px"][2 * k:2 * k + 2])

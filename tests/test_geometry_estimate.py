@@ -207,6 +207,48 @@ def test_a_refinement_that_collapses_an_edge_is_not_used(monkeypatch) -> None:
     assert bool((torch.hypot(e[:, 2] - e[:, 0], e[:, 3] - e[:, 1]) > 10).all())
 
 
+def test_a_refinement_that_turns_an_edge_is_not_used(monkeypatch) -> None:
+    """A refined edge that turned by more than GeometryConfig.refine_max_turn_deg from its
+    merged line (pulled by an occluder or a neighbouring band) leaves the pair unrefined;
+    with the guard off (math.inf) the turned edge is used."""
+    import math
+    import sys
+    from dataclasses import replace
+
+    import torch
+
+    est_mod = sys.modules["ledgepose.geometry.estimate"]  # the name is also the function
+    frame = _frame(30.0, 14.0)
+    real = est_mod.refine_edges
+
+    def turning(image, edges, cfg=None, return_details=False):
+        ref, det = real(image, edges, cfg, return_details=True)
+        ref = ref.clone()
+        mid = 0.5 * (ref[1, :2] + ref[1, 2:])
+        c, s = math.cos(math.radians(3.0)), math.sin(math.radians(3.0))
+        rot = torch.tensor([[c, -s], [s, c]], dtype=ref.dtype)
+        ref[1] = torch.cat([(ref[1, :2] - mid) @ rot.T + mid, (ref[1, 2:] - mid) @ rot.T + mid])
+        return (ref, det) if return_details else ref
+
+    monkeypatch.setattr(est_mod, "refine_edges", turning)
+    pose, dbg = estimate(frame, BOX, CAM, 3.0, config=HAND, return_debug=True)
+    np.testing.assert_allclose(dbg["edges_crop"], dbg["pair"].edges)  # the search's edges
+    assert abs((pose.orientation_deg - 30.0 + 90) % 180 - 90) < 1.0
+    off = replace(HAND, refine_max_turn_deg=math.inf)
+    pose2, dbg2 = estimate(frame, BOX, CAM, 3.0, config=off, return_debug=True)
+    assert not np.allclose(dbg2["edges_crop"], dbg2["pair"].edges)
+    assert abs((pose2.orientation_deg - 30.0 + 90) % 180 - 90) > 1.0  # half the 3 deg turn
+    # a turn within the guard is kept: 3 deg passes a 5 deg guard
+    pose3 = estimate(frame, BOX, CAM, 3.0, config=replace(HAND, refine_max_turn_deg=5.0))
+    assert pose3.orientation_deg == pytest.approx(pose2.orientation_deg)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, True, "1", None])
+def test_refine_max_turn_deg_must_be_positive(bad) -> None:
+    with pytest.raises(ValueError, match="refine_max_turn_deg"):
+        GeometryConfig(refine_max_turn_deg=bad)
+
+
 def test_undistorted_crop_stops_at_the_frame() -> None:
     """With a distorted camera the crop is resampled onto undistorted pixels; with
     ``crop_to_frame`` its margin stops at the undistorted frame's bounding box, so a box at
