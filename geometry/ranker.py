@@ -166,8 +166,9 @@ def pair_patches(image: np.ndarray, t: np.ndarray, s0: np.ndarray, s1: np.ndarra
     one width beyond the first edge to one width beyond the second (the edges sit at 1/3
     and 2/3 of the rows, so each side shows as much context as the strip is wide). With
     ``nadir_px`` the rows are ordered from the side facing the nadir point outwards, so a
-    wall (which perspective shows on the side away from the nadir) is always below the
-    strip. Each patch is normalised to zero mean and unit standard deviation (+ 0.02).
+    wall (which perspective shows on the nadir side: its foot is farther from the camera)
+    is always above the strip, in the first rows. Each patch is normalised to zero mean
+    and unit standard deviation (+ 0.02).
 
     Args:
         image: ``(H, W)`` float image the candidates were found in (e.g. the unit crop).

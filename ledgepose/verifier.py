@@ -49,6 +49,12 @@ it keeps 146 / 185 / 222 right poses against 91 / 146 / 190 (README, "Pose verif
 :attr:`PatchPoseVerifier.contexts` says which patches a file reads; files from before read
 the strip patch alone and load as they did.
 
+**Three times the frames** (shipped since the twenty-second session): the same recipe on
+54,000 frames (``--n 18000 --negatives 36000``, 33,022 poses) with 1000 + 4000 validation
+frames for the threshold (0.429). On 1000 + 1000 new frames through the pipeline (seed
+960000) 577 right poses and 22 false against 526 and 29 for the 18,000-frame file, and at
+20 false poses 566 right against 484 (README, "Pose verifier").
+
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
 detector x geometry score. Shipped as the file the ``pose_verifier`` entry of
 ``models/weights/manifest.json`` names (``pose_verifier.pt``, a torch file read with

@@ -36,3 +36,18 @@ def pv_noguard(runtime="onnx", threads=1):
     est = noguard(runtime, threads)
     est.verifier = load_verifier(os.environ["PVW"])
     return est
+
+
+def previous(runtime="onnx", threads=1):
+    """The estimator as shipped before this session: the verifier of the twenty-first
+    session ($PVPREV, `git show ae36511:models/weights/pose_verifier.pt > F`) at its own
+    threshold (0.488), no refinement turn guard."""
+    est = LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads)
+    est.geometry_config = replace(est.geometry_config, refine_max_turn_deg=math.inf)
+    est.verifier = load_verifier(os.environ["PVPREV"])
+    return est
+
+
+def current(runtime="onnx", threads=1):
+    """The shipped estimator at its own threshold (what the pipeline bench runs)."""
+    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads)
