@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from ledgepose.geometry.boxfit import BoxFrame, make_box_frame
 from ledgepose.geometry.edge_offsets import correct_edges, default_edge_model
+from ledgepose.geometry.lines import angle_diff_deg, segment_angles_deg
 from ledgepose.geometry.merge import MergeConfig, merge_segments
 from ledgepose.geometry.projection import back_project, plane_normal, undistort_pixels
 from ledgepose.geometry.refine import RefineConfig, correct_wall_edge, refine_edges
@@ -269,11 +270,9 @@ def _refined(crop: _Crop, pairs: list[LedgePair], cfg: GeometryConfig
     # by more than refine_max_turn_deg
     length = torch.hypot(ref[:, 2] - ref[:, 0], ref[:, 3] - ref[:, 1])
     before = torch.hypot(lines[:, 2] - lines[:, 0], lines[:, 3] - lines[:, 1])
-    turn = torch.rad2deg(torch.atan2(ref[:, 3] - ref[:, 1], ref[:, 2] - ref[:, 0])
-                         - torch.atan2(lines[:, 3] - lines[:, 1], lines[:, 2] - lines[:, 0]))
-    turn = (turn + 90.0) % 180.0 - 90.0
+    turn = angle_diff_deg(segment_angles_deg(ref.numpy()), segment_angles_deg(lines.numpy()))
     good = (det["weights"].sum(1) > 0) & torch.isfinite(ref).all(1) & (length >= 0.5 * before) \
-        & (turn.abs() <= cfg.refine_max_turn_deg)
+        & torch.as_tensor(turn <= cfg.refine_max_turn_deg)
     for k in range(len(pairs)):
         if bool(good[2 * k:2 * k + 2].all()):
             out[k] = (ref[2 * k:2 * k + 2], det["endpoint_sigma_px"][2 * k:2 * k + 2])

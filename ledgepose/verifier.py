@@ -274,10 +274,10 @@ def strip_patch(frame: np.ndarray, edges: Any, nadir_px: Any,
 
     Columns run along the overlap of the two edges; rows run across them, from ``k w + px``
     pixels beyond one edge to as far beyond the other (``w`` the pixel width, ``(k, px) =
-    context``, by default ``2 w + 8``), starting on the
-    side that faces ``nadir_px`` (so a wall, which a nadir camera sees on the far side, is
-    always in the lower rows). The values are the frame's own (not normalised; the patch
-    verifier standardises each patch, so the frame's units do not matter).
+    context``, by default ``2 w + 8``), starting on the side that faces ``nadir_px`` (so a
+    wall, which a nadir camera sees on the nadir side because its foot is farther from the
+    camera, is always in the upper rows). The values are the frame's own (not normalised;
+    the patch verifier standardises each patch, so the frame's units do not matter).
 
     Args:
         frame: ``(H, W)`` scalar frame the pose was measured in (raw pixels).
