@@ -409,7 +409,7 @@ class LandmarkDetector:
             refiner_threshold, tile_threshold: override the manifest's refiner and tile
                 probabilities (the shipped 0.90 / 0.80 accepted none of 3964 empty or fake
                 validation frames and found 99.71 % of 1376 boards; 0.50 / 0.50 found fewer,
-                99.64 %, and accepted 6 negatives; see the README).
+                99.64 %, and accepted 6 negatives; see ``docs/RESULTS.md``).
 
         Raises:
             ValueError: unknown name, missing or corrupt weights (the path is named).

@@ -17,10 +17,10 @@ frame without a ledge is wrong). Its probability becomes ``LedgePose.score`` and
 detector x geometry score ranks first is still the one returned (choosing by the verifier
 measured the same). Its threshold (0.496, the <= 2 % point on those frames) gave
 44.3 % success and 3.0 % false poses on 300 + 300 Optris frames neither training nor the
-threshold saw (seed 840000), and 39.0 % / 6 % on the pipeline bench's 300 + 100 (see the
-README for the other sensors and the earlier verifiers: a single network trained on 6,000
-frames, threshold 0.641, gave 27.2 % (44.8 %) on validation, 33.0 % / 2.3 % on the Optris
-frames, 27.0 % / 4 % on the bench).
+threshold saw (seed 840000), and 39.0 % / 6 % on the pipeline bench's 300 + 100 (see
+``docs/RESULTS.md`` for the other sensors and the earlier verifiers: a single network
+trained on 6,000 frames, threshold 0.641, gave 27.2 % (44.8 %) on validation, 33.0 % /
+2.3 % on the Optris frames, 27.0 % / 4 % on the bench).
 
 **The patch verifier** (:class:`PatchPoseVerifier`, ``ledgepose train pose-verifier
 --patch``; the shipped one since 2026-12-18) also looks at the pose: small CNNs
@@ -45,7 +45,8 @@ sides of a walkway or a road, the likeliest poses on frames without a ledge). On
 pipeline's tuning frames (seed 800000, 300 + 300, the pipeline choosing between two pairs)
 it returned 153 right poses and 6 false against 142 and 10 for the strip patch alone; on
 500 + 2000 held-out frames (seed 880000, the best pair's poses) at 10 / 20 / 40 false poses
-it keeps 146 / 185 / 222 right poses against 91 / 146 / 190 (README, "Pose verifier").
+it keeps 146 / 185 / 222 right poses against 91 / 146 / 190 (``docs/RESULTS.md``,
+"Pipeline end to end").
 :attr:`PatchPoseVerifier.contexts` says which patches a file reads; files from before read
 the strip patch alone and load as they did.
 
@@ -53,7 +54,7 @@ the strip patch alone and load as they did.
 54,000 frames (``--n 18000 --negatives 36000``, 33,022 poses) with 1000 + 4000 validation
 frames for the threshold (0.429). On 1000 + 1000 new frames through the pipeline (seed
 960000) 577 right poses and 22 false against 526 and 29 for the 18,000-frame file, and at
-20 false poses 566 right against 484 (README, "Pose verifier").
+20 false poses 566 right against 484 (``docs/RESULTS.md``, "Pipeline end to end").
 
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
 detector x geometry score. Shipped as the file the ``pose_verifier`` entry of

@@ -29,7 +29,7 @@ crop_square`, held in memory as uint8:
   dark bar, a blob in a texture, letters taken for the T or the circles, in the first look
   and in the tiles), which random and proposal crops rarely hit. The missed boards are small,
   dark or washed-out ones (a refiner fine-tuned with them, in the tenth session, accepted more
-  boards and more negatives and was not shipped; see the README);
+  boards and more negatives and was not shipped; see ``docs/RESULTS.md``);
 * a crop that holds less than half of its board, or not the board's centre, is ``reject``.
 
 Augmentation per batch: flips and transposition carrying the boxes (every design is
