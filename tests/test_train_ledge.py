@@ -183,6 +183,13 @@ def test_cli_init_fine_tunes_from_weights(tmp_path):
     assert torch.allclose(tuned["state_dict"][key], init["state_dict"][key], atol=1e-6)
 
 
+@pytest.mark.parametrize("flag, rescore", [([], True), (["--no-rescore"], False)])
+def test_cli_objectness_target(tmp_path, flag, rescore):
+    data = _write_folder(tmp_path / "d")
+    assert cli(["--data", str(data), "--out", str(tmp_path / "a"), *TINY, *flag]) == 0
+    assert json.loads((tmp_path / "a" / "config.json").read_text())["loss"]["rescore"] is rescore
+
+
 def test_cli_init_errors(tmp_path):
     data = _write_folder(tmp_path / "d")
     assert cli(["--data", str(data), "--out", str(tmp_path / "a"), *TINY]) == 0

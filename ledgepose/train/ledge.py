@@ -468,6 +468,10 @@ def _parser() -> argparse.ArgumentParser:
                         "must have been made from the same --data or --synth and --input)")
     p.add_argument("--giou-scale", type=float, default=LossConfig.giou_scale,
                    help="weight of the 1 - GIoU box term (0: darknet's loss alone)")
+    p.add_argument("--no-rescore", action="store_true",
+                   help="objectness target 1 for a matched anchor instead of darknet's IoU of "
+                        "its predicted box (rescore=1), which trains thin boxes (ledges near "
+                        "an image axis) to low scores")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -515,7 +519,8 @@ def cli(argv: list[str]) -> int:
                   epoch_size=a.epoch_size,
                   batch_size=a.batch, lr=a.lr, warmup_steps=a.warmup, max_minutes=a.max_minutes,
                   bf16=a.bf16, threads=threads, seed=a.seed,
-                  loss=replace(LossConfig(), giou_scale=a.giou_scale))
+                  loss=replace(LossConfig(), giou_scale=a.giou_scale,
+                               rescore=not a.no_rescore))
     try:
         init = load_init(a.init, cfg) if a.init is not None else None
         train_set, val_set = _load_sets(a, PreprocessConfig(input_hw=a.input), log)
