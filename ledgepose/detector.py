@@ -43,7 +43,7 @@ from ledgepose.weights import read_manifest as _read_manifest
 __all__ = ["LedgeDetector", "DetectorConfig", "read_manifest", "sha256_file", "load_weights",
            "weights_dir", "write_shipped_weights", "cli_export", "MANIFEST", "OUTPUT_NAMES",
            "RUNTIMES", "calibration_batches", "write_int8", "ship_int8",
-           "shipped_score_threshold"]
+           "shipped_score_threshold", "shipped_detector_config", "kept_at_threshold"]
 
 MANIFEST = "manifest.json"
 OUTPUT_NAMES = ("boxes", "scores", "labels", "angles")
@@ -57,6 +57,16 @@ class DetectorConfig:
     max_detections: at most this many per frame.
     threads: CPU threads for torch / onnxruntime (None: ``LEDGEPOSE_THREADS`` or 2).
     batch_size: frames per forward pass in :meth:`LedgeDetector.batch`.
+    axis_score_threshold: a box whose predicted ledge axis (``angle_deg``) lies within
+        ``axis_window_deg`` of an image axis is kept from this score instead (``None``:
+        ``score_threshold`` for every box; a head without the angle has no such rule). A
+        ledge near an image axis has a thin box, a few pixels across cost most of its IoU,
+        and YOLOv2's objectness, trained to the IoU of the predicted box (darknet's
+        rescore), scores such boxes low: on 300 tuning frames (seed 800000,
+        ``docs/experiments/s23/near_axis.py``) the shipped detector's right boxes within
+        5 deg of an axis scored a median 0.52 against 0.85 at 30-45 deg, and 8 of 38 such
+        ledges had no box at 0.40. The shipped manifest sets 0.25 within 10 deg.
+    axis_window_deg: see ``axis_score_threshold`` (degrees, in (0, 45]).
     """
 
     score_threshold: float = 0.25
@@ -64,6 +74,42 @@ class DetectorConfig:
     max_detections: int = 10
     threads: int | None = None
     batch_size: int = 16
+    axis_score_threshold: float | None = None
+    axis_window_deg: float = 10.0
+
+    def __post_init__(self) -> None:
+        a = self.axis_score_threshold
+        if a is not None and (isinstance(a, bool) or not isinstance(a, (int, float))
+                              or not 0.0 <= a < 1.0):
+            raise ValueError(f"DetectorConfig.axis_score_threshold must be None or a number in "
+                             f"[0, 1), got {a!r}")
+        w = self.axis_window_deg
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0.0 < w <= 45.0:
+            raise ValueError(f"DetectorConfig.axis_window_deg must be a number in (0, 45], "
+                             f"got {w!r}")
+
+
+def kept_at_threshold(scores: Any, angles_deg: Any, config: DetectorConfig) -> np.ndarray:
+    """Which detections :class:`LedgeDetector` keeps under ``config``'s thresholds: score at
+    least ``score_threshold``, or ``axis_score_threshold`` where the angle lies within
+    ``axis_window_deg`` of an image axis (``angles_deg`` ``None`` or NaN: no angle, the
+    plain threshold).
+
+    Shape:
+        ``scores``, ``angles_deg``: ``(N,)``; returns a bool ``(N,)`` array.
+
+    Example:
+        >>> cfg = DetectorConfig(score_threshold=0.4, axis_score_threshold=0.25)
+        >>> kept_at_threshold([0.5, 0.3, 0.3], [45.0, 3.0, 30.0], cfg).tolist()
+        [True, True, False]
+    """
+    s = np.asarray(scores, np.float64).reshape(-1)
+    keep = s >= config.score_threshold
+    if config.axis_score_threshold is None or angles_deg is None:
+        return keep
+    a = np.asarray(angles_deg, np.float64).reshape(-1) % 90.0
+    near = np.minimum(a, 90.0 - a) < config.axis_window_deg  # NaN angles compare False
+    return keep | (near & (s >= config.axis_score_threshold))
 
 
 def read_manifest(path: str | Path | None = None) -> dict[str, Any]:
@@ -189,13 +235,15 @@ class LedgeDetector:
             runtime: ``"onnx"`` (default), ``"onnx-int8"`` (the entry's shipped INT8 model,
                 sub-entry ``int8``, checked against its sha256) or ``"torch"``.
             config: thresholds/threads; ``overrides`` replace single fields
-                (``score_threshold=0.5``). The default threshold is the manifest's.
+                (``score_threshold=0.5``). The default thresholds are the manifest's (its
+                ``score_threshold``, and ``axis_score_threshold`` / ``axis_window_deg``
+                where it lists them: see :class:`DetectorConfig`).
         """
         man = read_manifest(manifest)
         base = Path(manifest).parent if manifest else weights_dir()
         name, entry, path = manifest_entry(man, name, base, "ledge detector")
         payload = load_weights(path, entry["sha256"])
-        cfg = config or DetectorConfig(score_threshold=_entry_threshold(entry))
+        cfg = config or _entry_config(entry)
         cfg = replace(cfg, **overrides) if overrides else cfg
         onnx_path = _shipped_int8(entry, base, name) if runtime == "onnx-int8" else None
         return cls(_model_from_payload(payload), tuple(entry["input_hw"]), runtime, cfg,
@@ -251,10 +299,16 @@ class LedgeDetector:
     def _detect(self, x: torch.Tensor, params: torch.Tensor,
                 shapes: list[tuple[int, int]]) -> list[list[Detection]]:
         c = self.config
-        kept = postprocess(*self.raw_outputs(x), score_threshold=c.score_threshold,
+        axis = c.axis_score_threshold is not None and self.model.config.angle
+        floor = min(c.score_threshold, c.axis_score_threshold) if axis else c.score_threshold
+        kept = postprocess(*self.raw_outputs(x), score_threshold=floor,
                            iou_threshold=c.iou_threshold, max_det=c.max_detections)
         result = []
         for k, det in enumerate(kept):
+            if axis:
+                sel = torch.from_numpy(kept_at_threshold(det["scores"].numpy(),
+                                                         det["angles"].numpy(), c))
+                det = {key: v[sel] for key, v in det.items()}
             boxes = boxes_from_network(det["boxes"][None].float(), params[k:k + 1])[0]
             h, w = shapes[k]
             boxes[:, 0::2] = boxes[:, 0::2].clamp(-0.5, w - 0.5)
@@ -348,6 +402,16 @@ def _entry_threshold(entry: dict[str, Any]) -> float:
     return float(entry.get("score_threshold", 0.25))
 
 
+def _entry_config(entry: dict[str, Any], **fields: Any) -> DetectorConfig:
+    """A manifest entry's thresholds (its score threshold, and its near-axis threshold and
+    window where it lists them) as a :class:`DetectorConfig`, ``fields`` replacing any."""
+    axis = entry.get("axis_score_threshold")
+    base = {"score_threshold": _entry_threshold(entry),
+            "axis_score_threshold": None if axis is None else float(axis),
+            "axis_window_deg": float(entry.get("axis_window_deg", 10.0))}
+    return DetectorConfig(**{**base, **fields})
+
+
 def shipped_score_threshold(name: str | None = None, manifest: str | Path | None = None
                             ) -> float:
     """The score threshold the manifest lists for detector ``name`` (default: the default
@@ -355,6 +419,16 @@ def shipped_score_threshold(name: str | None = None, manifest: str | Path | None
     base = Path(manifest).parent if manifest else weights_dir()
     _, entry, _ = manifest_entry(read_manifest(manifest), name, base, "ledge detector")
     return _entry_threshold(entry)
+
+
+def shipped_detector_config(name: str | None = None, manifest: str | Path | None = None,
+                            **fields: Any) -> DetectorConfig:
+    """The thresholds :meth:`LedgeDetector.from_pretrained` applies to detector ``name``
+    (default: the default detector): the manifest's score threshold and near-axis rule,
+    ``fields`` (e.g. ``threads=1``) replacing any; no weights are read."""
+    base = Path(manifest).parent if manifest else weights_dir()
+    _, entry, _ = manifest_entry(read_manifest(manifest), name, base, "ledge detector")
+    return _entry_config(entry, **fields)
 
 
 def _state_key(model: YOLOv2) -> str:

@@ -36,7 +36,7 @@ def test_evaluate_samples_reports_axis_groups_of_main_ledges():
 
 
 def test_cli_threshold_defaults_to_the_shipped_manifests_also_for_weights(tmp_path, capsys):
-    """A training run's ``--weights`` is benched at the shipped threshold unless
+    """A training run's ``--weights`` is benched at the shipped thresholds unless
     ``--threshold`` names another, so its recall and FP rows compare with the shipped row."""
     from ledgepose.bench.detector import cli
 
@@ -48,7 +48,10 @@ def test_cli_threshold_defaults_to_the_shipped_manifests_also_for_weights(tmp_pa
         assert cli([*tiny, *extra]) == 0
         rep = json.loads((tmp_path / "r.json").read_text())
         assert rep["score_threshold"] == pytest.approx(thr)
-        assert f"threshold {thr})" in capsys.readouterr().out
+        # the manifest's near-axis threshold applies either way
+        assert (rep["axis_score_threshold"], rep["axis_window_deg"]) == (0.25, 10.0)
+        assert f"threshold {thr}, 0.25 within 10 deg of an image axis)" in \
+            capsys.readouterr().out
     with pytest.raises(SystemExit):
         cli([*tiny, "--threshold", "1.5"])
     assert "--threshold must lie in (0, 1), got 1.5" in capsys.readouterr().err

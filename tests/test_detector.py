@@ -202,3 +202,67 @@ def test_shipped_weights_load_and_find_ledges(tmp_path, monkeypatch):
         elif dets and box_iou_np([dets[0].box], [sc.ledge.box])[0, 0] >= 0.5:
             hits += 1
     assert hits >= 4 and negatives_clean == 1
+
+
+def _stub_outputs(det, scores, angles):
+    """Make ``det``'s network return one box per score (network pixels, apart)."""
+    n = len(scores)
+    boxes = torch.tensor([[4.0 + 12 * k, 4.0, 12.0 + 12 * k, 20.0] for k in range(n)])[None]
+    out = (boxes, torch.tensor([scores]), torch.zeros(1, n, dtype=torch.long),
+           torch.tensor([angles]))
+    det.raw_outputs = lambda x: out
+
+
+def test_axis_threshold_keeps_near_axis_boxes(shipped):
+    tmp, _, _ = shipped
+    scores, angles = [0.9, 0.3, 0.3, 0.3, 0.1], [40.0, 3.0, 88.0, 30.0, 2.0]
+    plain = LedgeDetector.from_pretrained(runtime="torch", manifest=tmp / "manifest.json",
+                                          score_threshold=0.4)
+    _stub_outputs(plain, scores, angles)
+    assert [d.angle_deg for d in plain(_frame())] == pytest.approx([40.0])
+    axis = LedgeDetector.from_pretrained(runtime="torch", manifest=tmp / "manifest.json",
+                                         score_threshold=0.4, axis_score_threshold=0.25)
+    _stub_outputs(axis, scores, angles)
+    got = axis(_frame())
+    # 3 and 88 deg lie within 10 deg of an axis; 30 deg does not; 0.1 is below both
+    assert [d.angle_deg for d in got] == pytest.approx([40.0, 3.0, 88.0])
+    assert [d.score for d in got] == pytest.approx([0.9, 0.3, 0.3])  # scores unchanged
+
+
+def test_manifest_axis_threshold_is_the_default(shipped, tmp_path):
+    from ledgepose.detector import shipped_detector_config
+
+    tmp, path, _ = shipped
+    man = read_manifest(tmp / "manifest.json")
+    man["models"]["tiny"].update(axis_score_threshold=0.2, axis_window_deg=5.0)
+    folder = tmp_path / "w"
+    folder.mkdir()
+    (folder / "manifest.json").write_text(json.dumps(man))
+    (folder / path.name).write_bytes(path.read_bytes())
+    det = LedgeDetector.from_pretrained(runtime="torch", manifest=folder / "manifest.json")
+    assert (det.config.axis_score_threshold, det.config.axis_window_deg) == (0.2, 5.0)
+    cfg = shipped_detector_config(manifest=folder / "manifest.json", threads=1)
+    assert (cfg.axis_score_threshold, cfg.threads) == (0.2, 1)
+    # an entry without the rule (the tiny one) keeps one threshold for every box
+    assert LedgeDetector.from_pretrained(runtime="torch", manifest=tmp / "manifest.json"
+                                         ).config.axis_score_threshold is None
+
+
+@pytest.mark.parametrize("field, value", [("axis_score_threshold", 1.0),
+                                          ("axis_score_threshold", -0.1),
+                                          ("axis_score_threshold", "0.2"),
+                                          ("axis_score_threshold", True),
+                                          ("axis_window_deg", 0.0), ("axis_window_deg", 50.0),
+                                          ("axis_window_deg", None)])
+def test_axis_config_errors_name_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        DetectorConfig(**{field: value})
+
+
+def test_kept_at_threshold_without_angles():
+    from ledgepose.detector import kept_at_threshold
+
+    cfg = DetectorConfig(score_threshold=0.4, axis_score_threshold=0.25)
+    assert kept_at_threshold([0.5, 0.3], None, cfg).tolist() == [True, False]
+    assert kept_at_threshold([0.5, 0.3], [np.nan, np.nan], cfg).tolist() == [True, False]
+    assert kept_at_threshold([], [], cfg).shape == (0,)

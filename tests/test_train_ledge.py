@@ -199,3 +199,17 @@ def test_cli_init_errors(tmp_path):
     for args in (["--init", str(bad)], ["--init", str(tmp_path / "none.pt")],
                  ["--init", str(best), "--width", "0.5"]):
         assert cli(["--data", str(data), "--out", str(tmp_path / "o"), *TINY, *args]) == 2
+
+
+def test_detection_metrics_operating_point_from_kept():
+    preds = [{"boxes": np.array([[0, 0, 10, 10.0], [20, 20, 30, 30.0]]),
+              "scores": np.array([0.3, 0.2]), "kept": np.array([True, False])},
+             {"boxes": np.array([[0, 0, 5, 5.0]]), "scores": np.array([0.35]),
+              "kept": np.array([True])}]
+    gts = [np.array([[0, 0, 10, 10.0]]), np.zeros((0, 4))]
+    m = detection_metrics(preds, gts, score_threshold=0.4)  # every score below 0.4
+    assert m["recall"] == 1.0 and m["fp_per_negative"] == 1.0
+    plain = detection_metrics([{k: v for k, v in p.items() if k != "kept"} for p in preds],
+                              gts, score_threshold=0.4)
+    assert plain["recall"] == 0.0 and plain["fp_per_negative"] == 0.0
+    assert m["ap50"] == plain["ap50"]  # AP ranks every detection either way

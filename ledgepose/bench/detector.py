@@ -5,8 +5,9 @@ used dataset seeds 101/102 and validation 201/202), every camera preset in turn 
 640x512, random lens distortion), every scene family (including any held out of training),
 every tenth frame of each preset a negative (10 %); plus a heavy-clutter set and frames from
 a deliberately different renderer (:mod:`ledgepose.bench._alt_renderer`). Metrics: AP50,
-recall at IoU 0.5 at the detector's score threshold, false positives per negative frame,
-angle error.
+recall at IoU 0.5 at the detector's thresholds (its score threshold, and its near-axis
+threshold where it has one: :func:`ledgepose.detector.kept_at_threshold`), false positives
+per negative frame, angle error.
 
 Speed: ms per 382x288 frame end to end (normalise, letterbox, network, decode, NMS) and
 network only, torch eager vs onnxruntime (2 threads), for the shipped width and for the
@@ -27,7 +28,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from ledgepose.detector import DetectorConfig, LedgeDetector, shipped_score_threshold
+from ledgepose.detector import (
+    DetectorConfig,
+    LedgeDetector,
+    kept_at_threshold,
+    shipped_detector_config,
+)
 from ledgepose.models.yolov2 import YOLOv2, YOLOv2Config
 from ledgepose.train.det_metrics import detection_metrics
 
@@ -124,9 +130,11 @@ def evaluate_samples(det: LedgeDetector, samples: list[Sample]) -> dict[str, Any
     preds = []
     for i in range(0, len(samples), 16):
         for dets in low.batch([s.frame for s in samples[i:i + 16]]):
+            scores = np.asarray([d.score for d in dets])
+            angles = np.asarray([np.nan if d.angle_deg is None else d.angle_deg for d in dets])
             preds.append({"boxes": np.asarray([d.box for d in dets]).reshape(-1, 4),
-                          "scores": np.asarray([d.score for d in dets]),
-                          "angles": np.asarray([d.angle_deg or 0.0 for d in dets])})
+                          "scores": scores, "angles": np.nan_to_num(angles),
+                          "kept": kept_at_threshold(scores, angles, det.config)})
     groups: dict[str, list[int]] = defaultdict(list)
     for k, s in enumerate(samples):
         groups[f"source:{s.source}"].append(k)
@@ -221,7 +229,9 @@ def run(det: LedgeDetector, n: int = 550, n_clutter: int = 100, n_alt: int = 100
     lat = _latency_table(det, reps, full_width, det.threads, log, int8)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return {"detector": det.name, "input_hw": list(det.input_hw), "load_avg_1min": load,
-            "score_threshold": det.config.score_threshold, "threads": det.threads,
+            "score_threshold": det.config.score_threshold,
+            "axis_score_threshold": det.config.axis_score_threshold,
+            "axis_window_deg": det.config.axis_window_deg, "threads": det.threads,
             "seed": seed, "n_main": n, "n_clutter": n_clutter, "n_alt": n_alt,
             "accuracy": acc, "latency": lat,
             **({"accuracy_int8": acc8} if acc8 is not None else {})}
@@ -230,7 +240,10 @@ def run(det: LedgeDetector, n: int = 550, n_clutter: int = 100, n_alt: int = 100
 def format_report(rep: dict[str, Any]) -> str:
     """Plain-text tables of a :func:`run` report."""
     lines = [f"ledge detector {rep['detector']} (input {rep['input_hw'][0]}x"
-             f"{rep['input_hw'][1]}, threshold {rep['score_threshold']})", "",
+             f"{rep['input_hw'][1]}, threshold {rep['score_threshold']}"
+             + ("" if rep.get("axis_score_threshold") is None else
+                f", {rep['axis_score_threshold']} within {rep['axis_window_deg']:g} deg of an "
+                f"image axis") + ")", "",
              f"{'set':34s} {'frames':>6s} {'AP50':>6s} {'recall':>6s} {'FP/neg':>6s} "
              f"{'angle err med':>13s}"]
     for name, m in rep["accuracy"].items():
@@ -268,14 +281,15 @@ def cli(argv: list[str]) -> int:
                     help="skip the shipped INT8 model (measured by default when shipped)")
     ap.add_argument("--threshold", type=float, default=None,
                     help="score threshold for recall and false positives (default: the shipped "
-                         "manifest's, with --weights too, so that the rows compare)")
+                         "manifest's, with --weights too, so that the rows compare; the "
+                         "manifest's near-axis threshold applies either way)")
     ap.add_argument("--json", type=Path, default=None, help="write the report here")
     a = ap.parse_args(argv)
     if a.threshold is not None and not 0.0 < a.threshold < 1.0:
         ap.error(f"--threshold must lie in (0, 1), got {a.threshold}")
     try:
-        cfg = DetectorConfig(threads=a.threads, score_threshold=shipped_score_threshold()
-                             if a.threshold is None else a.threshold)
+        cfg = shipped_detector_config(threads=a.threads, **(
+            {} if a.threshold is None else {"score_threshold": a.threshold}))
         det = (LedgeDetector.from_weights(a.weights, runtime="onnx", config=cfg) if a.weights
                else LedgeDetector.from_pretrained(runtime="onnx", config=cfg))
     except ValueError as exc:

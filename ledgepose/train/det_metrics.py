@@ -68,8 +68,10 @@ def detection_metrics(preds: Sequence[dict], gts: Sequence[np.ndarray],
     """Dataset metrics.
 
     Args:
-        preds: per image ``{"boxes": (N, 4), "scores": (N,), "angles": (N,) optional}``
-            (all detections, low threshold, after NMS).
+        preds: per image ``{"boxes": (N, 4), "scores": (N,), "angles": (N,) optional,
+            "kept": (N,) bool optional}`` (all detections, low threshold, after NMS;
+            ``kept``: which of them the operating point keeps, instead of ``score >=
+            score_threshold``, for a rule that is not one threshold).
         gts: per image ``(M, 4)`` truth boxes (``(0, 4)`` for a negative frame).
         gt_angles: per image ``(M,)`` truth axis angles (degrees) for the angle error.
         score_threshold: operating point for recall, precision and false positives.
@@ -88,7 +90,8 @@ def detection_metrics(preds: Sequence[dict], gts: Sequence[np.ndarray],
         all_s.append(scores)
         all_tp.append(tp)
         n_gt += len(gt)
-        op = scores >= score_threshold
+        op = (np.asarray(p["kept"], bool).ravel() if "kept" in p
+              else scores >= score_threshold)
         n_det_op += int(op.sum())
         hits += int((tp & op).sum())
         if len(gt) == 0:

@@ -111,9 +111,9 @@ def candidate_estimator(detector: str | Path | None = None, threads: int = 1,
                         alternatives: int = 1) -> Any:
     """The estimator poses are collected with: the shipped one (onnxruntime, every pose
     returned, no verifier), with the detector of the weights file ``detector`` in place of
-    the shipped detector when given (at the shipped detector's score threshold), measuring
+    the shipped detector when given (at the shipped detector's thresholds), measuring
     the pair search's best ``alternatives`` pairs of each box."""
-    from ledgepose.detector import DetectorConfig, LedgeDetector
+    from ledgepose.detector import LedgeDetector
     from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig, default_geometry_config
 
     est = LedgePoseEstimator.from_pretrained(
@@ -121,9 +121,9 @@ def candidate_estimator(detector: str | Path | None = None, threads: int = 1,
         threads=threads,
         geometry_config=replace(default_geometry_config(), alternatives=alternatives))
     if detector is not None:
-        thr = est.detector.config.score_threshold
-        est.detector = LedgeDetector.from_weights(detector, runtime="onnx", config=DetectorConfig(
-            score_threshold=thr, threads=threads))
+        est.detector = LedgeDetector.from_weights(detector, runtime="onnx",
+                                                  config=replace(est.detector.config,
+                                                                 threads=threads))
     return est
 
 
