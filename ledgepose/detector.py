@@ -416,9 +416,7 @@ def shipped_score_threshold(name: str | None = None, manifest: str | Path | None
                             ) -> float:
     """The score threshold the manifest lists for detector ``name`` (default: the default
     detector), the one :meth:`LedgeDetector.from_pretrained` applies; no weights are read."""
-    base = Path(manifest).parent if manifest else weights_dir()
-    _, entry, _ = manifest_entry(read_manifest(manifest), name, base, "ledge detector")
-    return _entry_threshold(entry)
+    return shipped_detector_config(name, manifest).score_threshold
 
 
 def shipped_detector_config(name: str | None = None, manifest: str | Path | None = None,
