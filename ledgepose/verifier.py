@@ -56,6 +56,13 @@ frames for the threshold (0.429). On 1000 + 1000 new frames through the pipeline
 960000) 577 right poses and 22 false against 526 and 29 for the 18,000-frame file, and at
 20 false poses 566 right against 484 (``docs/RESULTS.md``, "Pipeline end to end").
 
+**Six times the frames** (shipped since the twenty-third session): the same recipe on
+108,000 frames (``--n 36000 --negatives 72000 --seed 1600000``, 66,305 poses), the same
+1000 + 4000 validation frames: 49.2 % success at <= 2 % false poses there against 46.4 %,
+threshold 0.410. On the 1000 + 1000 frames (with the detector's near-axis threshold) 596
+right and 24 false against 582 and 22, at 10 / 20 / 30 false poses 516 / 581 / 614 right
+against 474 / 570 / 599 (README, "Pipeline end to end").
+
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
 detector x geometry score. Shipped as the file the ``pose_verifier`` entry of
 ``models/weights/manifest.json`` names (``pose_verifier.pt``, a torch file read with
