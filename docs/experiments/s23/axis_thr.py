@@ -15,6 +15,8 @@ low<T>_<A>: boxes whose predicted angle lies within A deg of an image axis are k
 score T (the others from the shipped threshold); their scores are unchanged.
 boost<A>: ... and near-axis scores are multiplied by up to 1.6 (linear from 1.6 at the
 axis to 1 at A deg), boxes kept from the shipped threshold on the boosted score.
+detw: the detector of the training run weights $DETW in place of the shipped one, at
+the shipped detector's thresholds.
 """
 
 from __future__ import annotations
@@ -100,3 +102,15 @@ def low20_10(runtime="onnx", threads=1):
 
 def low25_15(runtime="onnx", threads=1):
     return _make(0.25, 15.0, 1.0, runtime, threads)
+
+
+def detw(runtime="onnx", threads=1):
+    """The shipped estimator with the detector of the training run weights $DETW (e.g. the
+    `--no-rescore` fine-tune) at the shipped detector's thresholds."""
+    from ledgepose.detector import LedgeDetector
+
+    est = shipped(runtime, threads)
+    est.detector = LedgeDetector.from_weights(os.environ["DETW"], runtime="onnx",
+                                              config=replace(est.detector.config,
+                                                             threads=threads))
+    return est
