@@ -12,9 +12,12 @@ this session the shipped detector has the rule itself (`DetectorConfig.axis_scor
 0.25 within 10 deg, from the manifest): run after that, `shipped` is `low25_10` (the same
 165 / 11 poses on the tuning frames); the comparisons in the README were run before.
 low<T>_<A>: boxes whose predicted angle lies within A deg of an image axis are kept from
-score T (the others from the shipped threshold); their scores are unchanged.
-boost<A>: ... and near-axis scores are multiplied by up to 1.6 (linear from 1.6 at the
-axis to 1 at A deg), boxes kept from the shipped threshold on the boosted score.
+score T (the others from the shipped threshold); their scores are unchanged. (The numbers
+in the README were measured with a wrapper of the detector that did this before the
+package had the rule; the factories now set the rule itself, with the same poses: 165 / 11
+for `low25_10` on the tuning frames either way.)
+boost10: near-axis scores multiplied by up to 1.6 instead (linear from 1.6 at the axis to
+1 at 10 deg), boxes kept from the shipped threshold on the boosted score.
 detw: the detector of the training run weights $DETW in place of the shipped one, at
 the shipped detector's thresholds.
 """
@@ -29,30 +32,26 @@ from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
 from ledgepose.verifier import load_verifier
 
 
-def _axis_deg(angle_deg):
-    a = angle_deg % 90.0
-    return min(a, 90.0 - a)
+class _BoostDetector:
+    """The shipped detector run at ``thr / boost``; near-axis scores multiplied by up to
+    ``boost`` (linear from ``boost`` at the axis to 1 at ``axis_deg``), a box kept if its
+    boosted score reaches the shipped threshold."""
 
-
-class _AxisDetector:
-    """The shipped detector run at ``floor``; a box is kept if its (boosted) score reaches
-    the shipped threshold, or ``low`` within ``axis_deg`` of an image axis."""
-
-    def __init__(self, det, low, axis_deg, boost):
-        self.det, self.low, self.axis, self.boost = det, low, axis_deg, boost
+    def __init__(self, det, axis_deg, boost):
+        self.det, self.axis, self.boost = det, axis_deg, boost
         self.thr = shipped_score_threshold()
-        floor = min(low, self.thr / boost)
-        det.config = replace(det.config, score_threshold=floor)
+        det.config = replace(det.config, score_threshold=self.thr / boost,
+                             axis_score_threshold=None)
 
     def _keep(self, dets):
         out = []
         for d in dets:
-            ax = _axis_deg(d.angle_deg) if d.angle_deg is not None else 45.0
-            near = ax < self.axis
+            a = d.angle_deg % 90.0 if d.angle_deg is not None else 45.0
+            ax = min(a, 90.0 - a)
             s = d.score
-            if near and self.boost > 1.0:
+            if ax < self.axis:
                 s = min(1.0, s * (self.boost - (self.boost - 1.0) * ax / self.axis))
-            if s >= self.thr or (near and d.score >= self.low):
+            if s >= self.thr:
                 out.append(replace(d, score=s))
         return sorted(out, key=lambda d: -d.score)
 
@@ -74,34 +73,39 @@ def shipped(runtime="onnx", threads=1):
     return est
 
 
-def _make(low, axis_deg, boost=1.0, runtime="onnx", threads=1):
+def _low(low, axis_deg, runtime="onnx", threads=1):
+    """The detector's own near-axis rule (``DetectorConfig.axis_score_threshold``) at
+    ``low`` within ``axis_deg`` deg."""
     est = shipped(runtime, threads)
-    est.detector = _AxisDetector(est.detector, low, axis_deg, boost)
+    est.detector.config = replace(est.detector.config, axis_score_threshold=low,
+                                  axis_window_deg=axis_deg)
     return est
 
 
 def low25_10(runtime="onnx", threads=1):
-    return _make(0.25, 10.0, 1.0, runtime, threads)
+    return _low(0.25, 10.0, runtime, threads)
 
 
 def low30_10(runtime="onnx", threads=1):
-    return _make(0.30, 10.0, 1.0, runtime, threads)
+    return _low(0.30, 10.0, runtime, threads)
 
 
 def low25_5(runtime="onnx", threads=1):
-    return _make(0.25, 5.0, 1.0, runtime, threads)
-
-
-def boost10(runtime="onnx", threads=1):
-    return _make(1.0, 10.0, 1.6, runtime, threads)
+    return _low(0.25, 5.0, runtime, threads)
 
 
 def low20_10(runtime="onnx", threads=1):
-    return _make(0.20, 10.0, 1.0, runtime, threads)
+    return _low(0.20, 10.0, runtime, threads)
 
 
 def low25_15(runtime="onnx", threads=1):
-    return _make(0.25, 15.0, 1.0, runtime, threads)
+    return _low(0.25, 15.0, runtime, threads)
+
+
+def boost10(runtime="onnx", threads=1):
+    est = shipped(runtime, threads)
+    est.detector = _BoostDetector(est.detector, 10.0, 1.6)
+    return est
 
 
 def detw(runtime="onnx", threads=1):

@@ -2,7 +2,8 @@
 
 For N ledge frames of the pipeline bench's kind (`render_bench_set`'s scenes: the three
 Optris lenses in turn), by the angle of the ledge to the nearest image axis: how often the
-shipped detector's top box (and any box) reaches IoU 0.5 with the truth, how often it finds
+shipped detector's top box (at 0.40 for every box, without the near-axis threshold that
+this measurement led to) (and any box) reaches IoU 0.5 with the truth, how often it finds
 nothing, and the scores and IoUs of the right top boxes. It also tries a second pass on the
 frame rotated by 45 deg (where a near-axis ledge becomes diagonal): the rotated box's
 diagonal nearer the predicted angle, mapped back, against the true centre line.
@@ -22,15 +23,13 @@ import torch
 import ledgepose as lp
 from ledgepose.bench.pipeline import _PRESETS_382
 from ledgepose.synth.thermal import render_scene
+from ledgepose.train.det_metrics import box_iou_np
 
 BUCKETS = [(0, 5), (5, 15), (15, 30), (30, 46)]
 
 
 def iou(a, b):
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    u = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - ix * iy
-    return ix * iy / u if u > 0 else 0.0
+    return float(box_iou_np(a, b)[0, 0])
 
 
 def line_dist(p, seg):
@@ -66,7 +65,8 @@ def rotated_pass(det, frame, centre_line):
 def main(n=300, seed=800000):
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
-    det = lp.LedgeDetector.from_pretrained(threads=1)
+    # 0.40 for every box, as before the near-axis threshold this measurement led to
+    det = lp.LedgeDetector.from_pretrained(threads=1, axis_score_threshold=None)
     rows = []
     for i in range(n):
         sc = render_scene(seed + i, preset=_PRESETS_382[i % 3], negative=False)
