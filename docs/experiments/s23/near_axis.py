@@ -2,11 +2,12 @@
 
 For N ledge frames of the pipeline bench's kind (`render_bench_set`'s scenes: the three
 Optris lenses in turn), by the angle of the ledge to the nearest image axis: how often the
-shipped detector's top box (at 0.40 for every box, without the near-axis threshold that
-this measurement led to) (and any box) reaches IoU 0.5 with the truth, how often it finds
-nothing, and the scores and IoUs of the right top boxes. It also tries a second pass on the
-frame rotated by 45 deg (where a near-axis ledge becomes diagonal): the rotated box's
-diagonal nearer the predicted angle, mapped back, against the true centre line.
+shipped detector's top box and any of its boxes reach IoU 0.5 with the truth, how often it
+finds nothing (all at 0.40 for every box, without the near-axis threshold that this
+measurement led to), and the scores and IoUs of the right top boxes. It also tries a
+second pass on the frame rotated by 45 deg (where a near-axis ledge becomes diagonal): the
+rotated box's diagonal nearer the predicted angle, mapped back, against the true centre
+line.
 
 usage: python near_axis.py [N] [SEED]
 """
@@ -19,6 +20,7 @@ import sys
 import cv2
 import numpy as np
 import torch
+from ledgepose.geometry.lines import angle_diff_deg as adiff
 
 import ledgepose as lp
 from ledgepose.bench.pipeline import _PRESETS_382
@@ -38,10 +40,6 @@ def line_dist(p, seg):
     t = np.array([x2 - x1, y2 - y1]) / math.hypot(x2 - x1, y2 - y1)
     d = np.asarray(p, float) - np.array([x1, y1])
     return abs(d[0] * t[1] - d[1] * t[0])
-
-
-def adiff(a, b):
-    return abs((a - b + 90.0) % 180.0 - 90.0)
 
 
 def rotated_pass(det, frame, centre_line):
@@ -81,7 +79,8 @@ def main(n=300, seed=800000):
                      "found": bool(d), "iou": iou(top.box, t.box) if top else 0.0,
                      "best_iou": max([iou(x.box, t.box) for x in d], default=0.0),
                      "score": top.score if top else 0.0, "off": off, "rot_off": r_off,
-                     "rot_ang_err": adiff(r_ang, t.orientation_deg)})
+                     "rot_ang_err": math.inf if math.isinf(r_ang)
+                     else float(adiff(r_ang, t.orientation_deg))})
     for lo, hi in BUCKETS:
         s = [r for r in rows if lo <= r["ax"] < hi]
         right = [r for r in s if r["iou"] >= 0.5]
