@@ -437,17 +437,40 @@ def _state_key(model: YOLOv2) -> str:
     return h.hexdigest()
 
 
+#: The keys :func:`write_shipped_weights` writes itself (``notes`` may not replace them).
+_ENTRY_KEYS = frozenset({"file", "sha256", "bytes", "architecture", "config", "anchors",
+                         "anchors_unit", "input_hw", "classes", "score_threshold", "training",
+                         "metrics", "box_refiner", "int8", "axis_score_threshold",
+                         "axis_window_deg"})
+
+
 def write_shipped_weights(weights: str | Path, name: str, recipe: dict[str, Any],
                           metrics: dict[str, Any], out_dir: str | Path | None = None,
-                          score_threshold: float = 0.25, make_default: bool = True) -> Path:
+                          score_threshold: float = 0.25, make_default: bool = True,
+                          axis_score_threshold: float | None = None,
+                          axis_window_deg: float = 10.0,
+                          notes: dict[str, Any] | None = None) -> Path:
     """Copy a training ``best.pt`` into the weights folder and record it in the manifest.
 
     The entry: file, sha256, size, model config (width, anchors, classes, angle), input
-    size, score threshold, training recipe and measured metrics.
+    size, score threshold, the near-axis rule when ``axis_score_threshold`` is given
+    (:class:`DetectorConfig`; listed as ``axis_score_threshold`` / ``axis_window_deg``,
+    which :meth:`LedgeDetector.from_pretrained` applies), training recipe, measured metrics,
+    and ``notes`` (further keys, e.g. how a threshold was chosen). A shipped box refiner of
+    the same name stays listed; an INT8 model does not (:func:`ship_int8` makes a new one).
+
+    Raises:
+        ValueError: a threshold or window out of range (as :class:`DetectorConfig`), or a
+            ``notes`` key that is one of the entry's own.
 
     Returns:
         the path of the shipped weights file.
     """
+    DetectorConfig(score_threshold=score_threshold, axis_score_threshold=axis_score_threshold,
+                   axis_window_deg=axis_window_deg)  # checks the values before any write
+    clash = sorted(set(notes or {}) & _ENTRY_KEYS)
+    if clash:
+        raise ValueError(f"notes may not replace the entry's own keys: {clash}")
     out_dir = Path(out_dir) if out_dir else weights_dir()
     out_dir.mkdir(parents=True, exist_ok=True)
     payload = load_weights(weights)
@@ -466,6 +489,10 @@ def write_shipped_weights(weights: str | Path, name: str, recipe: dict[str, Any]
             "classes"], "score_threshold": score_threshold, "training": recipe,
         "metrics": metrics, **keep,  # a shipped box refiner stays listed
     }
+    entry = man["models"][name]
+    if axis_score_threshold is not None:
+        entry.update(axis_score_threshold=axis_score_threshold, axis_window_deg=axis_window_deg)
+    entry.update(notes or {})
     if make_default:
         man["default"] = name
     write_manifest(man_path, man)

@@ -18,6 +18,8 @@ from ledgepose.detector import (
     cli_export,
     load_weights,
     read_manifest,
+    shipped_detector_config,
+    write_shipped_weights,
 )
 from ledgepose.export import OPSET, OnnxRunner, export_onnx, read_metadata
 from ledgepose.types import Detection
@@ -47,6 +49,35 @@ def test_manifest_entry(shipped):
     assert man["default"] == "tiny" and entry["file"] == path.name
     assert entry["input_hw"] == list(INPUT_HW) and entry["classes"] == ["ledge"]
     assert len(entry["sha256"]) == 64 and len(entry["anchors"]) == 2
+
+
+def test_reshipping_keeps_the_near_axis_rule_it_is_given(shipped, tmp_path):
+    tmp, _, _ = shipped
+    best = tmp / "best.pt"
+    man_path = tmp_path / "manifest.json"
+    write_shipped_weights(best, "tiny", {"epochs": 0}, {"ap50": 0.5}, out_dir=tmp_path,
+                          score_threshold=0.4, axis_score_threshold=0.2, axis_window_deg=8.0,
+                          notes={"axis_threshold_choice": "a test"})
+    entry = read_manifest(man_path)["models"]["tiny"]
+    assert entry["axis_threshold_choice"] == "a test"
+    cfg = shipped_detector_config(manifest=man_path)
+    assert (cfg.score_threshold, cfg.axis_score_threshold, cfg.axis_window_deg) == (0.4, 0.2,
+                                                                                     8.0)
+    det = LedgeDetector.from_pretrained(runtime="torch", manifest=man_path)
+    assert det.config.axis_score_threshold == 0.2 and det.config.axis_window_deg == 8.0
+    # without the rule: none listed, every box from score_threshold
+    write_shipped_weights(best, "tiny", {"epochs": 0}, {"ap50": 0.5}, out_dir=tmp_path,
+                          score_threshold=0.4)
+    assert "axis_score_threshold" not in read_manifest(man_path)["models"]["tiny"]
+    assert shipped_detector_config(manifest=man_path).axis_score_threshold is None
+    # bad values and clashing notes: a clear error, the manifest as it was
+    before = man_path.read_bytes()
+    with pytest.raises(ValueError, match="axis_window_deg"):
+        write_shipped_weights(best, "tiny", {}, {}, out_dir=tmp_path, axis_score_threshold=0.2,
+                              axis_window_deg=60.0)
+    with pytest.raises(ValueError, match="notes may not replace.*sha256"):
+        write_shipped_weights(best, "tiny", {}, {}, out_dir=tmp_path, notes={"sha256": "x"})
+    assert man_path.read_bytes() == before
 
 
 @pytest.mark.parametrize("runtime", ["torch", "onnx"])
