@@ -63,9 +63,11 @@ class DetectorConfig:
         ledge near an image axis has a thin box, a few pixels across cost most of its IoU,
         and YOLOv2's objectness, trained to the IoU of the predicted box (darknet's
         rescore), scores such boxes low: on 300 tuning frames (seed 800000,
-        ``docs/experiments/s23/near_axis.py``) the shipped detector's right boxes within
-        5 deg of an axis scored a median 0.52 against 0.85 at 30-45 deg, and 8 of 38 such
-        ledges had no box at 0.40. The shipped manifest sets 0.25 within 10 deg.
+        ``docs/experiments/s23/near_axis.py``) the twenty-third session's detector's right
+        boxes within 5 deg of an axis scored a median 0.52 against 0.85 at 30-45 deg, and 8
+        of 38 such ledges had no box at 0.40. The shipped manifest sets 0.25 within 10 deg
+        (kept for the detector fine-tuned since with objectness trained to 1,
+        ``ledgepose train ledge --no-rescore``).
     axis_window_deg: see ``axis_score_threshold`` (degrees, in (0, 45]).
     """
 

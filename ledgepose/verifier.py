@@ -56,12 +56,22 @@ frames for the threshold (0.429). On 1000 + 1000 new frames through the pipeline
 960000) 577 right poses and 22 false against 526 and 29 for the 18,000-frame file, and at
 20 false poses 566 right against 484 (``docs/RESULTS.md``, "Pipeline end to end").
 
-**Six times the frames** (shipped since the twenty-third session): the same recipe on
-108,000 frames (``--n 36000 --negatives 72000 --seed 1600000``, 66,305 poses), the same
-1000 + 4000 validation frames: 49.2 % success at <= 2 % false poses there against 46.4 %,
-threshold 0.410. On the 1000 + 1000 frames (with the detector's near-axis threshold) 596
-right and 24 false against 582 and 22, at 10 / 20 / 30 false poses 516 / 581 / 614 right
-against 474 / 570 / 599 (README, "Pipeline end to end").
+**Six times the frames** (the twenty-third session): the same recipe on 108,000 frames
+(``--n 36000 --negatives 72000 --seed 1600000``, 66,305 poses), the same 1000 + 4000
+validation frames: 49.2 % success at <= 2 % false poses there against 46.4 %, threshold
+0.410. On the 1000 + 1000 frames (with the detector's near-axis threshold) 596 right and 24
+false against 582 and 22, at 10 / 20 / 30 false poses 516 / 581 / 614 right against 474 /
+570 / 599 (``docs/RESULTS.md``, "Pipeline end to end").
+
+**Fitted on the poses of the detector it ships with** (shipped since the twenty-fourth
+session): the same recipe and frames with the detector fine-tuned without rescore
+(``--detector``; 90,163 poses, as that detector passes more boxes), threshold 0.393; on the
+same validation frames 51.6 % success at <= 2 % false poses against 49.2 %. A verifier reads
+the detector's score among its features, so a new detector needs a refit on its own poses
+(with the last verifier the fine-tuned detector gave 188 right and 23 false poses on the
+tuning frames, with its refit 180 and 12, against 176 and 11 before). On the 1000 + 1000
+frames 622 right and 27 false against 596 and 24, at 10 / 20 / 30 false poses 546 / 602 /
+630 right against 516 / 581 / 614 (README, "Pipeline end to end").
 
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
 detector x geometry score. Shipped as the file the ``pose_verifier`` entry of

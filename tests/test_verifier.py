@@ -610,7 +610,11 @@ def test_patch_verifier_runs_alike_in_onnxruntime_and_torch():
                               runtime="torch", contexts=v.contexts)
     torch_p = fresh(x, patches)
     assert onnx_p.shape == (40,) and 0.05 < onnx_p.std()  # not all saturated
-    np.testing.assert_allclose(onnx_p, torch_p, atol=1e-6)
+    # The output is sqrt(networks' p x perceptrons' p): near 0 the square root magnifies a
+    # 1e-8 difference (onnxruntime's sigmoid gives 0 where torch gives 3e-10) to 1e-5, so
+    # the product is compared (it is what the networks' probability enters linearly).
+    np.testing.assert_allclose(onnx_p ** 2, torch_p ** 2, atol=1e-6)
+    np.testing.assert_allclose(onnx_p[torch_p > 0.01], torch_p[torch_p > 0.01], rtol=1e-4)
     assert one == pytest.approx(torch_p[0], abs=1e-6)
     assert all(not net.training for net in v.nets)
     with pytest.raises(ValueError, match="runtime"):
