@@ -553,7 +553,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                         "throughput)")
     p.add_argument("--pair-alternatives", type=_count, default=None, metavar="K",
                    help="with --camera and an altitude, the pose verifier chooses among the "
-                        "pair search's K best pairs of a box (default 2; 1 is faster and "
+                        "pair search's K best pairs of a box (default 3; 1 is faster and "
                         "returns the search's best pair)")
     p.add_argument("--estimator", default=DEFAULT_FACTORY, metavar="MODULE:FACTORY",
                    help="advanced: a callable (runtime=..., threads=...) -> estimator; "

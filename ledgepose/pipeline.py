@@ -137,11 +137,16 @@ class PipelineConfig:
             3: 147 / 11 and 155 / 8. A further pair costs a back-projection, a share of a
             refinement (the pairs of a box are refined together) and a verifier row, about
             4 ms a frame; the search offers one only when the ranker rates it close to its
-            best (``SearchConfig.alternative_max_gap``), which halves that for **142 / 10
-            and 147 / 7** (the default). On the pipeline bench (``ledgepose bench
-            pipeline``, seed 900000) 50.0 % success against 49.3 % with 1, at 56-59 frames/s
-            on two processes against 62 (interleaved rounds,
-            ``docs/experiments/s19/bench_rounds.sh``).
+            best (``SearchConfig.alternative_max_gap``), which halves that for 142 / 10
+            and 147 / 7 (the default until the twenty-fourth session). On the pipeline bench
+            (``ledgepose bench pipeline``, seed 900000) 50.0 % success against 49.3 % with
+            1, at 56-59 frames/s on two processes against 62 (interleaved rounds,
+            ``docs/experiments/s19/bench_rounds.sh``). With the twenty-fourth session's
+            detector and verifier (``docs/experiments/s24/nr.py``, ``alt2`` / ``alt3``),
+            2 -> **3 (the default)**: 180 / 12 -> 182 / 12 tuning, 172 / 9 -> 180 / 10
+            held out, 622 / 27 -> 636 / 28 on 1000 + 1000 new frames (seed 960000), and
+            more right poses at every number of false ones (on all 1600 + 1600, at 8 / 16 /
+            24 / 41 false 669 / 831 / 892 / 963 -> 685 / 851 / 914 / 971).
     """
 
     max_candidates: int = 3
@@ -151,7 +156,7 @@ class PipelineConfig:
     dedup_angle_deg: float = 8.0
     dedup_offset_frac: float = 1.0
     retry_growth: float = 0.0
-    pair_alternatives: int = 2
+    pair_alternatives: int = 3
 
     def __post_init__(self) -> None:
         if isinstance(self.pair_alternatives, bool) or not isinstance(self.pair_alternatives,

@@ -71,7 +71,8 @@ the detector's score among its features, so a new detector needs a refit on its 
 (with the last verifier the fine-tuned detector gave 188 right and 23 false poses on the
 tuning frames, with its refit 180 and 12, against 176 and 11 before). On the 1000 + 1000
 frames 622 right and 27 false against 596 and 24, at 10 / 20 / 30 false poses 546 / 602 /
-630 right against 516 / 581 / 614 (README, "Pipeline end to end").
+630 right against 516 / 581 / 614, choosing between two pairs of a box (among three, the
+default since, 636 and 28; README, "Pipeline end to end").
 
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
 detector x geometry score. Shipped as the file the ``pose_verifier`` entry of

@@ -440,6 +440,7 @@ def test_the_workers_estimator_gets_the_overrides():
     import torch
 
     from ledgepose.batch import _WORKER, DEFAULT_FACTORY, _init_worker, _Job
+    from ledgepose.pipeline import PipelineConfig
 
     threads = torch.get_num_threads(), cv2.getNumThreads()  # _init_worker sets them
     try:
@@ -450,7 +451,8 @@ def test_the_workers_estimator_gets_the_overrides():
         assert cfg.pair_alternatives == 1
         _init_worker(_Job("/nonexistent", None, None, DEFAULT_FACTORY, "onnx", 1))
         assert _WORKER["est"].config.retry_growth == 0.0 and _WORKER["est"].config.min_score \
-            is None and _WORKER["est"].config.pair_alternatives == 2
+            is None and _WORKER["est"].config.pair_alternatives == \
+            PipelineConfig().pair_alternatives == 3  # the default, untouched
     finally:
         _WORKER.clear()
         torch.set_num_threads(threads[0])

@@ -10,6 +10,7 @@ at its own threshold, and the one shipped before this session ($DETPREV: the det
 weights, `git show b6cc7c7:models/weights/ledge_yolov2_w0.25.pt > F`; $PVPREV: its verifier,
 `git show b6cc7c7:models/weights/pose_verifier.pt > F`) at that verifier's threshold (0.410)
 and the same detector thresholds.
+alt2 / alt3: the shipped estimator, every pose returned, choosing among 2 / 3 pairs of a box.
 """
 
 from __future__ import annotations
@@ -56,9 +57,25 @@ def current(runtime="onnx", threads=1):
 
 
 def previous(runtime="onnx", threads=1):
-    """The estimator shipped before this session (see the module doc)."""
-    est = LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads)
+    """The estimator shipped before this session (see the module doc; two pairs of a box,
+    the default then)."""
+    est = LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                             config=PipelineConfig(pair_alternatives=2))
     est.detector = LedgeDetector.from_weights(os.environ["DETPREV"], runtime=runtime,
                                               config=est.detector.config)
     est.verifier = load_verifier(os.environ["PVPREV"])
     return est
+
+
+def alt3(runtime="onnx", threads=1):
+    """The shipped estimator, every pose returned, the verifier choosing among the pair
+    search's best three pairs of a box (`PipelineConfig.pair_alternatives=3`)."""
+    return LedgePoseEstimator.from_pretrained(
+        runtime=runtime, threads=threads, config=PipelineConfig(min_score=0.0,
+                                                                pair_alternatives=3))
+
+
+def alt2(runtime="onnx", threads=1):
+    """The shipped estimator, every pose returned (`pair_alternatives=2`, the default)."""
+    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                              config=PipelineConfig(min_score=0.0))
