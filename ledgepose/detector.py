@@ -439,11 +439,10 @@ def _state_key(model: YOLOv2) -> str:
     return h.hexdigest()
 
 
-#: The keys :func:`write_shipped_weights` writes itself (``notes`` may not replace them).
-_ENTRY_KEYS = frozenset({"file", "sha256", "bytes", "architecture", "config", "anchors",
-                         "anchors_unit", "input_hw", "classes", "score_threshold", "training",
-                         "metrics", "box_refiner", "int8", "axis_score_threshold",
-                         "axis_window_deg"})
+#: Manifest keys of a detector entry that other functions write (the INT8 and box-refiner
+#: sub-entries) or :func:`write_shipped_weights` writes from its own arguments; ``notes`` may
+#: not replace them.
+_RESERVED_KEYS = frozenset({"box_refiner", "int8", "axis_score_threshold", "axis_window_deg"})
 
 
 def write_shipped_weights(weights: str | Path, name: str, recipe: dict[str, Any],
@@ -470,20 +469,14 @@ def write_shipped_weights(weights: str | Path, name: str, recipe: dict[str, Any]
     """
     DetectorConfig(score_threshold=score_threshold, axis_score_threshold=axis_score_threshold,
                    axis_window_deg=axis_window_deg)  # checks the values before any write
-    clash = sorted(set(notes or {}) & _ENTRY_KEYS)
-    if clash:
-        raise ValueError(f"notes may not replace the entry's own keys: {clash}")
     out_dir = Path(out_dir) if out_dir else weights_dir()
-    out_dir.mkdir(parents=True, exist_ok=True)
     payload = load_weights(weights)
     dst = out_dir / f"{name}.pt"
-    if Path(weights).resolve() != dst.resolve():
-        shutil.copyfile(weights, dst)
     man_path = out_dir / MANIFEST
     man = read_manifest(man_path) if man_path.is_file() else {"default": name, "models": {}}
     keep = {k: v for k, v in man["models"].get(name, {}).items() if k == "box_refiner"}
-    man["models"][name] = {
-        "file": dst.name, "sha256": sha256_file(dst), "bytes": dst.stat().st_size,
+    entry = {  # sha256 and size of the source: the copy's
+        "file": dst.name, "sha256": sha256_file(weights), "bytes": Path(weights).stat().st_size,
         "architecture": "YOLOv2 (DarkNet-19, passthrough with darknet reorg) + ledge-axis head",
         "config": {k: payload["model"][k] for k in ("width", "classes", "angle", "in_channels")},
         "anchors": payload["model"]["anchors"], "anchors_unit": "grid cells (stride 32)",
@@ -491,10 +484,16 @@ def write_shipped_weights(weights: str | Path, name: str, recipe: dict[str, Any]
             "classes"], "score_threshold": score_threshold, "training": recipe,
         "metrics": metrics, **keep,  # a shipped box refiner stays listed
     }
-    entry = man["models"][name]
+    clash = sorted(set(notes or {}) & (set(entry) | _RESERVED_KEYS))
+    if clash:
+        raise ValueError(f"notes may not replace the entry's own keys: {clash}")
     if axis_score_threshold is not None:
         entry.update(axis_score_threshold=axis_score_threshold, axis_window_deg=axis_window_deg)
     entry.update(notes or {})
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if Path(weights).resolve() != dst.resolve():
+        shutil.copyfile(weights, dst)
+    man["models"][name] = entry
     if make_default:
         man["default"] = name
     write_manifest(man_path, man)
