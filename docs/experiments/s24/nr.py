@@ -11,6 +11,8 @@ weights, `git show b6cc7c7:models/weights/ledge_yolov2_w0.25.pt > F`; $PVPREV: i
 `git show b6cc7c7:models/weights/pose_verifier.pt > F`) at that verifier's threshold (0.410)
 and the same detector thresholds.
 alt2 / alt3: the shipped estimator, every pose returned, choosing among 2 / 3 pairs of a box.
+Every factory but `current` sets the number of pairs itself: `thr*` two, as measured (the
+default until this session changed it to three).
 """
 
 from __future__ import annotations
@@ -25,8 +27,7 @@ from ledgepose.verifier import load_verifier
 
 def _est(score: float, axis: float, runtime: str = "onnx", threads: int = 1
          ) -> LedgePoseEstimator:
-    est = LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
-                                             config=PipelineConfig(min_score=0.0))
+    est = _alt(2, runtime, threads)
     est.detector = LedgeDetector.from_weights(
         os.environ["DETW"], runtime="onnx",
         config=replace(est.detector.config, threads=threads, score_threshold=score,
@@ -67,15 +68,17 @@ def previous(runtime="onnx", threads=1):
     return est
 
 
-def alt3(runtime="onnx", threads=1):
+def _alt(k: int, runtime: str = "onnx", threads: int = 1) -> LedgePoseEstimator:
     """The shipped estimator, every pose returned, the verifier choosing among the pair
-    search's best three pairs of a box (`PipelineConfig.pair_alternatives=3`)."""
+    search's best ``k`` pairs of a box (`PipelineConfig.pair_alternatives`)."""
     return LedgePoseEstimator.from_pretrained(
         runtime=runtime, threads=threads, config=PipelineConfig(min_score=0.0,
-                                                                pair_alternatives=3))
+                                                                pair_alternatives=k))
 
 
 def alt2(runtime="onnx", threads=1):
-    """The shipped estimator, every pose returned (`pair_alternatives=2`, the default)."""
-    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
-                                              config=PipelineConfig(min_score=0.0))
+    return _alt(2, runtime, threads)
+
+
+def alt3(runtime="onnx", threads=1):
+    return _alt(3, runtime, threads)

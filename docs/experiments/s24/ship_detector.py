@@ -26,7 +26,10 @@ from ledgepose.detector import (
     write_shipped_weights,
 )
 
-STAGE_KEYS = ("stage1", "stage2", "stage3", "stage4", "stage5", "stage6")
+
+def _is_stage(key: str) -> bool:
+    """A training stage's record in the manifest's recipe (``stage1``, ``stage2``, ...)."""
+    return key.startswith("stage") and key[5:].isdigit()
 
 
 def main(run: Path, bench_json: Path, command: str, data: str, out: Path) -> int:
@@ -40,9 +43,9 @@ def main(run: Path, bench_json: Path, command: str, data: str, out: Path) -> int
     if bench["score_threshold"] != old["score_threshold"] or \
             bench.get("axis_score_threshold") != old.get("axis_score_threshold"):
         raise SystemExit(f"{bench_json}: measured at other thresholds than the shipped ones")
-    stages = {k: v for k, v in old["training"].items() if k in STAGE_KEYS}
+    stages = {k: v for k, v in old["training"].items() if _is_stage(k)}
     n = len(stages) + 1
-    previous = {k: v for k, v in old["training"].items() if k not in STAGE_KEYS}
+    previous = {k: v for k, v in old["training"].items() if not _is_stage(k)}
     stage = {"what": f"fine-tuned from stage {n - 1}'s shipped weights (`--init`)",
              "command": command, "data": data,
              "config": json.loads((run / "config.json").read_text()),
