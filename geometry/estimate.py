@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 import torch
 from ledgepose.geometry.boxfit import BoxFrame, make_box_frame
+from ledgepose.geometry.cross_section import default_cross_section_model, rerank_pairs
 from ledgepose.geometry.edge_offsets import correct_edges, default_edge_model
 from ledgepose.geometry.lines import angle_diff_deg, segment_angles_deg
 from ledgepose.geometry.merge import MergeConfig, merge_segments
@@ -86,6 +87,12 @@ class GeometryConfig:
             caller that can judge poses better than the ranking (the pipeline's verifier:
             ``PipelineConfig.pair_alternatives``). Each costs a refinement and a
             back-projection.
+        cross_section: re-rank the pair search's best ``cross_section_candidates`` pairs
+            by the shipped cross-section model (:mod:`ledgepose.geometry.cross_section`;
+            skipped when no model is shipped) before the best one (and the alternatives)
+            are measured; its time counts in the ``search`` timing.
+        cross_section_candidates: how many pairs it re-ranks (``None``: the model's own
+            number); they are taken without the search's ``alternative_max_gap``.
     """
 
     segments: SegmentConfig = field(default_factory=SegmentConfig)
@@ -109,8 +116,14 @@ class GeometryConfig:
     box_fit_delta_px: float = 6.0
     crop_to_frame: bool = False
     alternatives: int = 1
+    cross_section: bool = True
+    cross_section_candidates: int | None = None
 
     def __post_init__(self) -> None:
+        c = self.cross_section_candidates
+        if c is not None and (isinstance(c, bool) or not isinstance(c, int) or c < 1):
+            raise ValueError(f"cross_section_candidates must be None or an integer >= 1, "
+                             f"got {c!r}")
         if isinstance(self.alternatives, bool) or not isinstance(self.alternatives, int) \
                 or self.alternatives < 1:
             raise ValueError(f"alternatives must be an integer >= 1, got {self.alternatives!r}")
@@ -433,6 +446,13 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
     debug["crop_image"], debug["crop_origin"], debug["nadir_crop"] = (
         crop.image, crop.origin, nadir)
     debug["crop_undistorted"] = crop.camera is not None
+    debug["box_crop"] = tuple(float(v) for v in crop.box)
+    xs = default_cross_section_model() if cfg.cross_section else None
+    k = cfg.alternatives
+    search_cfg = cfg.search
+    if xs is not None:
+        k = max(k, cfg.cross_section_candidates or xs.candidates)
+        search_cfg = replace(search_cfg, alternative_max_gap=math.inf)
     pairs: list[LedgePair] = []
     for seg_cfg in _segment_configs(cfg, crop.image.shape, wr):
         seg = detect_segments(crop.image, None, seg_cfg)
@@ -441,12 +461,16 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
         merged = merge_segments(seg, cfg.merge)
         debug["merged"] = crop.to_raw(merged)
         lap("merge")
-        pairs = find_ledges(merged, cfg.search, wr, prior_deg, image=crop.image, box=crop.box,
-                            nadir_px=nadir, box_frame=bf, k=cfg.alternatives)
+        pairs = find_ledges(merged, search_cfg, wr, prior_deg, image=crop.image, box=crop.box,
+                            nadir_px=nadir, box_frame=bf, k=k)
         lap("search")
         if pairs and pairs[0].width_px >= cfg.coarse_min_width_px \
                 and pairs[0].score >= cfg.coarse_min_score:
             break  # the coarse pass found a wide ledge: no full-resolution LSD needed
+    if xs is not None and len(pairs) > 1:
+        pairs, debug["cross_section"] = rerank_pairs(crop.image, pairs, crop.box, nadir, xs)
+        lap("search")
+    pairs = _gated(pairs, cfg)
     debug["pair"] = pairs[0] if pairs else None
     if not pairs:
         return None
@@ -468,6 +492,26 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
             d["pose"] = poses[-1]
             debug["alternatives"].append(d)
     return poses[0]
+
+
+def _gated(pairs: list[LedgePair], cfg: GeometryConfig) -> list[LedgePair]:
+    """The first ``cfg.alternatives`` pairs; where the learned ranker rated them, only those
+    within ``cfg.search.alternative_max_gap`` of the first pair's logit (the search's own
+    rule, applied here when the cross-section model re-ranked more pairs than that)."""
+    out = pairs[:1]
+    first = _ranker_logit(pairs[0]) if pairs else None
+    for p in pairs[1:]:
+        if len(out) >= cfg.alternatives:
+            break
+        lg = _ranker_logit(p)
+        if first is None or lg is None or first - lg < cfg.search.alternative_max_gap:
+            out.append(p)
+    return out
+
+
+def _ranker_logit(pair: LedgePair) -> float | None:
+    v = (pair.terms or {}).get("ranker_logit")
+    return None if v is None else float(v)
 
 
 def _pose(box: tuple[float, ...], pair: LedgePair, und: torch.Tensor, sig: torch.Tensor,

@@ -24,6 +24,7 @@ COMMANDS: dict[tuple[str, str | None], str] = {
     ("train", "pair-ranker"): "ledgepose.train.pair_ranker:cli",
     ("train", "edge-offsets"): "ledgepose.train.edge_offsets:cli",
     ("train", "pose-verifier"): "ledgepose.train.pose_verifier:cli",
+    ("train", "cross-section"): "ledgepose.train.cross_section:cli",
     ("export", "ledge"): "ledgepose.detector:cli_export",
     ("export", "landmarks"): "ledgepose.landmarks:cli_export",
     ("bench", "geometry"): "ledgepose.bench.geometry:cli",

@@ -1,0 +1,267 @@
+"""A learned re-ranking of the pair search's best candidates from the crop's cross-section
+(beyond the paper).
+
+The pair search (:mod:`ledgepose.geometry.search`) scores each candidate pair on what lies
+at and between its two lines; its learned ranker (:mod:`ledgepose.geometry.ranker`) adds
+how the candidate stands among the others of its crop. Neither looks at the whole
+cross-section at once, and that is where a ledge differs from the pipes, seams, gutters and
+wall bands beside it: roof on one side, ground on the other, the wall on the side facing the
+image's nadir point. Measured on the geometry bench's kind of scenes (true boxes, seed 1,
+500 scenes), the search's best pair is right in 84.8 % of them and one of its best eight in
+95.2 %.
+
+:func:`cross_section` samples the working crop along lines parallel to the best pair,
+one line per pixel of offset from the box centre (:data:`PROFILE_BINS` offsets, the nadir
+side first), and summarises each line (:data:`CHANNELS`). :class:`CrossSectionModel`'s
+network (:class:`ledgepose.models.cross_section_net.CrossSectionNet`) turns the profile into
+each edge's log-probability per offset; a candidate's profile score is the sum of the two
+at its lines' offsets. :func:`rerank_pairs` orders the candidates by that score minus
+``rank_weight`` times their rank in the search's order (the search's ranking still
+counts: the profile alone chose no better than the search's first pair). A candidate whose
+lines lie outside the profile keeps its place behind the others; when the search's first
+pair does, the order is left as it is.
+
+Trained by ``ledgepose train cross-section`` (:mod:`ledgepose.train.cross_section`) on
+rendered scenes (true boxes and the shipped detector's boxes); shipped as
+``models/weights/cross_section.pt`` (``torch.load(weights_only=True)``; listed with its
+sha256, recipe and measured numbers as ``cross_section`` in the manifest).
+``GeometryConfig(cross_section=False)`` turns it off. Like every learned part here it learned
+the renderer's scenes.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PROFILE_BINS", "CHANNELS", "cross_section", "line_offsets", "pair_angle_deg",
+           "CrossSectionModel", "rerank_pairs", "default_cross_section_model",
+           "ship_cross_section_model"]
+
+#: Offsets sampled across the pair: ``PROFILE_BINS`` lines one pixel apart, offsets
+#: ``-PROFILE_BINS / 2 .. PROFILE_BINS / 2 - 1`` px from the centre.
+PROFILE_BINS = 192
+#: Channels of a profile, per offset: the median along the line inside the crop, the medians
+#: of its first / middle / last third (an occluder or a ledge end covers one of them), the
+#: standard deviation along it (texture), the fraction of the line inside the crop (0 where
+#: nothing was sampled: the other channels are 0 there). Intensities are centred on the
+#: crop's median and scaled by its 10-90 % range.
+CHANNELS: tuple[str, ...] = ("median", "median_third_1", "median_third_2", "median_third_3",
+                             "std", "inside")
+
+
+def pair_angle_deg(edges: Any) -> float:
+    """Direction of a pair's two ``(u1, v1, u2, v2)`` edges, ``[0, 180)`` deg (the mean of
+    the two directions, each taken modulo 180)."""
+    e = np.asarray(edges, np.float64).reshape(2, 4)
+    a = np.arctan2(e[:, 3] - e[:, 1], e[:, 2] - e[:, 0])
+    return float(np.degrees(0.5 * np.angle(np.exp(2j * a).sum())) % 180.0)
+
+
+def cross_section(image: Any, center: Any, angle_deg: float, nadir_px: Any = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The crop's profile across direction ``angle_deg`` through ``center``.
+
+    Args:
+        image: ``(H, W)`` float image (the geometry stage's working crop).
+        center: ``(u, v)`` pixel of offset 0 (the box centre).
+        angle_deg: direction of the lines sampled (the pair's axis), image pixels.
+        nadir_px: ``(u, v)`` where the plane normal through the camera meets the image, same
+            pixels; the profile runs from the nadir side (negative offsets) outwards. ``None``:
+            the normal ``(-sin, cos)`` of the angle as it is.
+
+    Returns:
+        ``(profile, normal)``: ``(len(CHANNELS), PROFILE_BINS)`` float32 and the unit
+        ``(2,)`` normal along which offsets count (offset ``d`` is the line through
+        ``center + (d - PROFILE_BINS / 2 + ...)``; see :func:`line_offsets`).
+    """
+    import cv2
+
+    img = np.asarray(image, np.float32)
+    if img.ndim != 2 or min(img.shape) < 2:
+        raise ValueError(f"cross_section: image must be (H, W) with H, W >= 2, got "
+                         f"{img.shape}")
+    c = np.asarray(center, np.float64).reshape(2)
+    th = np.radians(float(angle_deg))
+    t = np.array([np.cos(th), np.sin(th)])
+    n = np.array([-t[1], t[0]])
+    if nadir_px is not None and float((np.asarray(nadir_px, np.float64) - c) @ n) > 0:
+        n = -n
+    h, w = img.shape
+    n_along = int(np.ceil(np.hypot(h, w)))
+    u = np.arange(n_along) - n_along / 2
+    d = np.arange(PROFILE_BINS) - PROFILE_BINS / 2
+    gx = (c[0] + d[:, None] * n[0] + u[None, :] * t[0]).astype(np.float32)
+    gy = (c[1] + d[:, None] * n[1] + u[None, :] * t[1]).astype(np.float32)
+    s = cv2.remap(img, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                  borderValue=float("nan"))
+    inside = np.isfinite(s)
+    p10, p50, p90 = np.percentile(img, [10, 50, 90])
+    s = (s - p50) / max(float(p90 - p10), 1e-4)
+    with warnings.catch_warnings():  # rows wholly outside the crop: all-NaN slices
+        warnings.simplefilter("ignore", RuntimeWarning)
+        med = np.nanmedian(s, axis=1)
+        thirds = [np.nanmedian(s[:, k * n_along // 3:(k + 1) * n_along // 3], axis=1)
+                  for k in range(3)]
+        std = np.nanstd(s, axis=1)
+    rows = np.isfinite(med)
+    ch = [np.where(rows & np.isfinite(x), x, 0.0) for x in (med, *thirds, std)]
+    ch.append(inside.mean(axis=1))
+    return np.stack(ch).astype(np.float32), n
+
+
+def line_offsets(edges: Any, center: Any, normal: Any) -> np.ndarray:
+    """``(2,)`` offsets (px along ``normal``, as the profile counts them) of two
+    ``(u1, v1, u2, v2)`` lines where they pass nearest to ``center``, ascending."""
+    e = np.asarray(edges, np.float64).reshape(2, 4)
+    c = np.asarray(center, np.float64).reshape(2)
+    nrm = np.asarray(normal, np.float64).reshape(2)
+    out = []
+    for x in e:
+        p1, p2 = x[:2], x[2:]
+        t = (p2 - p1) / max(float(np.linalg.norm(p2 - p1)), 1e-12)
+        out.append(float((p1 + float((c - p1) @ t) * t - c) @ nrm))
+    return np.sort(np.array(out))
+
+
+class CrossSectionModel:
+    """The cross-section network with its ranking rule.
+
+    Args:
+        net: a :class:`ledgepose.models.cross_section_net.CrossSectionNet` (eval mode).
+        rank_weight: score subtracted per place in the search's order (:func:`rerank_pairs`).
+        candidates: how many of the search's best pairs are re-ranked.
+        meta: the training recipe and measured numbers.
+    """
+
+    def __init__(self, net: Any, rank_weight: float = 1.0, candidates: int = 8,
+                 meta: dict[str, Any] | None = None) -> None:
+        self.net = net.eval()
+        self.rank_weight = float(rank_weight)
+        self.candidates = int(candidates)
+        self.meta = meta or {}
+
+    def log_probs(self, profiles: np.ndarray) -> np.ndarray:
+        """``(B, C, L)`` profiles -> ``(B, 2, L)`` float64 log-probabilities of the first /
+        second edge at each offset."""
+        import torch
+
+        x = torch.as_tensor(np.asarray(profiles, np.float32))
+        with torch.inference_mode():
+            return torch.log_softmax(self.net(x), dim=-1).double().numpy()
+
+    @staticmethod
+    def pair_scores(log_probs: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        """``(K,)`` profile scores of ``(K, 2)`` ascending offsets given one profile's
+        ``(2, L)`` log-probabilities (linear between offsets; ``-inf`` outside the profile)."""
+        pos = np.asarray(offsets, np.float64) + PROFILE_BINS / 2
+        score = np.zeros(len(pos))
+        for h in range(2):
+            p = pos[:, h]
+            ok = np.isfinite(p) & (p >= 0) & (p <= PROFILE_BINS - 1)
+            lo = np.floor(np.where(ok, p, 0)).astype(int)
+            hi = np.minimum(lo + 1, PROFILE_BINS - 1)
+            fr = np.where(ok, p, 0) - lo
+            v = log_probs[h, lo] * (1 - fr) + log_probs[h, hi] * fr
+            score += np.where(ok, v, -np.inf)
+        return score
+
+    def save(self, path: str | Path) -> None:
+        import torch
+
+        torch.save({"kind": "cross_section", "channels": list(CHANNELS), "bins": PROFILE_BINS,
+                    "config": self.net.config, "state_dict": self.net.state_dict(),
+                    "rank_weight": self.rank_weight, "candidates": self.candidates,
+                    "meta": self.meta}, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> CrossSectionModel:
+        """Read a model file (``weights_only``); ``ValueError`` naming the file when it is
+        missing, unreadable, or made for other channels or lengths."""
+        from ledgepose.models.cross_section_net import CrossSectionNet
+
+        from ledgepose.weights import read_torch_kind
+
+        d = read_torch_kind(path, "cross_section", "cross-section model")
+        if list(d.get("channels") or []) != list(CHANNELS) or d.get("bins") != PROFILE_BINS:
+            raise ValueError(f"cross-section model {path} was trained on profiles of "
+                             f"{d.get('channels')} x {d.get('bins')}; this version computes "
+                             f"{list(CHANNELS)} x {PROFILE_BINS}")
+        try:
+            cfg = d["config"]
+            net = CrossSectionNet(cfg["in_channels"], cfg["width"], tuple(cfg["dilations"]))
+            net.load_state_dict(d["state_dict"])
+        except (KeyError, TypeError, RuntimeError) as exc:
+            raise ValueError(f"cross-section model {path}: cannot be read ({exc})") from None
+        return cls(net, d.get("rank_weight", 1.0), d.get("candidates", 8), d.get("meta"))
+
+
+def rerank_pairs(image: Any, pairs: list[Any], box: Any, nadir_px: Any,
+                 model: CrossSectionModel) -> tuple[list[Any], dict[str, Any]]:
+    """The search's pairs (best first) in the order of the cross-section rule.
+
+    Args:
+        image: the working crop; ``box`` the box in its pixels (its centre is offset 0).
+        pairs: :class:`ledgepose.geometry.search.LedgePair` list, the search's order.
+        nadir_px: as :func:`cross_section`.
+        model: the :class:`CrossSectionModel`.
+
+    Returns:
+        ``(pairs, info)``: the re-ordered list and ``info`` with ``order`` (indices into
+        the input), ``scores`` (profile scores, ``-inf`` outside the profile), ``profile``
+        and ``normal``. With fewer than two pairs, or when the first pair lies outside the
+        profile, the input order.
+    """
+    if len(pairs) < 2:
+        return list(pairs), {"order": list(range(len(pairs)))}
+    b = np.asarray(box, np.float64).reshape(4)
+    center = 0.5 * (b[:2] + b[2:])
+    prof, normal = cross_section(image, center, pair_angle_deg(pairs[0].edges), nadir_px)
+    lp = model.log_probs(prof[None])[0]
+    offs = np.stack([line_offsets(p.edges, center, normal) for p in pairs])
+    scores = model.pair_scores(lp, offs)
+    info = {"scores": scores, "profile": prof, "normal": normal}
+    if not np.isfinite(scores[0]):
+        info["order"] = list(range(len(pairs)))
+        return list(pairs), info
+    combined = np.where(np.isfinite(scores), scores - model.rank_weight * np.arange(len(pairs)),
+                        -np.inf)
+    inside = [int(i) for i in np.argsort(-combined[np.isfinite(combined)], kind="stable")]
+    idx_in = np.nonzero(np.isfinite(combined))[0]
+    order = [int(idx_in[i]) for i in inside] + [int(i) for i in
+                                                np.nonzero(~np.isfinite(combined))[0]]
+    info["order"] = order
+    return [pairs[i] for i in order], info
+
+
+@functools.lru_cache(maxsize=1)
+def default_cross_section_model() -> CrossSectionModel | None:
+    """The shipped model (the ``cross_section`` entry of ``models/weights/manifest.json``,
+    sha256 checked), or ``None`` if none is shipped.
+
+    Raises:
+        ValueError: the file fails the manifest's sha256 (corrupt or modified).
+    """
+    from ledgepose.weights import listed_file
+
+    path = listed_file("cross_section", "cross_section.pt", "cross-section model")
+    return None if path is None else CrossSectionModel.load(path)
+
+
+def ship_cross_section_model(path: str | Path, out_dir: str | Path | None = None) -> Path:
+    """Copy a model file into the weights folder as ``cross_section.pt`` and list it (sha256,
+    recipe, measured numbers) as ``cross_section`` in ``manifest.json``."""
+    from ledgepose.weights import ship_listed_file, weights_dir
+
+    out_dir = Path(out_dir) if out_dir else weights_dir()
+    model = CrossSectionModel.load(path)
+    fields = {"config": model.net.config, "rank_weight": model.rank_weight,
+              "candidates": model.candidates, "training": model.meta.get("command"),
+              "validation": model.meta.get("validation")}
+    dst = ship_listed_file(path, out_dir, "cross_section.pt", "cross_section", fields)
+    default_cross_section_model.cache_clear()
+    return dst

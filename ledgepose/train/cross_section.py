@@ -1,0 +1,335 @@
+"""Training of the cross-section re-ranking (:mod:`ledgepose.geometry.cross_section`).
+
+``ledgepose train cross-section --n N --seed S --detector-n M --detector-seed T ...``:
+
+1. renders ``N`` scenes ``render_scene(scene_seed(S, i), negative=False)`` (random camera
+   presets, as ``ledgepose bench geometry`` renders its scenes, other seeds) searched in
+   their true box, and ``M`` frames ``render_scene(T + i, preset=...)`` (the pipeline
+   bench's three 382 x 288 lenses in turn) searched in the shipped detector's best box with
+   its angle prior and the pipeline's geometry settings
+   (:func:`ledgepose.pipeline.default_geometry_config`);
+2. keeps, for each, the profile across the search's best pair
+   (:func:`ledgepose.geometry.cross_section.cross_section`), the offsets of the two true
+   edges in it, and the offsets and rightness (orientation < 2 deg, width < 10 %) of the
+   search's best ``--candidates`` pairs (re-ranking off, every candidate measured);
+3. fits :class:`ledgepose.models.cross_section_net.CrossSectionNet` to put each true edge's
+   probability at its offset (cross-entropy over the offsets, AdamW, one-cycle schedule,
+   gain and noise augmentation, fixed seed);
+4. chooses ``rank_weight`` (:func:`ledgepose.geometry.cross_section.rerank_pairs`) on the
+   validation scenes (the same two kinds, other seeds): the weight with the most right
+   first pairs over both kinds, and reports the right first pairs before / after.
+
+Without ``--out`` the model is shipped as ``models/weights/cross_section.pt`` and listed in
+the manifest. The default seeds are used by no benchmark or other trainer (geometry bench
+``scene_seed(0, i)``; pipeline bench 900000+; tuning 800000, held out 950000 / 960000;
+the pose verifier 1400000-1640000).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+__all__ = ["collect", "fit", "rank_scores", "choose_rank_weight", "cli"]
+
+_ORIENT_TOL_DEG = 2.0
+_WIDTH_TOL = 0.10
+_CHUNK = 40
+_PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80")
+_RANK_WEIGHTS = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
+_EST: Any = None
+
+
+def _right(pose: Any, truth: Any) -> bool:
+    d = abs((pose.orientation_deg - truth.orientation_deg + 90.0) % 180.0 - 90.0)
+    return bool(d < _ORIENT_TOL_DEG and abs(pose.width_m - truth.width_m) / truth.width_m
+                < _WIDTH_TOL)
+
+
+def _row(sc: Any, pose: Any, dbg: dict[str, Any], k: int) -> tuple | None:
+    """``(profile, true offsets, candidate offsets (k, 2), right (k,), n)`` of one search."""
+    from ledgepose.geometry.cross_section import cross_section, line_offsets, pair_angle_deg
+
+    if pose is None or dbg.get("pair") is None:
+        return None
+    b = np.asarray(dbg["box_crop"], np.float64)
+    center = 0.5 * (b[:2] + b[2:])
+    pairs = [dbg["pair"]] + [a["pair"] for a in dbg["alternatives"]]
+    poses = [pose] + [a["pose"] for a in dbg["alternatives"]]
+    prof, normal = cross_section(dbg["crop_image"], center, pair_angle_deg(pairs[0].edges),
+                                 dbg["nadir_crop"])
+    truth = np.asarray(sc.ledge.edges, np.float64) - np.tile(dbg["crop_origin"], 2)
+    offs = np.full((k, 2), np.nan)
+    right = np.zeros(k, bool)
+    for j, (pair, p) in enumerate(zip(pairs, poses, strict=True)):
+        offs[j] = line_offsets(pair.edges, center, normal)
+        right[j] = _right(p, sc.ledge)
+    return prof, line_offsets(truth, center, normal), offs, right, len(pairs)
+
+
+def _true_box_rows(seed: int, indices: list[int], k: int) -> list[tuple]:
+    from ledgepose.geometry import GeometryConfig, SearchConfig, estimate
+    from ledgepose.synth.thermal import render_scene, scene_seed
+
+    cfg = GeometryConfig(alternatives=k, cross_section=False,
+                         search=SearchConfig(alternative_max_gap=np.inf))
+    rows = []
+    for i in indices:
+        sc = render_scene(scene_seed(seed, i), negative=False)
+        pose, dbg = estimate(sc.frame, sc.ledge.box, camera=sc.camera,
+                             altitude_m=sc.altitude_m, config=cfg, return_debug=True)
+        r = _row(sc, pose, dbg, k)
+        if r is not None:
+            rows.append(r)
+    return rows
+
+
+def _detector_rows(seed: int, indices: list[int], k: int) -> list[tuple]:
+    global _EST
+    from ledgepose.geometry import estimate
+    from ledgepose.synth.thermal import render_scene
+    from ledgepose.train.pose_verifier import candidate_estimator
+
+    if _EST is None:
+        _EST = candidate_estimator(threads=1)
+    g = _EST.geometry_config
+    cfg = replace(g, alternatives=k, cross_section=False,
+                  search=replace(g.search, alternative_max_gap=np.inf))
+    rows = []
+    for i in indices:
+        sc = render_scene(seed + i, preset=_PRESETS[i % len(_PRESETS)], negative=False)
+        dets = _EST.detector(sc.frame)
+        if not dets:
+            continue
+        pose, dbg = estimate(sc.frame, dets[0].box, camera=sc.camera, altitude_m=sc.altitude_m,
+                             config=cfg, prior_deg=dets[0].angle_deg, return_debug=True)
+        r = _row(sc, pose, dbg, k)
+        if r is not None:
+            rows.append(r)
+    return rows
+
+
+def collect(n: int, seed: int, kind: str = "true", candidates: int = 8, workers: int = 1,
+            progress: bool = True) -> dict[str, np.ndarray]:
+    """Profiles and candidates of ``n`` scenes of ``kind`` (``"true"``: true boxes,
+    ``"detector"``: the shipped detector's best box; see the module doc): ``profile (R, C,
+    L)``, ``y (R, 2)`` true offsets, ``offsets (R, K, 2)`` (NaN past ``count``), ``right
+    (R, K)``, ``count (R,)``; R <= n (scenes without a pose or a box are left out)."""
+    if kind not in ("true", "detector"):
+        raise ValueError(f"kind must be 'true' or 'detector', got {kind!r}")
+    fn = _true_box_rows if kind == "true" else _detector_rows
+    chunks = [list(range(a, min(a + _CHUNK, n))) for a in range(0, n, _CHUNK)]
+    rows: list[tuple] = []
+    t0 = time.time()
+
+    def report(j: int) -> None:
+        if progress and (j % 25 == 0 or j == len(chunks)):
+            print(f"  {kind} boxes: {chunks[j - 1][-1] + 1}/{n} scenes, {len(rows)} kept, "
+                  f"{time.time() - t0:.0f} s", flush=True)
+
+    if workers > 1:
+        from ledgepose.workers import spawn_map
+
+        parts = spawn_map(fn, [(seed, c, candidates) for c in chunks], workers)
+    else:
+        parts = (fn(seed, c, candidates) for c in chunks)
+    for j, part in enumerate(parts, 1):
+        rows += part
+        report(j)
+    if not rows:
+        raise ValueError(f"collect: none of the {n} scenes (seed {seed}) gave a pose")
+    prof, y, offs, right, count = zip(*rows, strict=True)
+    return {"profile": np.stack(prof), "y": np.stack(y), "offsets": np.stack(offs),
+            "right": np.stack(right), "count": np.array(count)}
+
+
+def _targets(y: torch.Tensor, bins: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two-bin soft targets ``(R, 2, bins)`` of offsets ``y (R, 2)``, and which rows have
+    both edges inside the profile."""
+    pos = y + bins / 2
+    ok = ((pos >= 0) & (pos <= bins - 1)).all(1)
+    pos = pos.clamp(0, bins - 1 - 1e-4)
+    lo = pos.floor().long()
+    fr = pos - lo
+    t = torch.zeros(len(y), 2, bins)
+    t.scatter_(2, lo[..., None], (1 - fr)[..., None])
+    t.scatter_add_(2, (lo + 1).clamp(max=bins - 1)[..., None], fr[..., None])
+    return t, ok
+
+
+def fit(data: dict[str, np.ndarray], epochs: int = 20, batch: int = 256, lr: float = 2e-3,
+        width: int = 48, seed: int = 0, progress: bool = True) -> Any:
+    """A :class:`ledgepose.models.cross_section_net.CrossSectionNet` fitted on ``data``'s
+    profiles (:func:`collect`, kinds concatenated), in eval mode."""
+    from ledgepose.geometry.cross_section import CHANNELS, PROFILE_BINS
+    from ledgepose.models.cross_section_net import CrossSectionNet
+
+    torch.manual_seed(seed)
+    g = torch.Generator().manual_seed(seed)
+    x = torch.as_tensor(data["profile"], dtype=torch.float32)
+    t, ok = _targets(torch.as_tensor(data["y"], dtype=torch.float32), PROFILE_BINS)
+    x, t = x[ok], t[ok]
+    if len(x) < batch:
+        batch = max(len(x), 1)
+    if len(x) < 2:
+        raise ValueError(f"fit: only {len(x)} scenes with both true edges in the profile")
+    net = CrossSectionNet(len(CHANNELS), width)
+    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
+    per = len(x) // batch
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, lr, total_steps=epochs * per)
+    t0 = time.time()
+    for ep in range(epochs):
+        net.train()
+        perm = torch.randperm(len(x), generator=g)
+        total = 0.0
+        for b in range(per):
+            i = perm[b * batch:(b + 1) * batch]
+            xb = x[i] * torch.empty(len(i), 1, 1).uniform_(0.7, 1.4, generator=g)
+            xb[:, :-1] += 0.02 * torch.randn(xb[:, :-1].shape, generator=g)
+            loss = -(t[i] * torch.log_softmax(net(xb), -1)).sum(-1).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            total += loss.item()
+        if progress:
+            print(f"  epoch {ep + 1}/{epochs}: loss {total / per:.3f}, "
+                  f"{time.time() - t0:.0f} s", flush=True)
+    return net.eval()
+
+
+def rank_scores(model: Any, data: dict[str, np.ndarray]) -> np.ndarray:
+    """``(R, K)`` profile scores of ``data``'s candidates (``-inf`` outside the profile or
+    past ``count``)."""
+    lp = np.concatenate([model.log_probs(data["profile"][a:a + 512])
+                         for a in range(0, len(data["profile"]), 512)])
+    s = np.stack([model.pair_scores(lp[r], data["offsets"][r]) for r in range(len(lp))])
+    return np.where(np.arange(s.shape[1])[None] < data["count"][:, None], s, -np.inf)
+
+
+def _chosen(scores: np.ndarray, rank_weight: float) -> np.ndarray:
+    """The candidate :func:`ledgepose.geometry.cross_section.rerank_pairs` puts first."""
+    k = scores.shape[1]
+    comb = np.where(np.isfinite(scores), scores - rank_weight * np.arange(k)[None], -np.inf)
+    best = np.argmax(np.where(np.isfinite(comb), comb, -1e300), axis=1)
+    return np.where(np.isfinite(scores[:, 0]), best, 0)
+
+
+def choose_rank_weight(model: Any, val: dict[str, dict[str, np.ndarray]],
+                       weights: tuple[float, ...] = _RANK_WEIGHTS
+                       ) -> tuple[float, dict[str, dict[str, float]]]:
+    """The rank weight with the most right first pairs over all of ``val``'s kinds (ties:
+    the larger weight, closer to the search's own order), and per kind the share of right
+    first pairs before, after, and with any of the candidates right."""
+    scores = {name: rank_scores(model, d) for name, d in val.items()}
+    idx = {name: np.arange(len(d["right"])) for name, d in val.items()}
+
+    def right(w: float) -> int:
+        return sum(int(d["right"][idx[nm], _chosen(scores[nm], w)].sum())
+                   for nm, d in val.items())
+
+    best = max(sorted(weights, reverse=True), key=right)
+    report = {name: {"scenes": int(len(d["right"])), "first": float(d["right"][:, 0].mean()),
+                     "reranked": float(d["right"][idx[name], _chosen(scores[name], best)].mean()),
+                     "any": float(d["right"].any(1).mean()),
+                     **{f"reranked_w{w:g}": float(d["right"][idx[name],
+                                                             _chosen(scores[name], w)].mean())
+                        for w in weights}}
+              for name, d in val.items()}
+    return float(best), report
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ledgepose train cross-section",
+                                description="Fit the geometry stage's cross-section re-ranking "
+                                            "on rendered scenes.")
+    p.add_argument("--n", type=int, default=12000, help="training scenes with true boxes")
+    p.add_argument("--seed", type=int, default=2500000)
+    p.add_argument("--detector-n", type=int, default=12000,
+                   help="training frames searched in the detector's box")
+    p.add_argument("--detector-seed", type=int, default=3000000)
+    p.add_argument("--val-n", type=int, default=500)
+    p.add_argument("--val-seed", type=int, default=2600000)
+    p.add_argument("--val-detector-n", type=int, default=500)
+    p.add_argument("--val-detector-seed", type=int, default=3100000)
+    p.add_argument("--candidates", type=int, default=8, help="pairs re-ranked per box")
+    p.add_argument("--epochs", type=int, default=20)
+    p.add_argument("--workers", type=int, default=1, help="processes collecting scenes")
+    p.add_argument("--cache", default=None, metavar="F.npz",
+                   help="keep the collected profiles here (reused when present)")
+    p.add_argument("--out", default=None, help="model file to write (.pt; default: ship it "
+                                               "as models/weights/cross_section.pt)")
+    return p
+
+
+def cli(argv: list[str]) -> int:
+    """``ledgepose train cross-section [--n N] [--detector-n M] ... [--out F.pt]``."""
+    args = _parser().parse_args(argv)
+    prog = "ledgepose train cross-section"
+    if min(args.n + args.detector_n, args.val_n + args.val_detector_n) < 10 or min(
+            args.n, args.detector_n, args.val_n, args.val_detector_n) < 0:
+        print(f"{prog}: --n + --detector-n and --val-n + --val-detector-n must be at least "
+              f"10 (none negative)")
+        return 2
+    if args.workers < 1 or args.candidates < 2 or args.epochs < 1:
+        print(f"{prog}: --workers and --epochs must be at least 1, --candidates at least 2")
+        return 2
+    if args.out and Path(args.out).suffix != ".pt":
+        print(f"{prog}: --out must end in .pt, got {args.out}")
+        return 2
+    import cv2
+
+    from ledgepose.geometry.cross_section import CrossSectionModel, ship_cross_section_model
+    from ledgepose.weights import save_or_ship
+
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    sets = {"train_true": (args.n, args.seed, "true"),
+            "train_detector": (args.detector_n, args.detector_seed, "detector"),
+            "val_true": (args.val_n, args.val_seed, "true"),
+            "val_detector": (args.val_detector_n, args.val_detector_seed, "detector")}
+    key = json.dumps([sets, args.candidates])
+    cache = Path(args.cache) if args.cache else None
+    data: dict[str, dict[str, np.ndarray]] = {}
+    if cache is not None and cache.is_file() and str(np.load(cache)["key"]) == key:
+        z = np.load(cache)
+        for name in sets:
+            if f"{name}/count" in z.files:
+                data[name] = {k.split("/", 1)[1]: z[k] for k in z.files
+                              if k.startswith(name + "/")}
+    else:
+        for name, (n, seed, kind) in sets.items():
+            if n > 0:
+                print(f"collecting {name} ({n} scenes)", flush=True)
+                data[name] = collect(n, seed, kind, args.candidates, args.workers)
+        if cache is not None:
+            np.savez(cache, key=key, **{f"{name}/{k}": v for name, d in data.items()
+                                        for k, v in d.items()})
+    train = [d for name, d in data.items() if name.startswith("train")]
+    net = fit({k: np.concatenate([d[k] for d in train]) for k in ("profile", "y")},
+              epochs=args.epochs)
+    model = CrossSectionModel(net, 0.0, args.candidates)
+    val = {name[4:]: d for name, d in data.items() if name.startswith("val")}
+    weight, report = choose_rank_weight(model, val)
+    model.rank_weight = weight
+    model.meta = {"command": f"{prog} " + " ".join(argv), "validation": report,
+                  "train_scenes": {name: int(len(d["count"])) for name, d in data.items()
+                                   if name.startswith("train")}}
+    print(f"rank weight {weight:g}")
+    print("| validation boxes | scenes | search's first pair right | re-ranked | any of "
+          f"the best {args.candidates} |")
+    print("|---|---|---|---|---|")
+    for name, r in report.items():
+        print(f"| {name} | {r['scenes']} | {100 * r['first']:.1f} % | "
+              f"{100 * r['reranked']:.1f} % | {100 * r['any']:.1f} % |")
+    out = save_or_ship(model.save, args.out, "cross_section.pt", ship_cross_section_model)
+    print(f"wrote {out}")
+    print(json.dumps(report))
+    return 0
