@@ -32,26 +32,39 @@ the renderer's scenes.
 from __future__ import annotations
 
 import functools
-import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["PROFILE_BINS", "CHANNELS", "cross_section", "line_offsets", "pair_angle_deg",
-           "CrossSectionModel", "rerank_pairs", "default_cross_section_model",
+__all__ = ["PROFILE_BINS", "ALONG_SAMPLES", "CHANNELS", "cross_section", "line_offsets",
+           "pair_angle_deg", "CrossSectionModel", "rerank_pairs", "default_cross_section_model",
            "ship_cross_section_model"]
 
 #: Offsets sampled across the pair: ``PROFILE_BINS`` lines one pixel apart, offsets
 #: ``-PROFILE_BINS / 2 .. PROFILE_BINS / 2 - 1`` px from the centre.
 PROFILE_BINS = 192
+#: Points sampled along each line, evenly over the crop's diagonal (those outside the crop
+#: do not count).
+ALONG_SAMPLES = 96
 #: Channels of a profile, per offset: the median along the line inside the crop, the medians
 #: of its first / middle / last third (an occluder or a ledge end covers one of them), the
 #: standard deviation along it (texture), the fraction of the line inside the crop (0 where
 #: nothing was sampled: the other channels are 0 there). Intensities are centred on the
-#: crop's median and scaled by its 10-90 % range.
+#: median of all the samples inside the crop and scaled by their 10-90 % range.
 CHANNELS: tuple[str, ...] = ("median", "median_third_1", "median_third_2", "median_third_3",
                              "std", "inside")
+
+
+def _row_median(a: np.ndarray) -> np.ndarray:
+    """Median of each row of ``a`` over its finite entries (NaN where none); one sort (NaN
+    sorts last) instead of ``np.nanmedian``, which is several times slower here."""
+    cnt = np.isfinite(a).sum(axis=1)
+    srt = np.sort(a, axis=1)
+    r = np.arange(len(a))
+    lo = np.maximum((cnt - 1) // 2, 0)
+    hi = np.minimum(cnt // 2, a.shape[1] - 1)
+    return np.where(cnt > 0, 0.5 * (srt[r, lo] + srt[r, hi]), np.nan)
 
 
 def pair_angle_deg(edges: Any) -> float:
@@ -92,25 +105,29 @@ def cross_section(image: Any, center: Any, angle_deg: float, nadir_px: Any = Non
     if nadir_px is not None and float((np.asarray(nadir_px, np.float64) - c) @ n) > 0:
         n = -n
     h, w = img.shape
-    n_along = int(np.ceil(np.hypot(h, w)))
-    u = np.arange(n_along) - n_along / 2
+    diag = float(np.hypot(h, w))
+    u = (np.arange(ALONG_SAMPLES) + 0.5) / ALONG_SAMPLES * diag - diag / 2
     d = np.arange(PROFILE_BINS) - PROFILE_BINS / 2
     gx = (c[0] + d[:, None] * n[0] + u[None, :] * t[0]).astype(np.float32)
     gy = (c[1] + d[:, None] * n[1] + u[None, :] * t[1]).astype(np.float32)
     s = cv2.remap(img, gx, gy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                   borderValue=float("nan"))
     inside = np.isfinite(s)
-    p10, p50, p90 = np.percentile(img, [10, 50, 90])
+    vals = s[inside]
+    p10, p50, p90 = np.percentile(vals, [10, 50, 90]) if len(vals) else (0.0, 0.0, 1.0)
     s = (s - p50) / max(float(p90 - p10), 1e-4)
-    with warnings.catch_warnings():  # rows wholly outside the crop: all-NaN slices
-        warnings.simplefilter("ignore", RuntimeWarning)
-        med = np.nanmedian(s, axis=1)
-        thirds = [np.nanmedian(s[:, k * n_along // 3:(k + 1) * n_along // 3], axis=1)
-                  for k in range(3)]
-        std = np.nanstd(s, axis=1)
-    rows = np.isfinite(med)
+    third = ALONG_SAMPLES // 3
+    med = _row_median(s)
+    thirds = [_row_median(s[:, k * third:(k + 1) * third if k < 2 else ALONG_SAMPLES])
+              for k in range(3)]
+    cnt = inside.sum(axis=1)
+    z = np.where(inside, s, 0.0)
+    mean = z.sum(axis=1) / np.maximum(cnt, 1)
+    std = np.sqrt(np.where(inside, (z - mean[:, None]) ** 2, 0.0).sum(axis=1)
+                  / np.maximum(cnt, 1))
+    rows = cnt > 0
     ch = [np.where(rows & np.isfinite(x), x, 0.0) for x in (med, *thirds, std)]
-    ch.append(inside.mean(axis=1))
+    ch.append(cnt / ALONG_SAMPLES)
     return np.stack(ch).astype(np.float32), n
 
 
@@ -174,7 +191,8 @@ class CrossSectionModel:
         import torch
 
         torch.save({"kind": "cross_section", "channels": list(CHANNELS), "bins": PROFILE_BINS,
-                    "config": self.net.config, "state_dict": self.net.state_dict(),
+                    "along": ALONG_SAMPLES, "config": self.net.config,
+                    "state_dict": self.net.state_dict(),
                     "rank_weight": self.rank_weight, "candidates": self.candidates,
                     "meta": self.meta}, path)
 
@@ -187,10 +205,12 @@ class CrossSectionModel:
         from ledgepose.weights import read_torch_kind
 
         d = read_torch_kind(path, "cross_section", "cross-section model")
-        if list(d.get("channels") or []) != list(CHANNELS) or d.get("bins") != PROFILE_BINS:
+        if (list(d.get("channels") or []) != list(CHANNELS) or d.get("bins") != PROFILE_BINS
+                or d.get("along") != ALONG_SAMPLES):
             raise ValueError(f"cross-section model {path} was trained on profiles of "
-                             f"{d.get('channels')} x {d.get('bins')}; this version computes "
-                             f"{list(CHANNELS)} x {PROFILE_BINS}")
+                             f"{d.get('channels')} x {d.get('bins')} ({d.get('along')} along); "
+                             f"this version computes {list(CHANNELS)} x {PROFILE_BINS} "
+                             f"({ALONG_SAMPLES} along)")
         try:
             cfg = d["config"]
             net = CrossSectionNet(cfg["in_channels"], cfg["width"], tuple(cfg["dilations"]))
