@@ -232,9 +232,10 @@ def rerank_pairs(image: Any, pairs: list[Any], box: Any, nadir_px: Any,
 
     Returns:
         ``(pairs, info)``: the re-ordered list and ``info`` with ``order`` (indices into
-        the input), ``scores`` (profile scores, ``-inf`` outside the profile), ``profile``
-        and ``normal``. With fewer than two pairs, or when the first pair lies outside the
-        profile, the input order.
+        the input), ``scores`` (profile scores, ``-inf`` outside the profile) and
+        ``offsets`` (``(K, 2)``, :func:`line_offsets`) of the input pairs, ``profile`` and
+        ``normal`` (:func:`cross_section`). With fewer than two pairs, or when the first
+        pair lies outside the profile, the input order.
     """
     if len(pairs) < 2:
         return list(pairs), {"order": list(range(len(pairs)))}
@@ -244,7 +245,7 @@ def rerank_pairs(image: Any, pairs: list[Any], box: Any, nadir_px: Any,
     lp = model.log_probs(prof[None])[0]
     offs = np.stack([line_offsets(p.edges, center, normal) for p in pairs])
     scores = model.pair_scores(lp, offs)
-    info = {"scores": scores, "profile": prof, "normal": normal}
+    info = {"scores": scores, "offsets": offs, "profile": prof, "normal": normal}
     if not np.isfinite(scores[0]):
         info["order"] = list(range(len(pairs)))
         return list(pairs), info

@@ -8,7 +8,9 @@ stage (:func:`ledgepose.geometry.estimate`), the paper read literally
 is this stage given an angle prior that is the *true* orientation plus N(0, 3 deg) noise (a
 stand-in for the detector's angle head; it uses truth, the main row does not); a fifth,
 ``geometry_no_edge_offset``, is this stage without the learned near-edge offset
-(:mod:`ledgepose.geometry.edge_offsets`), so its effect is measured in the same run. A scene
+(:mod:`ledgepose.geometry.edge_offsets`), so its effect is measured in the same run; a
+sixth, ``geometry_no_cross_section``, is this stage without the learned cross-section
+re-ranking (:mod:`ledgepose.geometry.cross_section`), likewise. A scene
 succeeds when a pose is returned with orientation error < 2 deg and width error < 10 %.
 Error statistics are over the scenes where the method returned a pose (``found``); time is
 the median wall time of one call, one thread (``torch.set_num_threads(1)``,
@@ -29,7 +31,7 @@ import numpy as np
 __all__ = ["cli", "run_bench", "format_table", "METHODS"]
 
 METHODS: tuple[str, ...] = ("geometry", "paper_literal", "canny_hough", "geometry_truthprior",
-                            "geometry_no_edge_offset")
+                            "geometry_no_edge_offset", "geometry_no_cross_section")
 PRIOR_NOISE_DEG = 3.0
 
 
@@ -41,7 +43,9 @@ def _methods() -> dict[str, Callable[..., Any]]:
     return {"geometry": estimate, "paper_literal": paper_baseline, "canny_hough": hough_baseline,
             "geometry_truthprior": estimate,
             "geometry_no_edge_offset": partial(estimate,
-                                               config=GeometryConfig(edge_offsets=False))}
+                                               config=GeometryConfig(edge_offsets=False)),
+            "geometry_no_cross_section": partial(estimate,
+                                                 config=GeometryConfig(cross_section=False))}
 
 
 def _truth_prior(truth: Any, seed: int) -> float:
