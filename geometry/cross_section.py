@@ -282,6 +282,7 @@ def ship_cross_section_model(path: str | Path, out_dir: str | Path | None = None
     model = CrossSectionModel.load(path)
     fields = {"config": model.net.config, "rank_weight": model.rank_weight,
               "candidates": model.candidates, "training": model.meta.get("command"),
+              "recipe": model.meta.get("recipe"),
               "validation": model.meta.get("validation")}
     dst = ship_listed_file(path, out_dir, "cross_section.pt", "cross_section", fields)
     default_cross_section_model.cache_clear()

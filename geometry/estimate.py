@@ -495,14 +495,13 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
 
 
 def _gated(pairs: list[LedgePair], cfg: GeometryConfig) -> list[LedgePair]:
-    """The first ``cfg.alternatives`` pairs; where the learned ranker rated them, only those
-    within ``cfg.search.alternative_max_gap`` of the first pair's logit (the search's own
-    rule, applied here when the cross-section model re-ranked more pairs than that)."""
-    out = pairs[:1]
+    """The first ``cfg.alternatives`` pairs; of those after the first, where the learned
+    ranker rated them, only the ones within ``cfg.search.alternative_max_gap`` of the first
+    pair's logit (the search's own rule, applied here when the cross-section model re-ranked
+    more pairs than that)."""
     first = _ranker_logit(pairs[0]) if pairs else None
-    for p in pairs[1:]:
-        if len(out) >= cfg.alternatives:
-            break
+    out = pairs[:1]
+    for p in pairs[1:cfg.alternatives]:
         lg = _ranker_logit(p)
         if first is None or lg is None or first - lg < cfg.search.alternative_max_gap:
             out.append(p)

@@ -8,7 +8,8 @@ Per frame::
              best few boxes re-measured on a full-resolution crop, so that it is tight
           -> for the best few boxes: ledgepose.geometry.estimate(frame, box, camera,
              altitude_m, attitude_deg, prior_deg=detection.angle_deg), which searches the
-             box grown by a margin (GeometryConfig.crop_margin_*)
+             box grown by a margin (GeometryConfig.crop_margin_*) and re-ranks the pair
+             search's best pairs on the crop's cross-section (GeometryConfig.cross_section)
           -> score = detector score x geometry score; the best pose (or all of them)
 
 The pipeline composes the stages; it re-implements none of them. Its default geometry config

@@ -320,6 +320,7 @@ def cli(argv: list[str]) -> int:
     weight, report = choose_rank_weight(model, val)
     model.rank_weight = weight
     model.meta = {"command": f"{prog} " + " ".join(argv), "validation": report,
+                  "recipe": {k: v for k, v in vars(args).items() if k not in ("cache", "out")},
                   "train_scenes": {name: int(len(d["count"])) for name, d in data.items()
                                    if name.startswith("train")}}
     print(f"rank weight {weight:g}")
