@@ -15,7 +15,7 @@ one line per pixel of offset from the box centre (:data:`PROFILE_BINS` offsets, 
 side first), and summarises each line (:data:`CHANNELS`). :class:`CrossSectionModel`'s
 network (:class:`ledgepose.models.cross_section_net.CrossSectionNet`) turns the profile into
 each edge's log-probability per offset; a candidate's profile score is the sum of the two
-at its lines' offsets. :func:`rerank_pairs` orders the candidates by that score minus
+at its lines' offsets. :func:`rerank_order` orders the candidates by that score minus
 ``rank_weight`` times their rank in the search's order (the search's ranking still
 counts: the profile alone chose no better than the search's first pair). A candidate whose
 lines lie outside the profile keeps its place behind the others; when the search's first
@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["PROFILE_BINS", "ALONG_SAMPLES", "CHANNELS", "cross_section", "line_offsets",
-           "pair_angle_deg", "CrossSectionModel", "rerank_pairs", "default_cross_section_model",
+           "pair_angle_deg", "CrossSectionModel", "rerank_order", "default_cross_section_model",
            "ship_cross_section_model"]
 
 #: Offsets sampled across the pair: ``PROFILE_BINS`` lines one pixel apart, offsets
@@ -150,7 +150,7 @@ class CrossSectionModel:
 
     Args:
         net: a :class:`ledgepose.models.cross_section_net.CrossSectionNet` (eval mode).
-        rank_weight: score subtracted per place in the search's order (:func:`rerank_pairs`).
+        rank_weight: score subtracted per place in the search's order (:func:`rerank_order`).
         candidates: how many of the search's best pairs are re-ranked.
         meta: the training recipe and measured numbers.
     """
@@ -220,43 +220,43 @@ class CrossSectionModel:
         return cls(net, d.get("rank_weight", 1.0), d.get("candidates", 8), d.get("meta"))
 
 
-def rerank_pairs(image: Any, pairs: list[Any], box: Any, nadir_px: Any,
-                 model: CrossSectionModel) -> tuple[list[Any], dict[str, Any]]:
-    """The search's pairs (best first) in the order of the cross-section rule.
+def rerank_order(image: Any, edges: list[Any], box: Any, nadir_px: Any,
+                 model: CrossSectionModel) -> tuple[list[int], dict[str, Any]]:
+    """The order of the cross-section rule for the search's best candidates.
 
     Args:
         image: the working crop; ``box`` the box in its pixels (its centre is offset 0).
-        pairs: :class:`ledgepose.geometry.search.LedgePair` list, the search's order.
+        edges: each candidate's ``(2, 4)`` edges (working-crop px), the search's order.
         nadir_px: as :func:`cross_section`.
         model: the :class:`CrossSectionModel`.
 
     Returns:
-        ``(pairs, info)``: the re-ordered list and ``info`` with ``order`` (indices into
-        the input), ``scores`` (profile scores, ``-inf`` outside the profile) and
-        ``offsets`` (``(K, 2)``, :func:`line_offsets`) of the input pairs, ``profile`` and
-        ``normal`` (:func:`cross_section`). With fewer than two pairs, or when the first
-        pair lies outside the profile, the input order.
+        ``(order, info)``: indices into ``edges``, best first, and ``info`` with ``order``,
+        ``scores`` (profile scores, ``-inf`` outside the profile) and ``offsets`` (``(K,
+        2)``, :func:`line_offsets`) of the input candidates, ``profile`` and ``normal``
+        (:func:`cross_section`, across the first candidate). With fewer than two
+        candidates, or when the first lies outside the profile, the input order.
     """
-    if len(pairs) < 2:
-        return list(pairs), {"order": list(range(len(pairs)))}
+    if len(edges) < 2:
+        return list(range(len(edges))), {"order": list(range(len(edges)))}
     b = np.asarray(box, np.float64).reshape(4)
     center = 0.5 * (b[:2] + b[2:])
-    prof, normal = cross_section(image, center, pair_angle_deg(pairs[0].edges), nadir_px)
+    prof, normal = cross_section(image, center, pair_angle_deg(edges[0]), nadir_px)
     lp = model.log_probs(prof[None])[0]
-    offs = np.stack([line_offsets(p.edges, center, normal) for p in pairs])
+    offs = np.stack([line_offsets(e, center, normal) for e in edges])
     scores = model.pair_scores(lp, offs)
-    info = {"scores": scores, "offsets": offs, "profile": prof, "normal": normal}
+    info: dict[str, Any] = {"scores": scores, "offsets": offs, "profile": prof,
+                            "normal": normal}
     if not np.isfinite(scores[0]):
-        info["order"] = list(range(len(pairs)))
-        return list(pairs), info
-    combined = np.where(np.isfinite(scores), scores - model.rank_weight * np.arange(len(pairs)),
-                        -np.inf)
-    inside = [int(i) for i in np.argsort(-combined[np.isfinite(combined)], kind="stable")]
-    idx_in = np.nonzero(np.isfinite(combined))[0]
-    order = [int(idx_in[i]) for i in inside] + [int(i) for i in
-                                                np.nonzero(~np.isfinite(combined))[0]]
+        order = list(range(len(edges)))
+    else:
+        inside = np.isfinite(scores)
+        comb = scores - model.rank_weight * np.arange(len(edges))
+        idx = np.nonzero(inside)[0]
+        order = [int(idx[i]) for i in np.argsort(-comb[idx], kind="stable")]
+        order += [int(i) for i in np.nonzero(~inside)[0]]
     info["order"] = order
-    return [pairs[i] for i in order], info
+    return order, info
 
 
 @functools.lru_cache(maxsize=1)

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 import torch
 from ledgepose.geometry.boxfit import BoxFrame, make_box_frame
-from ledgepose.geometry.cross_section import default_cross_section_model, rerank_pairs
+from ledgepose.geometry.cross_section import default_cross_section_model, rerank_order
 from ledgepose.geometry.edge_offsets import correct_edges, default_edge_model
 from ledgepose.geometry.lines import angle_diff_deg, segment_angles_deg
 from ledgepose.geometry.merge import MergeConfig, merge_segments
@@ -90,9 +90,10 @@ class GeometryConfig:
         cross_section: re-rank the pair search's best ``cross_section_candidates`` pairs
             by the shipped cross-section model (:mod:`ledgepose.geometry.cross_section`;
             skipped when no model is shipped) before the best one (and the alternatives)
-            are measured; its time counts in the ``search`` timing.
+            are finished and measured (``find_ledges(reorder=...)``); its time counts in the
+            ``search`` timing.
         cross_section_candidates: how many pairs it re-ranks (``None``: the model's own
-            number); they are taken without the search's ``alternative_max_gap``.
+            number).
     """
 
     segments: SegmentConfig = field(default_factory=SegmentConfig)
@@ -448,11 +449,12 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
     debug["crop_undistorted"] = crop.camera is not None
     debug["box_crop"] = tuple(float(v) for v in crop.box)
     xs = default_cross_section_model() if cfg.cross_section else None
-    k = cfg.alternatives
-    search_cfg = cfg.search
+    reorder = None
     if xs is not None:
-        k = max(k, cfg.cross_section_candidates or xs.candidates)
-        search_cfg = replace(search_cfg, alternative_max_gap=math.inf)
+        def reorder(edges: list[np.ndarray]) -> list[int]:
+            order, debug["cross_section"] = rerank_order(crop.image, edges, crop.box, nadir, xs)
+            return order
+
     pairs: list[LedgePair] = []
     for seg_cfg in _segment_configs(cfg, crop.image.shape, wr):
         seg = detect_segments(crop.image, None, seg_cfg)
@@ -461,16 +463,14 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
         merged = merge_segments(seg, cfg.merge)
         debug["merged"] = crop.to_raw(merged)
         lap("merge")
-        pairs = find_ledges(merged, search_cfg, wr, prior_deg, image=crop.image, box=crop.box,
-                            nadir_px=nadir, box_frame=bf, k=k)
+        pairs = find_ledges(merged, cfg.search, wr, prior_deg, image=crop.image, box=crop.box,
+                            nadir_px=nadir, box_frame=bf, k=cfg.alternatives, reorder=reorder,
+                            reorder_k=(cfg.cross_section_candidates or xs.candidates)
+                            if xs is not None else 1)
         lap("search")
         if pairs and pairs[0].width_px >= cfg.coarse_min_width_px \
                 and pairs[0].score >= cfg.coarse_min_score:
             break  # the coarse pass found a wide ledge: no full-resolution LSD needed
-    if xs is not None and len(pairs) > 1:
-        pairs, debug["cross_section"] = rerank_pairs(crop.image, pairs, crop.box, nadir, xs)
-        lap("search")
-    pairs = _gated(pairs, cfg)
     debug["pair"] = pairs[0] if pairs else None
     if not pairs:
         return None
@@ -492,25 +492,6 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
             d["pose"] = poses[-1]
             debug["alternatives"].append(d)
     return poses[0]
-
-
-def _gated(pairs: list[LedgePair], cfg: GeometryConfig) -> list[LedgePair]:
-    """The first ``cfg.alternatives`` pairs; of those after the first, where the learned
-    ranker rated them, only the ones within ``cfg.search.alternative_max_gap`` of the first
-    pair's logit (the search's own rule, applied here when the cross-section model re-ranked
-    more pairs than that)."""
-    first = _ranker_logit(pairs[0]) if pairs else None
-    out = pairs[:1]
-    for p in pairs[1:cfg.alternatives]:
-        lg = _ranker_logit(p)
-        if first is None or lg is None or first - lg < cfg.search.alternative_max_gap:
-            out.append(p)
-    return out
-
-
-def _ranker_logit(pair: LedgePair) -> float | None:
-    v = (pair.terms or {}).get("ranker_logit")
-    return None if v is None else float(v)
 
 
 def _pose(box: tuple[float, ...], pair: LedgePair, und: torch.Tensor, sig: torch.Tensor,

@@ -495,7 +495,7 @@ def find_ledges(lines: Any, config: SearchConfig | None = None,
                 width_range_px: tuple[float, float] | None = None,
                 prior_deg: float | None = None, *, image: Any = None, box: Any = None,
                 nadir_px: Any = None, box_frame: BoxFrame | None = None, ranker: Any = None,
-                k: int = 1) -> list[LedgePair]:
+                k: int = 1, reorder: Any = None, reorder_k: int = 8) -> list[LedgePair]:
     """The ``k`` best-scoring pairs of near-parallel lines, best first.
 
     Args:
@@ -520,6 +520,13 @@ def find_ledges(lines: Any, config: SearchConfig | None = None,
             that can tell a right pose from a wrong one better than the ranking can. With
             the learned ranker only those within ``config.alternative_max_gap`` of the best
             pair's logit.
+        reorder: optional ``f(edges) -> order``: given the best ``max(k, reorder_k)``
+            candidates' ``(2, 4)`` edges (best first, before the wall split and edge move),
+            the order to take them in (indices into that list); the ``k`` first of it are
+            then finished (the gap rule applies against the new first). The geometry stage
+            passes the cross-section re-ranking
+            (:func:`ledgepose.geometry.cross_section.rerank_order`) here, so that only the
+            pairs it keeps pay for the corrections.
 
     Returns:
         list of :class:`LedgePair`, best first: ``k`` or fewer (only candidates that score
@@ -600,9 +607,13 @@ def find_ledges(lines: Any, config: SearchConfig | None = None,
         score = 2.0 * p.overlap * terms.get("prior", 1.0)
     img_u = img if image is not None and cfg.use_image else None
     out = []
-    picks = _best_k(score, hand, k)
+    picks = _best_k(score, hand, k if reorder is None else max(k, reorder_k))
+    if reorder is not None and len(picks) > 1:
+        picks = [picks[i] for i in reorder([_clip_edges(lines, p, i) for i in picks])]
+    picks = picks[:k]
     if hand is not None and len(picks) > 1:  # the ranker's logits: close ones only
-        picks = [i for i in picks if score[picks[0]] - score[i] < cfg.alternative_max_gap]
+        picks = picks[:1] + [i for i in picks[1:]
+                             if score[picks[0]] - score[i] < cfg.alternative_max_gap]
     for best in picks:
         best_score = float(score[best] if hand is None else hand[best])
         chosen = dict(cands, chosen=best) if cands else {}

@@ -18,11 +18,10 @@ from ledgepose.geometry.cross_section import (
     default_cross_section_model,
     line_offsets,
     pair_angle_deg,
-    rerank_pairs,
+    rerank_order,
     ship_cross_section_model,
 )
 from ledgepose.geometry.estimate import GeometryConfig, estimate
-from ledgepose.geometry.search import LedgePair
 from ledgepose.models.cross_section_net import CrossSectionNet
 
 _HALF = PROFILE_BINS // 2
@@ -103,33 +102,54 @@ def test_pair_scores() -> None:
     assert s[3] == -np.inf and s[4] == -np.inf
 
 
-def _pair(rows: tuple[float, float], logit: float) -> LedgePair:
-    e = np.array([[5.0, rows[0], 115.0, rows[0]], [5.0, rows[1], 115.0, rows[1]]])
-    return LedgePair(edges=e, index=(0, 1), score=0.5, width_px=rows[1] - rows[0],
-                     orientation_deg=0.0, terms={"ranker_logit": logit})
+def _edges(rows: tuple[float, float]) -> np.ndarray:
+    return np.array([[5.0, rows[0], 115.0, rows[0]], [5.0, rows[1], 115.0, rows[1]]])
 
 
 def test_rerank_rule() -> None:
     img = _band()
     box = (0.0, 0.0, 119.0, 100.0)  # centre (59.5, 50)
-    pairs = [_pair((30, 40), 3.0), _pair((40, 52), 2.5), _pair((52, 70), 2.0)]
+    cands = [_edges((30, 40)), _edges((40, 52)), _edges((52, 70))]
     model = CrossSectionModel(_Peaks(-10, 2), rank_weight=1.0)
-    out, info = rerank_pairs(img, pairs, box, None, model)
-    assert out[0] is pairs[1] and info["order"][0] == 1 and sorted(info["order"]) == [0, 1, 2]
+    order, info = rerank_order(img, cands, box, None, model)
+    assert order[0] == 1 and info["order"] == order and sorted(order) == [0, 1, 2]
     assert info["profile"].shape == (len(CHANNELS), PROFILE_BINS)
+    np.testing.assert_allclose(info["offsets"][1], [-10.0, 2.0])
     # a heavy rank weight keeps the search's order
     model.rank_weight = 100.0
-    assert rerank_pairs(img, pairs, box, None, model)[0] == pairs
-    # the search's first pair outside the profile: its order is kept
+    assert rerank_order(img, cands, box, None, model)[0] == [0, 1, 2]
+    # the search's first candidate outside the profile: its order is kept
     model.rank_weight = 0.0
-    far = [_pair((300, 310), 3.0), *pairs[1:]]
-    assert rerank_pairs(img, far, box, None, model)[0] == far
-    # another pair outside it goes behind the others
-    mixed = [pairs[0], _pair((300, 310), 2.9), pairs[1]]
-    out, info = rerank_pairs(img, mixed, box, None, model)
-    assert info["order"] == [2, 0, 1]
-    # one pair: nothing to do
-    assert rerank_pairs(img, pairs[:1], box, None, model)[0] == pairs[:1]
+    far = [_edges((300, 310)), *cands[1:]]
+    assert rerank_order(img, far, box, None, model)[0] == [0, 1, 2]
+    # another candidate outside it goes behind the others
+    order, info = rerank_order(img, [cands[0], _edges((300, 310)), cands[1]], box, None, model)
+    assert order == [2, 0, 1] and info["scores"][1] == -np.inf
+    # one candidate: nothing to do
+    assert rerank_order(img, cands[:1], box, None, model)[0] == [0]
+
+
+def test_search_takes_the_new_order() -> None:
+    """``find_ledges(reorder=...)``: the candidates in the order given, the first ``k``
+    finished, each further one only within the ranker's gap of the new first."""
+    from ledgepose.geometry.search import SearchConfig, find_ledges
+
+    img = _band()
+    lines = np.array([_edges((30, 40))[0], *_edges((40, 52)), _edges((52, 70))[1]],
+                     np.float32)
+    cfg = SearchConfig(alternative_max_gap=np.inf)
+    base = find_ledges(lines, cfg, (5.0, 30.0), image=img, box=(0, 0, 119, 100), k=3)
+    assert len(base) == 3
+    seen = []
+
+    def reverse(edges):
+        seen.append(len(edges))
+        return list(range(len(edges)))[::-1]
+
+    rev = find_ledges(lines, cfg, (5.0, 30.0), image=img, box=(0, 0, 119, 100), k=2,
+                      reorder=reverse, reorder_k=3)
+    assert seen == [3] and len(rev) == 2
+    assert [p.index for p in rev] == [base[2].index, base[1].index]
 
 
 def test_model_file(tmp_path) -> None:

@@ -15,7 +15,7 @@
 3. fits :class:`ledgepose.models.cross_section_net.CrossSectionNet` to put each true edge's
    probability at its offset (cross-entropy over the offsets, AdamW, one-cycle schedule,
    gain and noise augmentation, fixed seed);
-4. chooses ``rank_weight`` (:func:`ledgepose.geometry.cross_section.rerank_pairs`) on the
+4. chooses ``rank_weight`` (:func:`ledgepose.geometry.cross_section.rerank_order`) on the
    validation scenes (the same two kinds, other seeds): the weight with the most right
    first pairs over both kinds, and reports the right first pairs before / after.
 
@@ -215,7 +215,7 @@ def rank_scores(model: Any, data: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def _chosen(scores: np.ndarray, rank_weight: float) -> np.ndarray:
-    """The candidate :func:`ledgepose.geometry.cross_section.rerank_pairs` puts first."""
+    """The candidate :func:`ledgepose.geometry.cross_section.rerank_order` puts first."""
     k = scores.shape[1]
     comb = np.where(np.isfinite(scores), scores - rank_weight * np.arange(k)[None], -np.inf)
     best = np.argmax(np.where(np.isfinite(comb), comb, -1e300), axis=1)
