@@ -93,7 +93,7 @@ class _Peaks(torch.nn.Module):
 
 
 def test_pair_scores() -> None:
-    model = CrossSectionModel(_Peaks(-10, 2))
+    model = CrossSectionModel(_Peaks(-10, 2), runtime="torch")
     lp = model.log_probs(np.zeros((1, len(CHANNELS), PROFILE_BINS), np.float32))[0]
     s = model.pair_scores(lp, np.array([[-10.0, 2.0], [-10.0, 3.0], [-9.5, 2.0],
                                         [-10.0, 500.0], [np.nan, np.nan]]))
@@ -110,7 +110,7 @@ def test_rerank_rule() -> None:
     img = _band()
     box = (0.0, 0.0, 119.0, 100.0)  # centre (59.5, 50)
     cands = [_edges((30, 40)), _edges((40, 52)), _edges((52, 70))]
-    model = CrossSectionModel(_Peaks(-10, 2), rank_weight=1.0)
+    model = CrossSectionModel(_Peaks(-10, 2), rank_weight=1.0, runtime="torch")
     order, info = rerank_order(img, cands, box, None, model)
     assert order[0] == 1 and info["order"] == order and sorted(order) == [0, 1, 2]
     assert info["profile"].shape == (len(CHANNELS), PROFILE_BINS)
@@ -162,6 +162,12 @@ def test_model_file(tmp_path) -> None:
     x = np.random.default_rng(0).normal(size=(3, len(CHANNELS), PROFILE_BINS)).astype(np.float32)
     np.testing.assert_allclose(back.log_probs(x), model.log_probs(x), atol=1e-6)
     assert np.allclose(np.exp(back.log_probs(x)).sum(-1), 1.0)
+    # onnxruntime (the default) and torch agree
+    torch_model = CrossSectionModel(net, runtime="torch")
+    np.testing.assert_allclose(model.log_probs(x), torch_model.log_probs(x), atol=1e-4)
+    assert model.runtime == "onnx" and model._runner is not None
+    with pytest.raises(ValueError, match="runtime"):
+        CrossSectionModel(net, runtime="gpu")
     with pytest.raises(ValueError, match="not found"):
         CrossSectionModel.load(tmp_path / "none.pt")
     torch.save({"kind": "other"}, tmp_path / "o.pt")
@@ -195,7 +201,7 @@ def test_geometry_stage_switch(monkeypatch) -> None:
     off, dbg_off = estimate(sc.frame, t.box, camera=sc.camera, altitude_m=sc.altitude_m,
                             config=GeometryConfig(cross_section=False), return_debug=True)
     assert "cross_section" not in dbg_off and len(dbg_off["box_crop"]) == 4
-    model = CrossSectionModel(_Peaks(-5, 5), rank_weight=0.0, candidates=5)
+    model = CrossSectionModel(_Peaks(-5, 5), rank_weight=0.0, candidates=5, runtime="torch")
     monkeypatch.setattr(est_mod, "default_cross_section_model", lambda: model)
     on, dbg = estimate(sc.frame, t.box, camera=sc.camera, altitude_m=sc.altitude_m,
                        config=GeometryConfig(alternatives=2), return_debug=True)

@@ -5,6 +5,8 @@ re-ranking of the pair search's best pairs (`GeometryConfig.cross_section`).
 off: re-ranking off (the estimator as shipped before this session).
 on: re-ranking with the model file $XSW (default: the shipped one), at its rank weight,
 or at $XSRW when set.
+current / previous: for interleaved bench rounds (`bench_rounds.sh`), the shipped
+estimator at its own threshold, with and without the re-ranking.
 """
 
 from __future__ import annotations
@@ -35,3 +37,15 @@ def on(runtime="onnx", threads=1):
         model.rank_weight = float(os.environ["XSRW"])
     sys.modules["ledgepose.geometry.estimate"].default_cross_section_model = lambda: model
     return _est(True, runtime, threads)
+
+
+def current(runtime="onnx", threads=1):
+    """The shipped estimator at its own threshold (what the pipeline bench runs)."""
+    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads)
+
+
+def previous(runtime="onnx", threads=1):
+    """The same without the cross-section re-ranking (the estimator of the last session)."""
+    return LedgePoseEstimator.from_pretrained(
+        runtime=runtime, threads=threads,
+        geometry_config=replace(default_geometry_config(), cross_section=False))
