@@ -186,22 +186,14 @@ class CrossSectionModel:
 
     def _onnx(self) -> Any:
         if self._runner is None:
-            import tempfile
-            import warnings
+            from ledgepose.export import session_or_none
 
-            from ledgepose.export import OnnxRunner, export_onnx
-
-            try:
-                with tempfile.TemporaryDirectory(prefix="ledgepose-xs-") as tmp:
-                    path = export_onnx(self.net, Path(tmp) / "cross_section.onnx",
-                                       (1, self.net.config["in_channels"], PROFILE_BINS),
-                                       input_name="profiles", output_names=("logits",))
-                    self._runner = OnnxRunner(path, threads=1)
-            except Exception as exc:  # torch.onnx and onnxruntime raise their own types
-                warnings.warn(f"cross-section model: onnxruntime unavailable ({exc}); running "
-                              f"it in torch", RuntimeWarning, stacklevel=3)
+            self._runner = session_or_none(
+                self.net, "cross_section.onnx",
+                (1, self.net.config["in_channels"], PROFILE_BINS), "profiles", ("logits",),
+                "cross-section model")
+            if self._runner is None:
                 self.runtime = "torch"
-                return None
         return self._runner
 
     @staticmethod

@@ -258,3 +258,21 @@ class OnnxRunner:
             # any C-contiguous float32 array
             arrays[name] = np.ascontiguousarray(arr, dtype=np.float32)
         return self.session.run(self.output_names, arrays)
+
+
+def session_or_none(model: torch.nn.Module, name: str, input_shape: Sequence[int],
+                    input_name: str, output_names: Sequence[str], what: str,
+                    more_inputs: Mapping[str, Sequence[int]] | None = None) -> OnnxRunner | None:
+    """``model`` exported to a temporary file and opened as a one-thread
+    :class:`OnnxRunner` (what the learned side models run in), or ``None`` with a
+    ``RuntimeWarning`` naming ``what`` when the export or onnxruntime fails (the caller then
+    runs the model in torch)."""
+    try:
+        with tempfile.TemporaryDirectory(prefix="ledgepose-") as tmp:
+            path = export_onnx(model, Path(tmp) / name, input_shape, input_name=input_name,
+                               output_names=output_names, more_inputs=more_inputs)
+            return OnnxRunner(path, threads=1)
+    except Exception as exc:  # torch.onnx and onnxruntime raise their own types
+        warnings.warn(f"{what}: onnxruntime unavailable ({exc}); running it in torch",
+                      RuntimeWarning, stacklevel=4)
+        return None

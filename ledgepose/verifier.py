@@ -466,24 +466,14 @@ class PatchPoseVerifier:
         """The networks as one onnxruntime session (exported once, on the first call), or
         None when that fails: the verifier then runs in torch, with a warning."""
         if self._runner is None:
-            import tempfile
-            import warnings
+            from ledgepose.export import session_or_none
 
-            from ledgepose.export import OnnxRunner, export_onnx
-
-            try:
-                with tempfile.TemporaryDirectory(prefix="ledgepose-verifier-") as tmp:
-                    path = export_onnx(self._ensemble(), Path(tmp) / "pose_verifier.onnx",
-                                       (1, len(self.contexts), *PATCH_HW),
-                                       input_name="patches",
-                                       output_names=("probability",),
-                                       more_inputs={"features": (1, len(FEATURES))})
-                    self._runner = OnnxRunner(path, threads=1)
-            except Exception as exc:  # torch.onnx and onnxruntime raise their own types
-                warnings.warn(f"pose verifier: onnxruntime unavailable ({exc}); running its "
-                              f"networks in torch", RuntimeWarning, stacklevel=3)
+            self._runner = session_or_none(self._ensemble(), "pose_verifier.onnx",
+                                           (1, len(self.contexts), *PATCH_HW), "patches",
+                                           ("probability",), "pose verifier",
+                                           more_inputs={"features": (1, len(FEATURES))})
+            if self._runner is None:
                 self.runtime = "torch"
-                return None
         return self._runner
 
     def save(self, path: str | Path) -> None:
