@@ -346,7 +346,9 @@ def estimate(frame: Any, box: Any, camera: Camera | None = None, altitude_m: flo
             the learned edge offset) and ``edge_shift_px`` (that offset, when applied);
             ``alternatives``: with ``config.alternatives`` > 1, the further pairs' dicts
             (``pair``, ``edges_raw``, ``edges_crop``, ``pose`` scored by its pair), best
-            first (empty otherwise).
+            first (empty otherwise); ``box_crop`` the box in working-crop px;
+            ``cross_section``: when the re-ranking ran, its ``info`` dict
+            (:func:`ledgepose.geometry.cross_section.rerank_order`).
 
     Returns:
         :class:`ledgepose.LedgePose`, or ``None`` when no ledge is found (not an error);
