@@ -17,9 +17,17 @@ network (:class:`ledgepose.models.cross_section_net.CrossSectionNet`) turns the 
 each edge's log-probability per offset; a candidate's profile score is the sum of the two
 at its lines' offsets. :func:`rerank_order` orders the candidates by that score minus
 ``rank_weight`` times their rank in the search's order (the search's ranking still
-counts: the profile alone chose no better than the search's first pair). A candidate whose
-lines lie outside the profile keeps its place behind the others; when the search's first
-pair does, the order is left as it is.
+counts: on the shipped model's validation scenes in the detector's boxes the right first
+pairs were 67.8 % in the search's order, 72.8 % by the profile alone, 75.7 % at the chosen
+weight 1.5). A candidate whose lines lie outside the profile keeps its place behind the
+others; when the search's first one does, the order is left as it is. The search calls it
+(``find_ledges(reorder=...)``) on the candidates before its wall split and edge move, so
+only the pairs kept are finished.
+
+Measured (``ledgepose bench geometry --n 500 --seed 0``, twenty-fifth session): success
+85.4 -> 88.2 %, width error p95 42.6 -> 26.6 %, +3.6 ms a crop; through the pipeline, every
+pose returned, right / false poses at the verifier's threshold on 1600 + 1600 frames of
+seeds 800000 / 950000 / 960000: 998 / 50 -> 1026 / 49 (``docs/experiments/s25``).
 
 Trained by ``ledgepose train cross-section`` (:mod:`ledgepose.train.cross_section`) on
 rendered scenes (true boxes and the shipped detector's boxes); shipped as
@@ -88,9 +96,9 @@ def cross_section(image: Any, center: Any, angle_deg: float, nadir_px: Any = Non
             the normal ``(-sin, cos)`` of the angle as it is.
 
     Returns:
-        ``(profile, normal)``: ``(len(CHANNELS), PROFILE_BINS)`` float32 and the unit
-        ``(2,)`` normal along which offsets count (offset ``d`` is the line through
-        ``center + (d - PROFILE_BINS / 2 + ...)``; see :func:`line_offsets`).
+        ``(profile, normal)``: ``(len(CHANNELS), PROFILE_BINS)`` float32 (column ``i`` is
+        the line at offset ``i - PROFILE_BINS // 2`` px from ``center`` along ``normal``)
+        and the unit ``(2,)`` normal (see :func:`line_offsets`).
     """
     import cv2
 
