@@ -4,7 +4,7 @@ re-ranking of the pair search's best pairs (`GeometryConfig.cross_section`).
 
 off: re-ranking off (the estimator as shipped before this session).
 on: re-ranking with the model file $XSW (default: the shipped one), at its rank weight,
-or at $XSRW when set.
+or at $XSRW when set, over its number of candidates, or $XSK when set.
 current / previous: for interleaved bench rounds (`bench_rounds.sh`), the shipped
 estimator at its own threshold, with and without the re-ranking.
 """
@@ -21,9 +21,11 @@ from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig, default_geome
 
 
 def _est(cross_section: bool, runtime: str, threads: int) -> LedgePoseEstimator:
+    k = int(os.environ["XSK"]) if cross_section and os.environ.get("XSK") else None
     return LedgePoseEstimator.from_pretrained(
         runtime=runtime, threads=threads, config=PipelineConfig(min_score=0.0),
-        geometry_config=replace(default_geometry_config(), cross_section=cross_section))
+        geometry_config=replace(default_geometry_config(), cross_section=cross_section,
+                                cross_section_candidates=k))
 
 
 def off(runtime="onnx", threads=1):
