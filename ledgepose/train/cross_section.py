@@ -22,7 +22,7 @@
 Without ``--out`` the model is shipped as ``models/weights/cross_section.pt`` and listed in
 the manifest. The default seeds are used by no benchmark or other trainer (geometry bench
 ``scene_seed(0, i)``; pipeline bench 900000+; tuning 800000, held out 950000 / 960000;
-the pose verifier 1400000-1640000).
+the pose verifier 1400000-1708000; the detector's fine-tune 2000000+).
 """
 
 from __future__ import annotations
