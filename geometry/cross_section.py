@@ -46,8 +46,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["PROFILE_BINS", "ALONG_SAMPLES", "CHANNELS", "cross_section", "line_offsets",
-           "pair_angle_deg", "CrossSectionModel", "rerank_order", "default_cross_section_model",
-           "ship_cross_section_model"]
+           "pair_angle_deg", "rank_order", "CrossSectionModel", "rerank_order",
+           "default_cross_section_model", "ship_cross_section_model"]
 
 #: Offsets sampled across the pair: ``PROFILE_BINS`` lines one pixel apart, offsets
 #: ``-PROFILE_BINS / 2 .. PROFILE_BINS / 2 - 1`` px from the centre.
@@ -280,16 +280,24 @@ def rerank_order(image: Any, edges: list[Any], box: Any, nadir_px: Any,
     scores = model.pair_scores(lp, offs)
     info: dict[str, Any] = {"scores": scores, "offsets": offs, "profile": prof,
                             "normal": normal}
-    if not np.isfinite(scores[0]):
-        order = list(range(len(edges)))
-    else:
-        inside = np.isfinite(scores)
-        comb = scores - model.rank_weight * np.arange(len(edges))
-        idx = np.nonzero(inside)[0]
-        order = [int(idx[i]) for i in np.argsort(-comb[idx], kind="stable")]
-        order += [int(i) for i in np.nonzero(~inside)[0]]
+    order = rank_order(scores, model.rank_weight)
     info["order"] = order
     return order, info
+
+
+def rank_order(scores: np.ndarray, rank_weight: float) -> list[int]:
+    """The cross-section rule on candidates in the search's order with profile ``scores``
+    ``(K,)`` (``-inf`` outside the profile): by score minus ``rank_weight`` x place (ties
+    in the search's order), those outside the profile behind the others in their order;
+    the search's order as it is when its first candidate lies outside."""
+    scores = np.asarray(scores, np.float64)
+    if not len(scores) or not np.isfinite(scores[0]):
+        return list(range(len(scores)))
+    inside = np.isfinite(scores)
+    comb = scores - rank_weight * np.arange(len(scores))
+    idx = np.nonzero(inside)[0]
+    return ([int(idx[i]) for i in np.argsort(-comb[idx], kind="stable")]
+            + [int(i) for i in np.nonzero(~inside)[0]])
 
 
 @functools.lru_cache(maxsize=1)

@@ -214,12 +214,13 @@ def rank_scores(model: Any, data: dict[str, np.ndarray]) -> np.ndarray:
     return np.where(np.arange(s.shape[1])[None] < data["count"][:, None], s, -np.inf)
 
 
-def _chosen(scores: np.ndarray, rank_weight: float) -> np.ndarray:
-    """The candidate :func:`ledgepose.geometry.cross_section.rerank_order` puts first."""
-    k = scores.shape[1]
-    comb = np.where(np.isfinite(scores), scores - rank_weight * np.arange(k)[None], -np.inf)
-    best = np.argmax(np.where(np.isfinite(comb), comb, -1e300), axis=1)
-    return np.where(np.isfinite(scores[:, 0]), best, 0)
+def _first_right(data: dict[str, np.ndarray], scores: np.ndarray, rank_weight: float) -> int:
+    """How many of ``data``'s rows have their first candidate after
+    :func:`ledgepose.geometry.cross_section.rank_order` right."""
+    from ledgepose.geometry.cross_section import rank_order
+
+    first = [rank_order(s, rank_weight)[0] for s in scores]
+    return int(data["right"][np.arange(len(first)), first].sum())
 
 
 def choose_rank_weight(model: Any, val: dict[str, dict[str, np.ndarray]],
@@ -229,20 +230,15 @@ def choose_rank_weight(model: Any, val: dict[str, dict[str, np.ndarray]],
     the larger weight, closer to the search's own order), and per kind the share of right
     first pairs before, after, and with any of the candidates right."""
     scores = {name: rank_scores(model, d) for name, d in val.items()}
-    idx = {name: np.arange(len(d["right"])) for name, d in val.items()}
-
-    def right(w: float) -> int:
-        return sum(int(d["right"][idx[nm], _chosen(scores[nm], w)].sum())
-                   for nm, d in val.items())
-
-    best = max(sorted(weights, reverse=True), key=right)
-    report = {name: {"scenes": int(len(d["right"])), "first": float(d["right"][:, 0].mean()),
-                     "reranked": float(d["right"][idx[name], _chosen(scores[name], best)].mean()),
-                     "any": float(d["right"].any(1).mean()),
-                     **{f"reranked_w{w:g}": float(d["right"][idx[name],
-                                                             _chosen(scores[name], w)].mean())
-                        for w in weights}}
-              for name, d in val.items()}
+    right = {name: {w: _first_right(d, scores[name], w) for w in weights}
+             for name, d in val.items()}
+    best = max(sorted(weights, reverse=True), key=lambda w: sum(r[w] for r in right.values()))
+    report = {}
+    for name, d in val.items():
+        n = len(d["right"])
+        report[name] = {"scenes": int(n), "first": float(d["right"][:, 0].mean()),
+                        "reranked": right[name][best] / n, "any": float(d["right"].any(1).mean()),
+                        **{f"reranked_w{w:g}": right[name][w] / n for w in weights}}
     return float(best), report
 
 

@@ -7,7 +7,7 @@ sys.path.insert(0, 'docs/experiments/s25')
 from proto_fit import ProfNet, evaluate
 
 net = ProfNet(6, 48)
-net.load_state_dict(torch.load(sys.argv[1]))
+net.load_state_dict(torch.load(sys.argv[1], weights_only=True))
 net.eval()
 for a in sys.argv[2:]:
     n, f = a.split('=')
