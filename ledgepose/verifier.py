@@ -63,8 +63,8 @@ validation frames: 49.2 % success at <= 2 % false poses there against 46.4 %, th
 false against 582 and 22, at 10 / 20 / 30 false poses 516 / 581 / 614 right against 474 /
 570 / 599 (``docs/RESULTS.md``, "Pipeline end to end").
 
-**Fitted on the poses of the detector it ships with** (shipped since the twenty-fourth
-session): the same recipe and frames with the detector fine-tuned without rescore
+**Fitted on the poses of the detector it ships with** (the twenty-fourth session): the
+same recipe and frames with the detector fine-tuned without rescore
 (``--detector``; 90,163 poses, as that detector passes more boxes), threshold 0.393; on the
 same validation frames 51.6 % success at <= 2 % false poses against 49.2 %. A verifier reads
 the detector's score among its features, so a new detector needs a refit on its own poses
@@ -73,6 +73,16 @@ tuning frames, with its refit 180 and 12, against 176 and 11 before). On the 100
 frames 622 right and 27 false against 596 and 24, at 10 / 20 / 30 false poses 546 / 602 /
 630 right against 516 / 581 / 614, choosing between two pairs of a box (among three, the
 default since, 636 and 28; README, "Pipeline end to end").
+
+**Refitted on the poses of the current geometry stage** (shipped since the twenty-sixth
+session): the same recipe, frames and detector, the poses now from the stage with the
+cross-section re-ranking (:mod:`ledgepose.geometry.cross_section`), threshold 0.420; on the
+validation frames 59.8 % success at <= 2 % false poses (the last file's 51.6 % was on poses
+of the stage before). Through the pipeline, every pose returned and counted at each file's
+threshold: tuning frames (seed 800000) 199 right / 11 false against 191 / 11, held out
+(950000) 195 / 8 against 189 / 9, the 1000 + 1000 frames 664 / 28 against 646 / 29; on
+all 1600 + 1600, at 8 / 16 / 24 / 41 / 64 false poses, 804 / 917 / 990 / 1045 / 1086 right
+against 706 / 877 / 935 / 998 / 1063 (``docs/experiments/s26/eval.sh new``).
 
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
 detector x geometry score. Shipped as the file the ``pose_verifier`` entry of
