@@ -189,8 +189,9 @@ class CrossSectionModel:
 
             with torch.inference_mode():
                 z = self.net(torch.from_numpy(x)).double().numpy()
-        m = z.max(axis=-1, keepdims=True)
-        return z - m - np.log(np.exp(z - m).sum(axis=-1, keepdims=True))
+        from scipy.special import log_softmax
+
+        return log_softmax(z, axis=-1)
 
     def _onnx(self) -> Any:
         if self._runner is None:
