@@ -6,8 +6,6 @@ shipped: the shipped estimator (verifier fitted on poses of the geometry stage b
 cross-section re-ranking).
 new: the same with the verifier file $PVW (a `ledgepose train pose-verifier --patch` result,
 e.g. refitted on poses of the current geometry stage) in place of the shipped one.
-current / refit: for interleaved bench rounds, the shipped estimator at its own threshold
-and the same with $PVW at that file's threshold.
 """
 
 from __future__ import annotations
@@ -28,12 +26,3 @@ def new(runtime="onnx", threads=1):
     est.verifier = load_verifier(os.environ["PVW"])
     return est
 
-
-def current(runtime="onnx", threads=1):
-    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads)
-
-
-def refit(runtime="onnx", threads=1):
-    est = current(runtime, threads)
-    est.verifier = load_verifier(os.environ["PVW"])
-    return est
