@@ -13,7 +13,12 @@ from ledgepose.geometry.baselines import hough_baseline, paper_baseline
 from ledgepose.geometry.edge_offsets import EdgeOffsetModel, correct_edges
 from ledgepose.geometry.estimate import GeometryConfig, estimate
 from ledgepose.geometry.merge import MergeConfig, merge_segments, merge_segments_greedy
-from ledgepose.geometry.projection import BackProjection, back_project, undistort_pixels
+from ledgepose.geometry.projection import (
+    BackProjection,
+    back_project,
+    back_project_many,
+    undistort_pixels,
+)
 from ledgepose.geometry.refine import RefineConfig, correct_wall_edge, fit_lines, refine_edges
 from ledgepose.geometry.search import (
     LedgePair,
@@ -33,6 +38,6 @@ __all__ = [
     "LedgePair",
     "refine_edges", "fit_lines", "correct_wall_edge", "RefineConfig",
     "correct_edges", "EdgeOffsetModel",
-    "back_project", "undistort_pixels", "BackProjection",
+    "back_project", "back_project_many", "undistort_pixels", "BackProjection",
     "paper_baseline", "hough_baseline",
 ]

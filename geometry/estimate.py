@@ -20,7 +20,7 @@ from ledgepose.geometry.cross_section import default_cross_section_model, rerank
 from ledgepose.geometry.edge_offsets import correct_edges, default_edge_model
 from ledgepose.geometry.lines import angle_diff_deg, segment_angles_deg
 from ledgepose.geometry.merge import MergeConfig, merge_segments
-from ledgepose.geometry.projection import back_project, plane_normal, undistort_pixels
+from ledgepose.geometry.projection import back_project_many, plane_normal, undistort_pixels
 from ledgepose.geometry.refine import RefineConfig, correct_wall_edge, refine_edges
 from ledgepose.geometry.search import LedgePair, SearchConfig, find_ledges, pixel_width_range
 from ledgepose.geometry.segments import SegmentConfig, detect_segments, normalize_roi, roi_bounds
@@ -478,7 +478,7 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
         return None
     with torch.inference_mode():
         refined = _refined(crop, pairs, cfg)
-    poses = []
+    unds, sigs, dbgs = [], [], []
     for k, pair in enumerate(pairs):
         # the best pair's edges and debug go to ``debug``, the others' to its alternatives
         d: dict[str, Any] = debug if k == 0 else {"pair": pair}
@@ -487,29 +487,43 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
         und = und.clone()
         d["edges_raw"] = (und.numpy().copy() if camera is None or not camera.has_distortion
                           else distort_np(camera, und.numpy().reshape(-1, 2)).reshape(2, 4))
-        lap("refine")
-        poses.append(_pose(box, pair, und, sig, camera, alt, attitude_deg))
-        lap("projection")
-        if k > 0:
-            d["pose"] = poses[-1]
-            debug["alternatives"].append(d)
+        unds.append(und)
+        sigs.append(sig.clone())
+        dbgs.append(d)
+    lap("refine")
+    poses = _poses(box, pairs, torch.stack(unds), torch.stack(sigs), camera, alt, attitude_deg)
+    lap("projection")
+    for d, pose in zip(dbgs[1:], poses[1:], strict=True):
+        d["pose"] = pose
+        debug["alternatives"].append(d)
     return poses[0]
 
 
-def _pose(box: tuple[float, ...], pair: LedgePair, und: torch.Tensor, sig: torch.Tensor,
-          camera: Camera | None, alt: float | None, attitude_deg: Any) -> LedgePose:
-    """Assemble the LedgePose (metric fields only with camera and altitude)."""
-    und = und.detach().clone()
-    edges = tuple(tuple(float(v) for v in e) for e in und.numpy())
-    if camera is None or alt is None:
+def _poses(box: tuple[float, ...], pairs: list[LedgePair], und: torch.Tensor,
+           sig: torch.Tensor, camera: Camera | None, alt: float | None, attitude_deg: Any
+           ) -> list[LedgePose]:
+    """The LedgePose of each pair (``und (K, 2, 4)`` its undistorted edges, ``sig (K, 2)``
+    their endpoint sigmas; metric fields only with camera and altitude), back-projected in
+    one batch."""
+    metric = camera is not None and alt is not None
+    if metric:
+        bps = back_project_many(und, camera, alt, attitude_deg, undistorted=True,
+                                sigma_px=sig.numpy())
+    else:
         cam = camera or Camera(1.0, 1.0, 0.0, 0.0, 1, 1)
-        bp = back_project(und, cam, 1.0, undistorted=True)
-        return LedgePose(box=tuple(box), score=float(pair.score), edges=edges,  # type: ignore
-                         orientation_deg=float(bp.orientation_deg), width_px=float(bp.width_px))
-    bp = back_project(und, camera, alt, attitude_deg, undistorted=True, sigma_px=sig.numpy())
-    return LedgePose(
-        box=tuple(box), score=float(pair.score), edges=edges,  # type: ignore[arg-type]
-        orientation_deg=bp.orientation_deg.item(), width_px=bp.width_px.item(),
-        width_m=bp.width_m.item(), yaw_deg=bp.yaw_deg.item(),
-        center_m=tuple(bp.center_m.detach().tolist()),  # type: ignore[arg-type]
-        sigma_orientation_deg=bp.sigma_orientation_deg, sigma_width_m=bp.sigma_width_m)
+        bps = back_project_many(und, cam, 1.0, undistorted=True)
+    out = []
+    for pair, e, bp in zip(pairs, und, bps, strict=True):
+        edges = tuple(tuple(float(v) for v in row) for row in e.numpy())
+        if not metric:
+            out.append(LedgePose(box=tuple(box), score=float(pair.score),  # type: ignore
+                                 edges=edges, orientation_deg=float(bp.orientation_deg),
+                                 width_px=float(bp.width_px)))
+            continue
+        out.append(LedgePose(
+            box=tuple(box), score=float(pair.score), edges=edges,  # type: ignore[arg-type]
+            orientation_deg=bp.orientation_deg.item(), width_px=bp.width_px.item(),
+            width_m=bp.width_m.item(), yaw_deg=bp.yaw_deg.item(),
+            center_m=tuple(bp.center_m.detach().tolist()),  # type: ignore[arg-type]
+            sigma_orientation_deg=bp.sigma_orientation_deg, sigma_width_m=bp.sigma_width_m))
+    return out

@@ -26,7 +26,8 @@ import torch
 
 from ledgepose.checks import check_positive, describe
 
-__all__ = ["BackProjection", "back_project", "plane_normal", "undistort_pixels"]
+__all__ = ["BackProjection", "back_project", "back_project_many", "plane_normal",
+           "undistort_pixels"]
 
 
 @dataclass(frozen=True)
@@ -74,10 +75,13 @@ def plane_normal(attitude_deg: Any, dtype: torch.dtype = torch.float64) -> torch
                         dtype=dtype)
 
 
-def _lines_tensor(lines: Any) -> torch.Tensor:
+def _lines_tensor(lines: Any, batched: bool = False) -> torch.Tensor:
     t = lines if isinstance(lines, torch.Tensor) else torch.as_tensor(
         np.asarray(lines, dtype=np.float64))
-    if t.shape != (2, 4):
+    if batched and (t.ndim != 3 or t.shape[1:] != (2, 4) or t.shape[0] == 0):
+        raise ValueError(f"lines must have shape (K, 2, 4) with K >= 1 (K poses' two edges), "
+                         f"got {describe(lines)}")
+    if not batched and t.shape != (2, 4):
         raise ValueError(f"lines must have shape (2, 4) (the two edges), got {describe(lines)}")
     if not t.is_floating_point():
         t = t.double()
@@ -88,45 +92,50 @@ def _lines_tensor(lines: Any) -> torch.Tensor:
 
 def _geometry(und: torch.Tensor, camera: Any, altitude_m: float, normal: torch.Tensor
               ) -> dict[str, torch.Tensor]:
-    """Everything from undistorted pixel endpoints ``und`` (2, 4)."""
-    p = und.reshape(2, 2, 2)
-    d2 = p[:, 1] - p[:, 0]
-    sgn = torch.where((d2[0] * d2[1]).sum() < 0, -1.0, 1.0).to(und.dtype)
-    t2 = d2[0] / d2[0].norm() + sgn * d2[1] / d2[1].norm()
-    orient = torch.rad2deg(torch.atan2(t2[1], t2[0])) % 180.0
-    t2 = t2 / t2.norm()
-    n2 = torch.stack([-t2[1], t2[0]])
-    mid = p.mean(dim=1)
-    width_px = _sep(p, t2, n2, mid.mean(0))
+    """Everything from undistorted pixel endpoints ``und`` ``(..., 2, 4)`` (any leading
+    batch shape: each pose on its own; the outputs have that leading shape)."""
+    p = und.reshape(*und.shape[:-2], 2, 2, 2)                       # (..., edge, end, uv)
+    d2 = p[..., 1, :] - p[..., 0, :]                                            # (..., 2, 2)
+    sgn = torch.where((d2[..., 0, :] * d2[..., 1, :]).sum(-1) < 0, -1.0, 1.0).to(und.dtype)
+    t2 = (d2[..., 0, :] / d2[..., 0, :].norm(dim=-1, keepdim=True)
+          + sgn[..., None] * d2[..., 1, :] / d2[..., 1, :].norm(dim=-1, keepdim=True))
+    orient = torch.rad2deg(torch.atan2(t2[..., 1], t2[..., 0])) % 180.0
+    t2 = t2 / t2.norm(dim=-1, keepdim=True)
+    n2 = torch.stack([-t2[..., 1], t2[..., 0]], -1)
+    mid = p.mean(dim=-2)                                                        # (..., 2, 2)
+    width_px = _sep(p, t2, n2, mid.mean(-2))
     rays = torch.cat([(p[..., 0:1] - camera.cx) / camera.fx, (p[..., 1:2] - camera.cy) / camera.fy,
-                      torch.ones_like(p[..., :1])], dim=-1)                     # (2, 2, 3)
+                      torch.ones_like(p[..., :1])], dim=-1)                     # (..., 2, 2, 3)
     depth = altitude_m * normal[2] / (rays * normal).sum(-1, keepdim=True)
-    pts = rays * depth                                                          # (2, 2, 3)
-    d3 = pts[:, 1] - pts[:, 0]
-    t3 = d3[0] / d3[0].norm() + sgn * d3[1] / d3[1].norm()
-    t3 = t3 / t3.norm()
-    m3 = torch.linalg.cross(normal, t3)
-    c0 = pts.mean(dim=(0, 1))
-    q = _at_station(pts, t3, c0)                                                # (2, 3)
-    width_m = ((q[1] - q[0]) * m3).sum().abs()
-    qc = q.mean(0)
+    pts = rays * depth                                                          # (..., 2, 2, 3)
+    d3 = pts[..., 1, :] - pts[..., 0, :]
+    t3 = (d3[..., 0, :] / d3[..., 0, :].norm(dim=-1, keepdim=True)
+          + sgn[..., None] * d3[..., 1, :] / d3[..., 1, :].norm(dim=-1, keepdim=True))
+    t3 = t3 / t3.norm(dim=-1, keepdim=True)
+    m3 = torch.linalg.cross(normal.expand_as(t3), t3, dim=-1)
+    c0 = pts.mean(dim=(-3, -2))
+    q = _at_station(pts, t3, c0)                                                # (..., 2, 3)
+    width_m = ((q[..., 1, :] - q[..., 0, :]) * m3).sum(-1).abs()
+    qc = q.mean(-2)
     o = torch.tensor([0.0, 0.0, altitude_m], dtype=und.dtype)
-    center = qc + t3 * ((o - qc) * t3).sum()
-    yaw = torch.rad2deg(torch.atan2(t3[1], t3[0])) % 180.0
+    center = qc + t3 * ((o - qc) * t3).sum(-1, keepdim=True)
+    yaw = torch.rad2deg(torch.atan2(t3[..., 1], t3[..., 0])) % 180.0
     return {"orientation_deg": orient, "width_px": width_px, "yaw_deg": yaw, "width_m": width_m,
             "center_m": center, "edges_m": pts}
 
 
 def _at_station(pts: torch.Tensor, t: torch.Tensor, c0: torch.Tensor) -> torch.Tensor:
-    """Where each edge line crosses the plane through ``c0`` perpendicular to ``t``."""
-    d = pts[:, 1] - pts[:, 0]
-    s = ((c0 - pts[:, 0]) * t).sum(-1) / (d * t).sum(-1)
-    return pts[:, 0] + s[:, None] * d
+    """Where each edge line (``pts (..., 2 edges, 2 ends, D)``) crosses the plane through
+    ``c0 (..., D)`` perpendicular to ``t (..., D)``: ``(..., 2, D)``."""
+    d = pts[..., 1, :] - pts[..., 0, :]
+    s = ((c0[..., None, :] - pts[..., 0, :]) * t[..., None, :]).sum(-1) \
+        / (d * t[..., None, :]).sum(-1)
+    return pts[..., 0, :] + s[..., None] * d
 
 
 def _sep(p: torch.Tensor, t: torch.Tensor, n: torch.Tensor, c0: torch.Tensor) -> torch.Tensor:
     q = _at_station(p, t, c0)
-    return ((q[1] - q[0]) * n).sum().abs()
+    return ((q[..., 1, :] - q[..., 0, :]) * n).sum(-1).abs()
 
 
 class _Undistort(torch.autograd.Function):
@@ -214,32 +223,74 @@ def back_project(lines: Any, camera: Any, altitude_m: float | None = None,
     """
     h = check_positive(altitude_m, "altitude_m")
     t = _lines_tensor(lines)
+    return _back_project(t[None], camera, h, attitude_deg, undistorted,
+                         None if sigma_px is None else np.asarray(sigma_px, np.float64))[0]
+
+
+def back_project_many(lines: Any, camera: Any, altitude_m: float | None = None,
+                      attitude_deg: Any = None, *, undistorted: bool = False,
+                      sigma_px: Any = None) -> list[BackProjection]:
+    """:func:`back_project` of ``K`` poses at once (one forward pass and, with ``sigma_px``,
+    two backward passes for all of them instead of ``K`` and ``2 K``; the pair search's
+    alternatives of one crop are measured so: 1.6 against 2.8 ms for three poses with
+    sigmas, ``docs/experiments/s27/projection_cost.py``).
+
+    Args:
+        lines: ``(K, 2, 4)`` the two edges of each pose (numpy or torch), ``K >= 1``.
+        camera, altitude_m, attitude_deg, undistorted: as :func:`back_project`, shared.
+        sigma_px: 1-sigma perpendicular endpoint noise, pixels: ``(K, 2)`` (per pose and
+            edge) or anything that broadcasts to it (a scalar, ``(2,)`` per edge).
+
+    Returns:
+        ``K`` :class:`BackProjection`, each what :func:`back_project` gives for that pose
+        (its tensors are views of batched ones; gradients flow to a tensor input).
+    """
+    h = check_positive(altitude_m, "altitude_m")
+    return _back_project(_lines_tensor(lines, batched=True), camera, h, attitude_deg,
+                         undistorted, None if sigma_px is None
+                         else np.asarray(sigma_px, np.float64))
+
+
+def _back_project(t: torch.Tensor, camera: Any, h: float, attitude_deg: Any,
+                  undistorted: bool, sigma_px: np.ndarray | None) -> list[BackProjection]:
+    """The poses of checked ``(K, 2, 4)`` lines at checked altitude ``h``."""
     normal = plane_normal(attitude_deg, t.dtype)
     want_sigma = sigma_px is not None
     x = t if (t.requires_grad or not want_sigma) else t.detach().clone().requires_grad_(True)
     grad_mode = torch.enable_grad() if (want_sigma or t.requires_grad) else torch.no_grad()
+    k = t.shape[0]
     with grad_mode:
-        und = x if undistorted else undistort_pixels(x.reshape(4, 2), camera).reshape(2, 4)
+        und = x if undistorted else undistort_pixels(x.reshape(-1, 2), camera).reshape(k, 2, 4)
         out = _geometry(und, camera, h, normal)
-        sig_o = sig_w = None
+        sig_o: list[float | None] = [None] * k
+        sig_w: list[float | None] = [None] * k
         if want_sigma:
-            sig_o, sig_w = _sigmas(x, out, sigma_px)
-    return BackProjection(out["orientation_deg"], out["width_px"], out["yaw_deg"],
-                          out["width_m"], out["center_m"], und, out["edges_m"], sig_o, sig_w)
+            sig_o, sig_w = _sigmas(x, out, sigma_px)  # type: ignore[assignment]
+    return [BackProjection(out["orientation_deg"][i], out["width_px"][i], out["yaw_deg"][i],
+                           out["width_m"][i], out["center_m"][i], und[i], out["edges_m"][i],
+                           sig_o[i], sig_w[i]) for i in range(k)]
 
 
-def _sigmas(x: torch.Tensor, out: dict[str, torch.Tensor], sigma_px: Any) -> tuple[float, float]:
-    """First-order propagation of perpendicular endpoint noise to orientation and width."""
-    sig = torch.as_tensor(np.broadcast_to(np.asarray(sigma_px, np.float64), (2,)).copy())
-    jo, = torch.autograd.grad(out["orientation_deg"], x, retain_graph=True)
-    jw, = torch.autograd.grad(out["width_m"], x, retain_graph=True)
-    p = x.detach().double().reshape(2, 2, 2)
-    d = p[:, 1] - p[:, 0]
-    nrm = torch.stack([-d[:, 1], d[:, 0]], -1) / d.norm(dim=-1, keepdim=True)    # (2, 2)
+def _sigmas(x: torch.Tensor, out: dict[str, torch.Tensor], sigma_px: np.ndarray
+            ) -> tuple[list[float], list[float]]:
+    """First-order propagation of perpendicular endpoint noise to each pose's orientation
+    and width (``x (K, 2, 4)``; the poses are independent, so the gradient of the sum over
+    poses holds each pose's own Jacobian)."""
+    k = x.shape[0]
+    try:
+        sig = torch.as_tensor(np.broadcast_to(sigma_px, (k, 2)).copy())
+    except ValueError:
+        raise ValueError(f"sigma_px must broadcast to ({k}, 2) (per pose and edge), got shape "
+                         f"{sigma_px.shape}") from None
+    jo, = torch.autograd.grad(out["orientation_deg"].sum(), x, retain_graph=True)
+    jw, = torch.autograd.grad(out["width_m"].sum(), x, retain_graph=True)
+    p = x.detach().double().reshape(k, 2, 2, 2)
+    d = p[:, :, 1] - p[:, :, 0]
+    nrm = torch.stack([-d[..., 1], d[..., 0]], -1) / d.norm(dim=-1, keepdim=True)  # (K, 2, 2)
 
     # endpoint noise along each edge's normal: var = sum_e sigma_e^2 (J_e . n_e)^2
-    def var(j: torch.Tensor) -> float:
-        proj = (j.double().reshape(2, 2, 2) * nrm[:, None]).sum(-1)               # (edge, end)
-        return float(((proj ** 2) * (sig[:, None] ** 2)).sum())
+    def std(j: torch.Tensor) -> list[float]:
+        proj = (j.double().reshape(k, 2, 2, 2) * nrm[:, :, None]).sum(-1)        # (K, edge, end)
+        return ((proj ** 2) * (sig[:, :, None] ** 2)).sum((1, 2)).sqrt().tolist()
 
-    return math.sqrt(var(jo)), math.sqrt(var(jw))
+    return std(jo), std(jw)

@@ -1,5 +1,5 @@
 """back_project: known geometry, invariances (rotation, altitude), distortion, attitude,
-autograd uncertainties, gradcheck in float64, bad inputs."""
+autograd uncertainties, gradcheck in float64, bad inputs; back_project_many against it."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from ledgepose.geometry import back_project, undistort_pixels
+from ledgepose.geometry import back_project, back_project_many, undistort_pixels
 from ledgepose.geometry.projection import plane_normal
 
 from ledgepose.camera import Camera
@@ -166,3 +166,55 @@ def test_bad_inputs(kwargs: dict, exc: type, word: str) -> None:
     args.update(kwargs)
     with pytest.raises(exc, match=word):
         back_project(**args)
+
+
+_FIELDS = ("orientation_deg", "width_px", "yaw_deg", "width_m", "center_m", "edges_m",
+           "edges_undistorted")
+
+
+@pytest.mark.parametrize("cam, undistorted", [(CAM, True), (DIST, False), (DIST, True)],
+                         ids=["pinhole", "distorted", "distorted-given-undistorted"])
+def test_back_project_many_is_back_project_of_each(cam: Camera, undistorted: bool) -> None:
+    lines = np.stack([_edges_on_plane(y, w, 3.0, cam, (ox, 0.02))
+                      for y, w, ox in ((10.0, 0.2, 0.05), (95.0, 0.35, -0.1), (170.0, 0.12, 0.0))])
+    sig = np.array([[0.1, 0.3], [0.2, 0.2], [0.5, 0.05]])
+    many = back_project_many(lines, cam, 3.0, (2.0, -1.5), undistorted=undistorted,
+                             sigma_px=sig)
+    assert len(many) == 3
+    for k in range(3):
+        one = back_project(lines[k], cam, 3.0, (2.0, -1.5), undistorted=undistorted,
+                           sigma_px=sig[k])
+        for f in _FIELDS:
+            torch.testing.assert_close(getattr(many[k], f), getattr(one, f), rtol=1e-12,
+                                       atol=1e-12)
+        assert many[k].sigma_width_m == pytest.approx(one.sigma_width_m, rel=1e-12)
+        assert many[k].sigma_orientation_deg == pytest.approx(one.sigma_orientation_deg,
+                                                              rel=1e-12)
+    # a scalar sigma is every pose's and edge's; no sigma, no uncertainties
+    flat = back_project_many(lines, cam, 3.0, undistorted=undistorted, sigma_px=0.2)
+    assert flat[1].sigma_width_m == pytest.approx(
+        back_project(lines[1], cam, 3.0, undistorted=undistorted, sigma_px=0.2).sigma_width_m)
+    assert back_project_many(lines, cam, 3.0)[2].sigma_width_m is None
+
+
+def test_back_project_many_gradients_reach_each_pose() -> None:
+    x = torch.tensor(np.stack([_edges_on_plane(30.0, 0.2, 3.0, CAM),
+                               _edges_on_plane(120.0, 0.3, 3.0, CAM)]), requires_grad=True)
+    many = back_project_many(x, CAM, 3.0)
+    g, = torch.autograd.grad(many[1].width_m, x)
+    assert float(g[0].abs().max()) == 0.0 and float(g[1].abs().max()) > 0.0
+
+
+@pytest.mark.parametrize("kwargs, exc, word", [
+    ({"lines": np.zeros((2, 4))}, ValueError, r"\(K, 2, 4\)"),
+    ({"lines": np.zeros((0, 2, 4))}, ValueError, "K >= 1"),
+    ({"lines": np.zeros((3, 3, 4))}, ValueError, "lines"),
+    ({"sigma_px": np.ones(3)}, ValueError, "sigma_px"),
+    ({"altitude_m": 0.0}, ValueError, "altitude_m"),
+])
+def test_back_project_many_bad_inputs(kwargs: dict, exc: type, word: str) -> None:
+    args = {"lines": np.stack([_edges_on_plane(0.0, 0.2, 3.0, CAM)] * 2), "camera": CAM,
+            "altitude_m": 3.0}
+    args.update(kwargs)
+    with pytest.raises(exc, match=word):
+        back_project_many(**args)
