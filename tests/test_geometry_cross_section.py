@@ -222,16 +222,18 @@ def test_trainer_cli_and_shipping(tmp_path, capsys, monkeypatch) -> None:
     assert cli(["--n", "16", "--seed", "1300000", "--detector-n", "6", "--detector-seed",
                 "1300200", "--val-n", "10", "--val-seed", "1300100", "--val-detector-n", "3",
                 "--val-detector-seed", "1300300", "--epochs", "2", "--candidates", "4",
-                "--out", str(out)]) == 0
+                "--width", "8", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "| true | 10 |" in text and "rank weight" in text
     m = CrossSectionModel.load(out)
     v = m.meta["validation"]
     assert set(v) == {"true", "detector"} and v["true"]["scenes"] == 10
     assert 0 <= v["true"]["first"] <= v["true"]["any"] <= 1 and m.candidates == 4
+    assert m.net.config["width"] == 8
     assert "--n 16" in m.meta["command"]
     assert cli(["--n", "3", "--detector-n", "0"]) == 2 and cli(["--workers", "0"]) == 2
     assert cli(["--candidates", "1"]) == 2 and cli(["--out", str(tmp_path / "x.json")]) == 2
+    assert cli(["--width", "2"]) == 2
     # shipping lists it; a damaged file then fails its sha256
     wdir = tmp_path / "w"
     wdir.mkdir()

@@ -257,6 +257,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--val-detector-seed", type=int, default=3100000)
     p.add_argument("--candidates", type=int, default=8, help="pairs re-ranked per box")
     p.add_argument("--epochs", type=int, default=20)
+    p.add_argument("--width", type=int, default=48,
+                   help="channels of the network's convolutions (the shipped model: 48)")
     p.add_argument("--workers", type=int, default=1, help="processes collecting scenes")
     p.add_argument("--cache", default=None, metavar="F.npz",
                    help="keep the collected profiles here (reused when present)")
@@ -274,8 +276,9 @@ def cli(argv: list[str]) -> int:
         print(f"{prog}: --n + --detector-n and --val-n + --val-detector-n must be at least "
               f"10 (none negative)")
         return 2
-    if args.workers < 1 or args.candidates < 2 or args.epochs < 1:
-        print(f"{prog}: --workers and --epochs must be at least 1, --candidates at least 2")
+    if args.workers < 1 or args.candidates < 2 or args.epochs < 1 or args.width < 4:
+        print(f"{prog}: --workers and --epochs must be at least 1, --candidates at least 2, "
+              f"--width at least 4")
         return 2
     if args.out and Path(args.out).suffix != ".pt":
         print(f"{prog}: --out must end in .pt, got {args.out}")
@@ -310,7 +313,7 @@ def cli(argv: list[str]) -> int:
                                         for k, v in d.items()})
     train = [d for name, d in data.items() if name.startswith("train")]
     net = fit({k: np.concatenate([d[k] for d in train]) for k in ("profile", "y")},
-              epochs=args.epochs)
+              epochs=args.epochs, width=args.width)
     model = CrossSectionModel(net, 0.0, args.candidates)
     val = {name[4:]: d for name, d in data.items() if name.startswith("val")}
     weight, report = choose_rank_weight(model, val)
