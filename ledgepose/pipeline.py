@@ -97,7 +97,14 @@ class PipelineConfig:
         max_candidates: at most this many detections (best first) go to the geometry stage;
             the best combined score wins. A box is skipped once the best pose so far scores
             at least its detector score (geometry scores lie in [0, 1], so it cannot win):
-            with a confident top box one geometry pass is all it costs.
+            with a confident top box one geometry pass is all it costs. 2 (the default since
+            the twenty-seventh session; 3 before): every pose returned, right / false poses
+            at the verifier's threshold on 1600 + 1600 rendered frames (seeds 800000,
+            950000 and 960000; ``docs/experiments/s27/eval.sh looks``) 1058 / 47 with 3 and
+            1061 / 47 with 2, as many or more right poses at every number of false ones; a
+            third box was searched on 4 % of the frames and made up much of the slowest
+            1 %. With 1, 192 / 11 and 190 / 9 against 199 / 11 and 195 / 8 on the first two
+            sets: the second box's pose is the right one often enough to keep.
         min_detection_score: detections below this score are not searched.
         min_score: poses whose score is below this are dropped (``None`` is returned
             instead). The score is the pose verifier's probability when a verifier scores
@@ -150,7 +157,7 @@ class PipelineConfig:
             24 / 41 false 669 / 831 / 892 / 963 -> 685 / 851 / 914 / 971).
     """
 
-    max_candidates: int = 3
+    max_candidates: int = 2
     min_detection_score: float = 0.0
     min_score: float | None = None
     use_angle_prior: bool = True

@@ -447,7 +447,8 @@ def test_the_workers_estimator_gets_the_overrides():
         _init_worker(_Job("/nonexistent", None, None, DEFAULT_FACTORY, "onnx", 1, 0.25, 0.3,
                           1))
         cfg = _WORKER["est"].config
-        assert cfg.min_score == 0.25 and cfg.retry_growth == 0.3 and cfg.max_candidates == 3
+        assert cfg.min_score == 0.25 and cfg.retry_growth == 0.3 and cfg.max_candidates == \
+            PipelineConfig().max_candidates
         assert cfg.pair_alternatives == 1
         _init_worker(_Job("/nonexistent", None, None, DEFAULT_FACTORY, "onnx", 1))
         assert _WORKER["est"].config.retry_growth == 0.0 and _WORKER["est"].config.min_score \

@@ -1,0 +1,53 @@
+"""Factories for `ledgepose bench pipeline --estimator alt:NAME` (PYTHONPATH=docs/experiments/s27):
+the shipped estimator with every pose returned (`min_score=0`), choosing among more of the
+pair search's pairs of a box.
+
+shipped: as shipped (3 pairs within a ranker-logit gap of 1.0).
+alt: $ALT_K pairs (`PipelineConfig.pair_alternatives`, default 3) within a ranker-logit gap
+of $ALT_GAP (`SearchConfig.alternative_max_gap`, default 1.0; `inf`: any).
+looks1 / looks2: the shipped estimator at its own threshold searching only the best one /
+two detections (`PipelineConfig.max_candidates`; shipped: 3).
+looks: every pose returned, searching the best $LOOKS detections.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+
+from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig, default_geometry_config
+
+
+def shipped(runtime="onnx", threads=1):
+    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                              config=PipelineConfig(min_score=0.0))
+
+
+def alt(runtime="onnx", threads=1):
+    k = int(os.environ.get("ALT_K", "3"))
+    gap = float(os.environ.get("ALT_GAP", "1.0"))
+    g = default_geometry_config()
+    return LedgePoseEstimator.from_pretrained(
+        runtime=runtime, threads=threads,
+        config=PipelineConfig(min_score=0.0, pair_alternatives=k),
+        geometry_config=replace(g, search=replace(g.search, alternative_max_gap=gap)))
+
+
+def looks1(runtime="onnx", threads=1):
+    """The shipped estimator at its own threshold with only the best detection searched
+    (`PipelineConfig.max_candidates=1`): the latency-bounded setting."""
+    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                              config=PipelineConfig(max_candidates=1))
+
+
+def looks2(runtime="onnx", threads=1):
+    """... with the best two detections searched (`max_candidates=2`)."""
+    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                              config=PipelineConfig(max_candidates=2))
+
+
+def looks(runtime="onnx", threads=1):
+    """Every pose returned, with the best $LOOKS detections searched (`max_candidates`)."""
+    return LedgePoseEstimator.from_pretrained(
+        runtime=runtime, threads=threads,
+        config=PipelineConfig(min_score=0.0, max_candidates=int(os.environ["LOOKS"])))
