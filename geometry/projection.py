@@ -232,8 +232,8 @@ def back_project_many(lines: Any, camera: Any, altitude_m: float | None = None,
                       sigma_px: Any = None) -> list[BackProjection]:
     """:func:`back_project` of ``K`` poses at once (one forward pass and, with ``sigma_px``,
     two backward passes for all of them instead of ``K`` and ``2 K``; the pair search's
-    alternatives of one crop are measured so: 1.6 against 2.8 ms for three poses with
-    sigmas, ``docs/experiments/s27/projection_cost.py``).
+    alternatives of one crop are measured so: 0.85 against 2.46 ms for three poses with
+    sigmas on one core, ``docs/experiments/s27/projection_cost.py``).
 
     Args:
         lines: ``(K, 2, 4)`` the two edges of each pose (numpy or torch), ``K >= 1``.
