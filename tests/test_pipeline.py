@@ -4,6 +4,7 @@ input, timings; and the shipped model end to end on rendered frames (onnx and to
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -337,6 +338,7 @@ def test_bench_pipeline_command(tmp_path, monkeypatch, capsys):
         assert r["frames"] == 3 and r["positives"] == 2 and r["negatives"] == 1
         assert r["frames_per_s"] > 0 and r["p99_ms"] >= r["p50_ms"] > 0
         assert r["peak_rss_mib"] > 50 and r["false_pose_rate"] == 0.0
+        assert 0.0 <= r["wrong_pose_rate"] <= 1.0 - r["success_rate"]
         assert set(STAGES) <= set(r["stage_ms"])
     printed, progress = capsys.readouterr()
     assert "| onnx |" in printed and "| onnx-int8 |" in printed
@@ -364,9 +366,29 @@ def test_bench_pipeline_command(tmp_path, monkeypatch, capsys):
         assert row["success_rate"] == 1.0, row["per_frame"]  # true boxes: right poses
         scores = [p["score"] for p in row["per_frame"][:2]]
         printed = capsys.readouterr().out
-        assert "| onnx | 0 | 100.0% (2 of 2) | 0.0% (0 of 1) |" in printed
+        assert "| onnx | 0 | 100.0% (2 of 2) | 0.0% (0) | 0.0% (0 of 1) |" in printed
         kept = sum(s >= 0.2 for s in scores)
         assert f"| onnx | 0.2 | {50.0 * kept:.1f}% ({kept} of 2) |" in printed
         assert "| onnx | 1 | 0.0% (0 of 2) |" in printed or max(scores) >= 1.0
     assert cli(["--min-score", "1.5", "--out", str(out)]) == 2
     assert cli(["--min-score", "0", "--sweep", "x", "--out", str(out)]) == 2
+
+
+def test_bench_summary_counts_right_wrong_and_false_poses():
+    """Success counts right poses on ledge frames, wrong poses the ledge frames given a pose
+    that misses the criterion, false poses the empty frames given any pose."""
+    from ledgepose.bench.pipeline import format_sweep, format_table, summarize
+
+    truth = {"positive": [True, True, True, False, False],
+             "orientation_deg": [30.0, 30.0, 30.0, math.nan, math.nan],
+             "width_m": [0.2, 0.2, 0.2, math.nan, math.nan]}
+    poses = [[30.5, 0.21, 0.9], [30.0, 0.3, 0.8], None, [10.0, 0.2, 0.7], None]
+    raw = {"runtime": "onnx", "latency_ms": [1.0] * 5, "cpu_ms": [1.0] * 5, "poses": poses,
+           "peak_rss_mib": 100.0, "load_s": 0.1, "stage_ms": {"total": 1.0}}
+    row = summarize(raw, truth)
+    assert row["success_rate"] == pytest.approx(1 / 3)
+    assert row["wrong_pose_rate"] == pytest.approx(1 / 3)
+    assert row["false_pose_rate"] == pytest.approx(1 / 2)
+    assert "| 33.3% (3) | 33.3% | 50.0% (2) |" in format_table([row])
+    sweep = format_sweep([row], [0.75])
+    assert "| onnx | 0.75 | 33.3% (1 of 3) | 33.3% (1) | 0.0% (0 of 2) |" in sweep

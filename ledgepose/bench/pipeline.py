@@ -8,7 +8,8 @@ threads (default 2 = this machine's cores):
 - frames/s (frames / sum of per-frame latencies, one frame at a time, as on the UAV), p50 and
   p99 latency (ms), peak RSS (MiB), mean ms per stage (``LedgePoseEstimator.last_timings``);
 - success rate on the ledge frames: a pose with orientation error < 2 deg and width error
-  < 10 % (metric, with the true camera and altitude); false poses on the negatives.
+  < 10 % (metric, with the true camera and altitude); wrong poses on the ledge frames (a
+  pose returned that misses that criterion); false poses on the negatives (any pose).
 
 Latency is from a frame in memory (uint16 counts) to the pose; file decoding is not in it.
 CPU ms per frame (all threads of the process) and the load average before and after are
@@ -17,7 +18,7 @@ Prints a table and writes JSON (``--out``). ``--cache F.npz`` keeps the rendered
 runs (rendering takes about a second a frame).
 
 To re-tune a score threshold: ``--min-score 0`` returns every pose, and a second table gives
-success and false poses at the ``--sweep`` thresholds. ``--without camera`` (or ``altitude``)
+success, wrong and false poses at the ``--sweep`` thresholds. ``--without camera`` (or ``altitude``)
 calls the estimator without the frame's camera (or altitude), so that no verifier scores
 the poses; each pose is then judged by back-projecting its edges through the true camera
 and altitude (the same criterion). ``ledgepose.pipeline.UNVERIFIED_MIN_SCORE`` was chosen
@@ -240,6 +241,9 @@ def summarize(raw: dict[str, Any], truth: dict[str, Any]) -> dict[str, Any]:
         per_frame.append({"positive": bool(pos[i]), "found": p is not None, "ok": good,
                           "score": None if p is None else float(p[2])})
     false = [raw["poses"][i] is not None for i in np.nonzero(~pos)[0]]
+    # a pose returned on a ledge frame that misses the criterion is a wrong pose, as
+    # dangerous to a perching UAV as a false one on an empty frame
+    wrong = [f["found"] and not f["ok"] for f in per_frame if f["positive"]]
     procs = int(raw.get("processes", 1))
     return {
         "runtime": raw["runtime"], "processes": procs, "frames": int(lat.size),
@@ -251,6 +255,7 @@ def summarize(raw: dict[str, Any], truth: dict[str, Any]) -> dict[str, Any]:
         "peak_rss_mib": float(raw["peak_rss_mib"]), "load_s": float(raw["load_s"]),
         "success_rate": float(np.mean(ok)) if ok else math.nan, "positives": int(pos.sum()),
         "false_pose_rate": float(np.mean(false)) if false else math.nan,
+        "wrong_pose_rate": float(np.mean(wrong)) if wrong else math.nan,
         "negatives": int((~pos).sum()), "stage_ms": raw["stage_ms"], "per_frame": per_frame,
     }
 
@@ -264,13 +269,14 @@ def _row_name(row: dict[str, Any]) -> str:
 def format_table(rows: list[dict[str, Any]]) -> str:
     """Markdown table: one row per runtime, then the per-stage breakdown."""
     head = ("| runtime | frames/s | p50 ms | p99 ms | CPU ms/frame | peak RSS MiB | success "
-            "| false poses |\n|---|---|---|---|---|---|---|---|")
+            "| wrong poses on ledge frames | false poses |\n|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
         lines.append(f"| {_row_name(r)} | {r['frames_per_s']:.1f} | {r['p50_ms']:.1f} | "
                      f"{r['p99_ms']:.1f} | {r['cpu_ms_per_frame']:.1f} | "
                      f"{r['peak_rss_mib']:.0f} | "
                      f"{100 * r['success_rate']:.1f}% ({r['positives']}) | "
+                     f"{100 * r.get('wrong_pose_rate', math.nan):.1f}% | "
                      f"{100 * r['false_pose_rate']:.1f}% ({r['negatives']}) |")
     stages = [k for k in ("preprocess", "detector", "segments", "merge", "search", "refine",
                           "projection", "geometry", "total") if k in rows[0]["stage_ms"]]
@@ -285,7 +291,8 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 def format_sweep(rows: list[dict[str, Any]], thresholds: list[float]) -> str:
     """Markdown table: success and false poses of each row at each score threshold (the
     poses it returned scoring at least the threshold)."""
-    lines = ["| runtime | min score | success | false poses |", "|---|---|---|---|"]
+    lines = ["| runtime | min score | success | wrong poses on ledge frames | false poses |",
+             "|---|---|---|---|---|"]
     for r in rows:
         pf = r["per_frame"]
         n_pos = sum(p["positive"] for p in pf)
@@ -293,9 +300,11 @@ def format_sweep(rows: list[dict[str, Any]], thresholds: list[float]) -> str:
         for t in thresholds:
             kept = [p for p in pf if p["score"] is not None and p["score"] >= t]
             ok = sum(p["ok"] for p in kept)
+            wrong = sum(p["positive"] and not p["ok"] for p in kept)
             false = sum(not p["positive"] for p in kept)
             lines.append(f"| {_row_name(r)} | {t:g} | "
                          f"{100 * ok / max(n_pos, 1):.1f}% ({ok} of {n_pos}) | "
+                         f"{100 * wrong / max(n_pos, 1):.1f}% ({wrong}) | "
                          f"{100 * false / max(n_neg, 1):.1f}% ({false} of {n_neg}) |")
     return "\n".join(lines)
 

@@ -8,6 +8,8 @@ of $ALT_GAP (`SearchConfig.alternative_max_gap`, default 1.0; `inf`: any).
 looks1 / looks2: the shipped estimator at its own threshold searching only the best one /
 two detections (`PipelineConfig.max_candidates`; shipped: 3).
 looks: every pose returned, searching the best $LOOKS detections.
+models: every pose returned, with the model files $XSW (cross-section) / $EOW (edge
+offsets) in place of the shipped ones.
 """
 
 from __future__ import annotations
@@ -51,3 +53,13 @@ def looks(runtime="onnx", threads=1):
     return LedgePoseEstimator.from_pretrained(
         runtime=runtime, threads=threads,
         config=PipelineConfig(min_score=0.0, max_candidates=int(os.environ["LOOKS"])))
+
+
+def models(runtime="onnx", threads=1):
+    """Every pose returned, with the cross-section model $XSW and / or the edge offset
+    model $EOW (files) in place of the shipped ones."""
+    from geo_models import use_models
+
+    use_models(os.environ.get("XSW"), os.environ.get("EOW"))
+    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                              config=PipelineConfig(min_score=0.0))
