@@ -84,6 +84,15 @@ threshold: tuning frames (seed 800000) 199 right / 11 false against 191 / 11, he
 all 1600 + 1600, at 8 / 16 / 24 / 41 / 64 false poses, 804 / 917 / 990 / 1045 / 1086 right
 against 706 / 877 / 935 / 998 / 1063 (``docs/experiments/s26/eval.sh new``).
 
+**Its threshold chosen again** (twenty-seventh session; the weights unchanged): the
+validation frames cycle all five sensors, and on frames of the three 382x288 ones 0.420
+let through 2.7-3.7 % false poses. By the same rule (the lowest threshold letting through
+at most 2 % of the frames without a ledge) on the tuning frames of the pipeline bench's
+kind (seeds 800000 and 950000, 300 + 300 each, every pose returned) it is 0.501: there
+62.7 % right / 2.0 % false against 65.5 / 3.2 %, and on 1000 + 1000 held-out frames (seed
+960000) 63.7 / 1.8 % against 66.8 / 2.8 % (``docs/experiments/s27/retune.py``; recorded as
+``threshold_choice`` in the file and the manifest).
+
 It needs the metric terms: without a camera and an altitude the pipeline keeps the
 detector x geometry score. Shipped as the file the ``pose_verifier`` entry of
 ``models/weights/manifest.json`` names (``pose_verifier.pt``, a torch file read with
@@ -566,6 +575,8 @@ def ship_verifier(path: str | Path, out_dir: str | Path | None = None) -> Path:
             else verifier.companion.members
     fields.update({"training": verifier.meta.get("command"),
                    "validation": verifier.meta.get("validation")})
+    if verifier.meta.get("threshold_choice"):  # a threshold chosen after the fit, on other frames
+        fields["threshold_choice"] = verifier.meta["threshold_choice"]
     dst = ship_listed_file(path, out, name, "pose_verifier", fields)
     other = out / ("pose_verifier.pt" if name.endswith(".json") else "pose_verifier.json")
     if other.is_file() and other.resolve() != Path(path).resolve():

@@ -1,0 +1,64 @@
+"""The pose verifier's threshold chosen again, on pipeline-bench frames of the 382x288
+sensors (every pose returned: `eval.sh looks` / `shipped` files), by the trainer's rule (the
+lowest threshold letting through at most MAX_FALSE of the empty frames); counted on the
+tuning files and on held-out files; with OUT, the shipped verifier written there with that
+threshold (and how it was chosen in its meta, `threshold_choice`).
+
+usage: python retune.py MAX_FALSE TUNING.json,... HELDOUT.json,... [OUT.pt]
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+
+from ledgepose.verifier import default_verifier
+
+
+def load(files: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    pos, score, ok = [], [], []
+    for f in files.split(","):
+        for p in json.load(open(f))["results"][0]["per_frame"]:
+            pos.append(p["positive"])
+            score.append(-1.0 if p["score"] is None else p["score"])
+            ok.append(p["ok"])
+    return np.array(pos), np.array(score), np.array(ok)
+
+
+def counts(data, t: float) -> str:
+    pos, score, ok = data
+    keep = score >= t
+    return (f"right {int((keep & ok).sum())} of {int(pos.sum())} "
+            f"({100 * (keep & ok).sum() / pos.sum():.1f} %), wrong on ledge frames "
+            f"{int((keep & pos & ~ok).sum())}, false {int((keep & ~pos).sum())} of "
+            f"{int((~pos).sum())} ({100 * (keep & ~pos).sum() / (~pos).sum():.1f} %)")
+
+
+def main() -> None:
+    max_false = float(sys.argv[1])
+    tune, held = load(sys.argv[2]), load(sys.argv[3])
+    neg = np.sort(tune[1][~tune[0]])[::-1]
+    k = int(math.floor(max_false * len(neg) + 1e-9))
+    t = float(min(np.nextafter(neg[k], np.inf), 1.0))
+    ver = default_verifier()
+    print(f"threshold {t:.4f} (the shipped verifier's: {ver.threshold:.4f})")
+    for name, data in (("tuning", tune), ("held out", held)):
+        print(f"  {name}: at {t:.4f} {counts(data, t)}; at {ver.threshold:.4f} "
+              f"{counts(data, ver.threshold)}")
+    if len(sys.argv) > 4:
+        ver.meta["threshold_choice"] = {
+            "max_false": max_false, "threshold": t, "previous": ver.threshold,
+            "frames": "pipeline bench frames of the 382x288 presets, every pose returned "
+                      "(seeds 800000 and 950000, 300 + 300 each)",
+            "command": "python docs/experiments/s27/retune.py " + " ".join(sys.argv[1:]),
+            "tuning": counts(tune, t), "held_out": counts(held, t)}
+        ver.threshold = t
+        ver.save(sys.argv[4])
+        print(f"wrote {sys.argv[4]}")
+
+
+if __name__ == "__main__":
+    main()
