@@ -10,6 +10,7 @@ two detections (`PipelineConfig.max_candidates`; shipped: 3).
 looks: every pose returned, searching the best $LOOKS detections.
 models: every pose returned, with the model files $XSW (cross-section) / $EOW (edge
 offsets) in place of the shipped ones.
+capped: every pose returned, each crop's segments cut to the $CAP longest.
 """
 
 from __future__ import annotations
@@ -61,5 +62,27 @@ def models(runtime="onnx", threads=1):
     from geo_models import use_models
 
     use_models(os.environ.get("XSW"), os.environ.get("EOW"))
+    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                              config=PipelineConfig(min_score=0.0))
+
+
+def capped(runtime="onnx", threads=1):
+    """Every pose returned, with each crop's LSD / FLD segments cut to the $CAP longest."""
+    import importlib
+
+    import numpy as np
+
+    mod = importlib.import_module("ledgepose.geometry.estimate")
+    detect = mod.detect_segments
+    cap = int(os.environ["CAP"])
+
+    def longest(*args, **kwargs):
+        seg = detect(*args, **kwargs)
+        if len(seg) <= cap:
+            return seg
+        length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+        return seg[np.sort(np.argsort(-length, kind="stable")[:cap])]
+
+    mod.detect_segments = longest
     return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
                                               config=PipelineConfig(min_score=0.0))
