@@ -100,12 +100,12 @@ class PipelineConfig:
             with a confident top box one geometry pass is all it costs. 2 (the default since
             the twenty-seventh session; 3 before): every pose returned, right / false poses
             at the verifier's threshold then (0.420) on 1600 + 1600 rendered frames (seeds
-            800000, 950000 and 960000; ``docs/experiments/s27/eval.sh looks``) 1058 / 47 with 3 and
-            1061 / 47 with 2, as many or more right poses at every number of false ones;
-            a third box was searched on about 4 % of the frames, among them four of the
-            five slowest of the pipeline bench's 400. With 1, 192 / 11 and 190 / 9 against 199 /
-            11 and 195 / 8 on the first two sets: the second box's pose is right often
-            enough to keep.
+            800000, 950000 and 960000; ``docs/experiments/s27/eval.sh looks``) 1058 / 47
+            with 3 and 1061 / 47 with 2, as many or more right poses at every number of
+            false ones; a third box was searched on about 4 % of the frames, among them
+            four of the five slowest of the pipeline bench's 400. With 1, 192 / 11 and 190 /
+            9 against 199 / 11 and 195 / 8 on the first two sets: the second box's pose is
+            right often enough to keep.
         min_detection_score: detections below this score are not searched.
         min_score: poses whose score is below this are dropped (``None`` is returned
             instead). The score is the pose verifier's probability when a verifier scores

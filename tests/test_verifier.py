@@ -924,3 +924,27 @@ def test_train_cli_patch_reads_the_wide_patch_unless_no_wide(tmp_path, capsys):
                 "--out", str(out)]) == 0
     v = PatchPoseVerifier.load(out)
     assert len(v.contexts) == 1 and v.nets[0].config["in_channels"] == 1
+
+
+def test_a_threshold_chosen_after_the_fit_is_listed_with_how_it_was_chosen(tmp_path):
+    """A verifier whose threshold was chosen again on other frames (the weights untouched)
+    ships that threshold and its ``threshold_choice`` record; one without lists none."""
+    import ledgepose.weights
+    from ledgepose.verifier import load_verifier, ship_verifier
+
+    wdir = tmp_path / "w"
+    wdir.mkdir()
+    shutil.copyfile(ledgepose.weights.weights_dir() / "manifest.json", wdir / "manifest.json")
+    v = _two_context_verifier()
+    v.save(tmp_path / "plain.pt")
+    ship_verifier(tmp_path / "plain.pt", wdir)
+    entry = json.loads((wdir / "manifest.json").read_text())["pose_verifier"]
+    assert entry["threshold"] == pytest.approx(0.55) and "threshold_choice" not in entry
+    v.meta["threshold_choice"] = {"max_false": 0.02, "threshold": 0.61, "previous": 0.55}
+    v.threshold = 0.61
+    v.save(tmp_path / "retuned.pt")
+    assert load_verifier(tmp_path / "retuned.pt").threshold == pytest.approx(0.61)
+    ship_verifier(tmp_path / "retuned.pt", wdir)
+    entry = json.loads((wdir / "manifest.json").read_text())["pose_verifier"]
+    assert entry["threshold"] == pytest.approx(0.61)
+    assert entry["threshold_choice"] == {"max_false": 0.02, "threshold": 0.61, "previous": 0.55}

@@ -18,11 +18,11 @@ Prints a table and writes JSON (``--out``). ``--cache F.npz`` keeps the rendered
 runs (rendering takes about a second a frame).
 
 To re-tune a score threshold: ``--min-score 0`` returns every pose, and a second table gives
-success, wrong and false poses at the ``--sweep`` thresholds. ``--without camera`` (or ``altitude``)
-calls the estimator without the frame's camera (or altitude), so that no verifier scores
-the poses; each pose is then judged by back-projecting its edges through the true camera
-and altitude (the same criterion). ``ledgepose.pipeline.UNVERIFIED_MIN_SCORE`` was chosen
-so.
+success, wrong and false poses at the ``--sweep`` thresholds. ``--without camera`` (or
+``altitude``) calls the estimator without the frame's camera (or altitude), so that no
+verifier scores the poses; each pose is then judged by back-projecting its edges through
+the true camera and altitude (the same criterion). ``ledgepose.pipeline.UNVERIFIED_MIN_SCORE``
+was chosen so.
 """
 
 from __future__ import annotations
@@ -289,8 +289,8 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
 
 def format_sweep(rows: list[dict[str, Any]], thresholds: list[float]) -> str:
-    """Markdown table: success and false poses of each row at each score threshold (the
-    poses it returned scoring at least the threshold)."""
+    """Markdown table: success, wrong and false poses of each row at each score threshold
+    (the poses it returned scoring at least the threshold)."""
     lines = ["| runtime | min score | success | wrong poses on ledge frames | false poses |",
              "|---|---|---|---|---|"]
     for r in rows:
