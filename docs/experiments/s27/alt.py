@@ -11,6 +11,7 @@ looks: every pose returned, searching the best $LOOKS detections.
 models: every pose returned, with the model files $XSW (cross-section) / $EOW (edge
 offsets) in place of the shipped ones.
 capped: every pose returned, each crop's segments cut to the $CAP longest.
+penalty: every pose returned; a further pair must beat the first by $ALT_PENALTY.
 """
 
 from __future__ import annotations
@@ -86,3 +87,29 @@ def capped(runtime="onnx", threads=1):
     mod.detect_segments = longest
     return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
                                               config=PipelineConfig(min_score=0.0))
+
+
+class _AltPenalty:
+    """The shipped verifier with $ALT_PENALTY taken off the probability of every pair but
+    the first of a box (rows 1.. of one call are a box's further pairs)."""
+
+    def __init__(self, verifier, penalty: float) -> None:
+        self._v, self._m = verifier, penalty
+
+    def __getattr__(self, name):
+        return getattr(self._v, name)
+
+    def __call__(self, *args):
+        import numpy as np
+
+        p = np.asarray(self._v(*args), np.float64).reshape(-1).copy()
+        p[1:] = np.clip(p[1:] - self._m, 0.0, 1.0)
+        return p
+
+
+def penalty(runtime="onnx", threads=1):
+    """Every pose returned; a further pair of a box must beat the first by $ALT_PENALTY."""
+    est = LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                             config=PipelineConfig(min_score=0.0))
+    est.verifier = _AltPenalty(est.verifier, float(os.environ["ALT_PENALTY"]))
+    return est
