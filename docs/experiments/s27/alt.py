@@ -12,6 +12,7 @@ models: every pose returned, with the model files $XSW (cross-section) / $EOW (e
 offsets) in place of the shipped ones.
 capped: every pose returned, each crop's segments cut to the $CAP longest.
 penalty: every pose returned; a further pair must beat the first by $ALT_PENALTY.
+finelsd: every pose returned; LSD at $FINE_SCALE where the widest ledge is under $FINE_MAX_PX.
 """
 
 from __future__ import annotations
@@ -113,3 +114,22 @@ def penalty(runtime="onnx", threads=1):
                                              config=PipelineConfig(min_score=0.0))
     est.verifier = _AltPenalty(est.verifier, float(os.environ["ALT_PENALTY"]))
     return est
+
+
+def finelsd(runtime="onnx", threads=1):
+    """Every pose returned; LSD at scale $FINE_SCALE where the widest ledge the camera and
+    altitude allow is under $FINE_MAX_PX pixels (the pipeline's scale elsewhere)."""
+    import importlib
+    from dataclasses import replace as _replace
+
+    mod = importlib.import_module("ledgepose.geometry.estimate")
+    configs = mod._segment_configs
+    scale, max_px = float(os.environ["FINE_SCALE"]), float(os.environ["FINE_MAX_PX"])
+
+    def fine(cfg, shape, wr):
+        out = configs(cfg, shape, wr)
+        return [_replace(c, lsd_scale=scale) for c in out] if wr[1] < max_px else out
+
+    mod._segment_configs = fine
+    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                              config=PipelineConfig(min_score=0.0))
