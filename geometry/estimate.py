@@ -488,7 +488,7 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
         d["edges_raw"] = (und.numpy().copy() if camera is None or not camera.has_distortion
                           else distort_np(camera, und.numpy().reshape(-1, 2)).reshape(2, 4))
         unds.append(und)
-        sigs.append(sig.clone())
+        sigs.append(sig)
         dbgs.append(d)
     lap("refine")
     poses = _poses(box, pairs, torch.stack(unds), torch.stack(sigs), camera, alt, attitude_deg)

@@ -948,3 +948,13 @@ def test_a_threshold_chosen_after_the_fit_is_listed_with_how_it_was_chosen(tmp_p
     entry = json.loads((wdir / "manifest.json").read_text())["pose_verifier"]
     assert entry["threshold"] == pytest.approx(0.61)
     assert entry["threshold_choice"] == {"max_false": 0.02, "threshold": 0.61, "previous": 0.55}
+
+
+def test_threshold_for_stops_all_but_max_false_of_the_empty_frames():
+    from ledgepose.train.pose_verifier import threshold_for
+
+    neg = np.array([0.9, 0.2, -np.inf, 0.7, 0.5, -np.inf, 0.1, 0.3, 0.6, 0.4])
+    t = threshold_for(neg, 0.2)   # two of ten may pass: 0.9 and 0.7
+    assert t == np.nextafter(0.6, np.inf) and (neg >= t).sum() == 2
+    assert threshold_for(neg, 0.8) == 0.0           # the ninth is "no pose": nothing to stop
+    assert threshold_for(np.array([1.0, 1.0]), 0.0) == 1.0

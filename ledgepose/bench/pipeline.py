@@ -276,7 +276,7 @@ def format_table(rows: list[dict[str, Any]]) -> str:
                      f"{r['p99_ms']:.1f} | {r['cpu_ms_per_frame']:.1f} | "
                      f"{r['peak_rss_mib']:.0f} | "
                      f"{100 * r['success_rate']:.1f}% ({r['positives']}) | "
-                     f"{100 * r.get('wrong_pose_rate', math.nan):.1f}% | "
+                     f"{100 * r['wrong_pose_rate']:.1f}% | "
                      f"{100 * r['false_pose_rate']:.1f}% ({r['negatives']}) |")
     stages = [k for k in ("preprocess", "detector", "segments", "merge", "search", "refine",
                           "projection", "geometry", "total") if k in rows[0]["stage_ms"]]

@@ -48,7 +48,7 @@ import torch
 from ledgepose.bench.pipeline import pose_is_right
 
 __all__ = ["collect", "fit_verifier", "fit_patch_verifier", "frame_picks", "rates_at",
-           "choose_threshold", "cli"]
+           "choose_threshold", "threshold_for", "cli"]
 
 _MAX_RANK = 3
 _CHUNK = 50  # frames per task of collect(workers > 1)
@@ -323,9 +323,16 @@ def rates_at(score: np.ndarray, data: dict[str, np.ndarray], threshold: float
 def choose_threshold(score: np.ndarray, data: dict[str, np.ndarray], max_false: float
                      ) -> float:
     """The lowest threshold that lets through at most ``max_false`` of the frames without
-    a ledge (just above the score of the first one it must stop; at most 1)."""
+    a ledge (:func:`threshold_for` of their picked scores)."""
     s, _, pos = frame_picks(score, data)
-    neg = np.sort(s[~pos])[::-1]
+    return threshold_for(s[~pos], max_false)
+
+
+def threshold_for(negative_scores: np.ndarray, max_false: float) -> float:
+    """The lowest threshold that lets through at most ``max_false`` of frames without a ledge
+    whose returned poses score ``negative_scores`` (``-inf``: no pose): just above the score
+    of the first one it must stop; at most 1; 0 when none needs stopping."""
+    neg = np.sort(np.asarray(negative_scores, np.float64))[::-1]
     k = int(math.floor(max_false * len(neg) + 1e-9))
     if k >= len(neg) or not np.isfinite(neg[k]):
         return 0.0

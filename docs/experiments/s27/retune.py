@@ -15,6 +15,7 @@ import sys
 
 import numpy as np
 
+from ledgepose.train.pose_verifier import threshold_for
 from ledgepose.verifier import default_verifier
 
 
@@ -23,7 +24,7 @@ def load(files: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     for f in files.split(","):
         for p in json.load(open(f))["results"][0]["per_frame"]:
             pos.append(p["positive"])
-            score.append(-1.0 if p["score"] is None else p["score"])
+            score.append(-math.inf if p["score"] is None else p["score"])
             ok.append(p["ok"])
     return np.array(pos), np.array(score), np.array(ok)
 
@@ -40,9 +41,7 @@ def counts(data, t: float) -> str:
 def main() -> None:
     max_false = float(sys.argv[1])
     tune, held = load(sys.argv[2]), load(sys.argv[3])
-    neg = np.sort(tune[1][~tune[0]])[::-1]
-    k = int(math.floor(max_false * len(neg) + 1e-9))
-    t = float(min(np.nextafter(neg[k], np.inf), 1.0))
+    t = threshold_for(tune[1][~tune[0]], max_false)  # the trainer's rule
     ver = default_verifier()
     print(f"threshold {t:.4f} (the shipped verifier's: {ver.threshold:.4f})")
     for name, data in (("tuning", tune), ("held out", held)):
