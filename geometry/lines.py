@@ -7,6 +7,7 @@ v down).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -69,10 +70,17 @@ def canonicalize(seg: np.ndarray) -> np.ndarray:
     return out
 
 
-def close_angle_pairs(ang: np.ndarray, tol_deg: float, strict: bool = False
+def close_angle_pairs(ang: np.ndarray, tol_deg: float, strict: bool = False,
+                      where: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
                       ) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs ``i < j`` with undirected angle difference ``<= tol_deg`` (``<`` when
     ``strict``), found by sorting (``O(N log N + pairs)``, not an ``N x N`` matrix).
+
+    ``where``: optional ``(i, j) -> bool mask`` over candidate pairs (``i <= j`` index
+    arrays), a further condition applied before the final sort; the result is then the
+    pairs above that pass it, in the same order. On the textured crops where most of the
+    cost lies, the angle pairs are many (~300 k of 2,000 segments) and a cheap spatial test
+    keeps a few percent of them: filtering first spares sorting the rest.
 
     Returns ``(i, j)`` sorted lexicographically.
     """
@@ -94,7 +102,9 @@ def close_angle_pairs(ang: np.ndarray, tol_deg: float, strict: bool = False
     i, j = order[src], order[dst]
     i, j = np.minimum(i, j), np.maximum(i, j)
     keep = i != j
+    if where is not None:
+        keep &= where(i, j)
     key = np.sort(i[keep] * n + j[keep])
-    if tol_deg >= 90.0:  # only a window of half the circle or more meets a pair twice
+    if tol_deg >= 90.0 and len(key):  # only a window of half the circle or more meets a pair twice
         key = key[np.concatenate([[True], key[1:] != key[:-1]])]
     return key // n, key % n  # (np.unique's hashing costs ~10x this sort)

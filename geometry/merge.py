@@ -21,6 +21,7 @@ lines shorter than ``d_length_px`` dropped (short pieces still help to bridge ga
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -63,27 +64,29 @@ def _related_pairs(seg: np.ndarray, cfg: MergeConfig, fresh: np.ndarray | None =
     """Index pairs ``i < j`` of pieces that belong to one line (only pairs with a ``fresh``
     piece when that ``(N,)`` mask is given)."""
     ang = segment_angles_deg(seg)
+    near = _near(seg, cfg)
     if fresh is None:
-        i, j = close_angle_pairs(ang, cfg.angle_tol_deg)
+        i, j = close_angle_pairs(ang, cfg.angle_tol_deg, where=near)
     else:
-        i, j = _fresh_angle_pairs(ang, np.flatnonzero(fresh), cfg.angle_tol_deg)
-    return _qualifying(seg, *_near(seg, i, j, cfg), cfg)
+        i, j = _fresh_angle_pairs(ang, np.flatnonzero(fresh), cfg.angle_tol_deg, where=near)
+    return _qualifying(seg, i, j, cfg)
 
 
-def _near(seg: np.ndarray, i: np.ndarray, j: np.ndarray, cfg: MergeConfig
-          ) -> tuple[np.ndarray, np.ndarray]:
-    """The pairs that can qualify: a necessary condition, cheap on the many angle pairs of
-    a textured crop. Related pieces have midpoints within (La + Lb) / 2 + d_gap +
-    offset_tol, up to the small tilt between the pair's common direction and either
-    piece's (at most the angle tolerance)."""
-    if len(i) == 0:
-        return i, j
+def _near(seg: np.ndarray, cfg: MergeConfig) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """A test of index pairs ``(i, j)`` that can qualify: a necessary condition, cheap on
+    the many angle pairs of a textured crop. Related pieces have midpoints within (La + Lb)
+    / 2 + d_gap + offset_tol, up to the small tilt between the pair's common direction and
+    either piece's (at most the angle tolerance)."""
     length = segment_lengths(seg)
-    mid = 0.5 * (seg[:, :2] + seg[:, 2:])
-    reach = (0.5 * (length[i] + length[j]) + cfg.d_gap_px + cfg.offset_tol_px) \
-        / (1.0 - np.sin(np.radians(min(cfg.angle_tol_deg, 60.0)))) + 1e-6
-    near = ((mid[i] - mid[j]) ** 2).sum(1) <= reach * reach
-    return i[near], j[near]
+    mx, my = 0.5 * (seg[:, 0] + seg[:, 2]), 0.5 * (seg[:, 1] + seg[:, 3])
+    c = 1.0 - np.sin(np.radians(min(cfg.angle_tol_deg, 60.0)))
+
+    def near(i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        reach = (0.5 * (length[i] + length[j]) + cfg.d_gap_px + cfg.offset_tol_px) / c + 1e-6
+        dx, dy = mx[i] - mx[j], my[i] - my[j]
+        return dx * dx + dy * dy <= reach * reach
+
+    return near
 
 
 def _qualifying(seg: np.ndarray, i: np.ndarray, j: np.ndarray, cfg: MergeConfig
@@ -114,11 +117,12 @@ def _qualifying(seg: np.ndarray, i: np.ndarray, j: np.ndarray, cfg: MergeConfig
     return i[ok], j[ok]
 
 
-def _fresh_angle_pairs(ang: np.ndarray, fresh: np.ndarray, tol_deg: float
+def _fresh_angle_pairs(ang: np.ndarray, fresh: np.ndarray, tol_deg: float,
+                       where: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
                        ) -> tuple[np.ndarray, np.ndarray]:
-    """What :func:`close_angle_pairs` gives, restricted to the pairs with a piece of
-    ``fresh`` (indices), without forming the others: each fresh piece's window of the
-    sorted angles (``O(N log N + F x window)``)."""
+    """What :func:`close_angle_pairs` gives (``where`` as there), restricted to the pairs
+    with a piece of ``fresh`` (indices), without forming the others: each fresh piece's
+    window of the sorted angles (``O(N log N + F x window)``)."""
     n = len(ang)
     if n < 2 or len(fresh) == 0:
         return np.zeros(0, np.intp), np.zeros(0, np.intp)
@@ -134,6 +138,8 @@ def _fresh_angle_pairs(ang: np.ndarray, fresh: np.ndarray, tol_deg: float
     dst = order[(start + np.arange(len(src))) % n]
     i, j = np.minimum(src, dst), np.maximum(src, dst)
     keep = i != j
+    if where is not None:
+        keep &= where(i, j)
     key = np.sort(i[keep] * n + j[keep])  # a fresh-fresh pair is met from both sides
     key = key[np.concatenate([[True], key[1:] != key[:-1]])] if len(key) else key
     return key // n, key % n

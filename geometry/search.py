@@ -283,15 +283,16 @@ def _reachable_pairs(lines: np.ndarray, length: np.ndarray, delta_max_deg: float
     lie within half the summed lengths; across it the offset at the overlap plus what the
     tilt of up to ``delta_max_deg`` adds over that distance; the common axis is tilted from
     either line by at most the angle difference)."""
-    i, j = close_angle_pairs(segment_angles_deg(lines), delta_max_deg, strict=True)
-    if len(i) == 0:
-        return i, j
     a = np.radians(min(delta_max_deg, 60.0))
-    half = 0.5 * (length[i] + length[j])
-    reach = (half * (1.0 + np.tan(a)) + max_width_px + 1.0) / (1.0 - np.sin(a)) + 1e-6
-    mid = 0.5 * (lines[:, :2] + lines[:, 2:])
-    near = ((mid[i] - mid[j]) ** 2).sum(1) <= reach * reach
-    return i[near], j[near]
+    grow, c = 1.0 + np.tan(a), 1.0 - np.sin(a)
+    mx, my = 0.5 * (lines[:, 0] + lines[:, 2]), 0.5 * (lines[:, 1] + lines[:, 3])
+
+    def near(i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        reach = (0.5 * (length[i] + length[j]) * grow + max_width_px + 1.0) / c + 1e-6
+        dx, dy = mx[i] - mx[j], my[i] - my[j]
+        return dx * dx + dy * dy <= reach * reach
+
+    return close_angle_pairs(segment_angles_deg(lines), delta_max_deg, strict=True, where=near)
 
 
 def pair_geometry(lines: np.ndarray, delta_max_deg: float,

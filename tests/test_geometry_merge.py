@@ -130,6 +130,32 @@ def test_fresh_angle_pairs_are_the_close_pairs_with_a_fresh_piece(n, tol, seed) 
     a, b = _fresh_angle_pairs(ang, fresh, tol)
     np.testing.assert_array_equal(a, i[keep])
     np.testing.assert_array_equal(b, j[keep])
+    odd = (i + 2 * j) % 3 == 0  # a further condition, as the midpoint test is one
+    a, b = _fresh_angle_pairs(ang, fresh, tol, where=lambda p, q: (p + 2 * q) % 3 == 0)
+    np.testing.assert_array_equal(a, i[keep & odd])
+    np.testing.assert_array_equal(b, j[keep & odd])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 80), st.sampled_from([0.5, 3.0, 10.0, 100.0]), st.booleans(),
+       st.integers(0, 10_000))
+def test_close_angle_pairs_where_keeps_the_passing_pairs_in_order(n, tol, strict, seed) -> None:
+    """A further condition filters before the sort: the same pairs, in the same order, as
+    filtering the full result."""
+    from ledgepose.geometry.lines import close_angle_pairs
+
+    rng = np.random.default_rng(seed)
+    ang = rng.uniform(0.0, 180.0, n)
+    ang[rng.random(n) < 0.2] = rng.choice([0.0, 179.9, 90.0])  # the wrap and ties
+    i, j = close_angle_pairs(ang, tol, strict)
+    d = np.abs(ang[i] - ang[j])
+    d = np.minimum(d, 180.0 - d)
+    assert (d < tol).all() if strict else (d <= tol + 1e-9).all()
+    assert len(i) == 0 or ((i < j).all() and (np.diff(i * n + j) > 0).all())
+    odd = (i + 2 * j) % 3 == 0
+    a, b = close_angle_pairs(ang, tol, strict, where=lambda p, q: (p + 2 * q) % 3 == 0)
+    np.testing.assert_array_equal(a, i[odd])
+    np.testing.assert_array_equal(b, j[odd])
 
 
 @settings(max_examples=40, deadline=None)
@@ -146,13 +172,14 @@ def test_shortcuts_change_no_result(segs, lines, seed, cfg) -> None:
     seg = seg[segment_lengths(seg) > 1e-6]
     i, j = close_angle_pairs(segment_angles_deg(seg), cfg.angle_tol_deg)
     full = m._qualifying(seg, i, j, cfg)
-    short = m._qualifying(seg, *m._near(seg, i, j, cfg), cfg)
+    short = m._qualifying(seg, *close_angle_pairs(segment_angles_deg(seg), cfg.angle_tol_deg,
+                                                  where=m._near(seg, cfg)), cfg)
     np.testing.assert_array_equal(short[0], full[0])
     np.testing.assert_array_equal(short[1], full[1])
     every_pair = pytest.MonkeyPatch()
     try:  # the plain loop: every round forms every pair
         every_pair.setattr(m, "_fresh_angle_pairs",
-                           lambda ang, fresh, tol: close_angle_pairs(ang, tol))
+                           lambda ang, fresh, tol, where=None: close_angle_pairs(ang, tol))
         plain = m.merge_segments(seg, cfg)
     finally:
         every_pair.undo()
