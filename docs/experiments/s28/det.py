@@ -1,0 +1,30 @@
+"""Factories for `ledgepose bench pipeline --estimator det:NAME` (PYTHONPATH=docs/experiments/s28).
+
+shipped: the shipped estimator with every pose returned (`min_score=0`).
+trained: the same with the detector of the training run weights $DETW (a `best.pt`) in place
+of the shipped one, at the shipped detector's thresholds (or $DET_THR, and $DET_AXIS within
+10 deg of an image axis); the shipped verifier.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+
+from ledgepose.detector import LedgeDetector
+from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
+
+
+def shipped(runtime="onnx", threads=1):
+    return LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                              config=PipelineConfig(min_score=0.0))
+
+
+def trained(runtime="onnx", threads=1):
+    est = shipped(runtime, threads)
+    cfg = est.detector.config
+    if os.environ.get("DET_THR"):
+        cfg = replace(cfg, score_threshold=float(os.environ["DET_THR"]),
+                      axis_score_threshold=float(os.environ["DET_AXIS"]))
+    est.detector = LedgeDetector.from_weights(os.environ["DETW"], runtime="onnx", config=cfg)
+    return est
