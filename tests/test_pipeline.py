@@ -392,3 +392,32 @@ def test_bench_summary_counts_right_wrong_and_false_poses():
     assert "| 33.3% (3) | 33.3% | 50.0% (2) |" in format_table([row])
     sweep = format_sweep([row], [0.75])
     assert "| onnx | 0.75 | 33.3% (1 of 3) | 33.3% (1) | 0.0% (0 of 2) |" in sweep
+
+
+def test_bench_pipeline_presets(tmp_path, capsys):
+    """Other cameras than the 382x288 ones: the frames are theirs, the cache tells the sets
+    apart, and an unknown preset or a mix of frame sizes is a usage error naming it."""
+    from ledgepose.bench.pipeline import _cached_set, check_presets, cli
+
+    cache = tmp_path / "set.npz"
+    lepton = _cached_set(str(cache), 2, 1, 555, presets=("flir-lepton-3.5",))
+    assert lepton["frames"].shape == (3, 120, 160) and lepton["frames"].dtype == np.uint16
+    assert [c["width"] for c in lepton["cameras"]] == [160] * 3
+    assert list(lepton["positive"]) == [True, True, False]
+    optris = _cached_set(str(cache), 2, 1, 555)  # the same file, the default presets
+    assert optris["frames"].shape == (3, 288, 382)
+    assert _cached_set(str(cache), 2, 1, 555)["frames"].shape == (3, 288, 382)
+    assert check_presets(["optris-pi450-o29", "optris-pi450-o80"]) == (
+        "optris-pi450-o29", "optris-pi450-o80")
+    with pytest.raises(ValueError, match="different sizes"):
+        check_presets(["flir-lepton-3.5", "flir-boson-640"])
+    with pytest.raises(ValueError, match="unknown camera preset.*'nope'"):
+        check_presets(["nope"])
+    with pytest.raises(ValueError, match="at least one"):
+        check_presets([])
+    out = tmp_path / "bench.json"
+    assert cli(["--preset", "nope", "--out", str(out)]) == 2
+    assert "--preset: unknown camera preset" in capsys.readouterr().err
+    assert cli(["--preset", "flir-lepton-3.5", "--preset", "flir-boson-640",
+                "--out", str(out)]) == 2
+    assert not out.exists()

@@ -1,9 +1,10 @@
 """``ledgepose bench pipeline``: the estimator end to end on rendered 382x288 frames.
 
 One run renders ``--n`` ledge frames and ``--negatives`` frames without a ledge (fixed seeds,
-the same frames for every runtime), then, for onnxruntime, onnxruntime on the INT8 model and
-torch eager in turn, in a fresh process each (so peak RSS is per runtime) with ``--threads``
-threads (default 2 = this machine's cores):
+the same frames for every runtime; the three 382x288 Optris lenses in turn, or the
+``--preset`` cameras given, of one frame size), then, for onnxruntime, onnxruntime on the
+INT8 model and torch eager in turn, in a fresh process each (so peak RSS is per runtime)
+with ``--threads`` threads (default 2 = this machine's cores):
 
 - frames/s (frames / sum of per-frame latencies, one frame at a time, as on the UAV), p50 and
   p99 latency (ms), peak RSS (MiB), mean ms per stage (``LedgePoseEstimator.last_timings``);
@@ -36,6 +37,7 @@ import platform
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -43,28 +45,48 @@ import numpy as np
 
 from ledgepose.types import RUNTIMES
 
-__all__ = ["cli", "render_bench_set", "measure", "pose_is_right", "summarize", "format_table",
-           "format_sweep"]
+__all__ = ["cli", "render_bench_set", "check_presets", "measure", "pose_is_right", "summarize",
+           "format_table", "format_sweep"]
 
 _PRESETS_382 = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80")
 _ORIENT_TOL_DEG = 2.0
 _WIDTH_TOL = 0.10
 
 
-def render_bench_set(n: int, negatives: int, seed: int, progress: bool = False
-                     ) -> dict[str, Any]:
-    """Rendered frames and their truth: ``frames (N, 288, 382) uint16``, per-frame camera
-    dicts, altitudes, true orientation/width (NaN for negatives) and a positive mask
-    (``progress``: a bar on stderr)."""
+def check_presets(presets: Sequence[str]) -> tuple[str, ...]:
+    """``presets`` as a tuple after checking them: known camera presets (``Camera.presets()``)
+    of one frame size, at least one; ``ValueError`` naming the offender otherwise."""
+    from ledgepose.camera import Camera
+
+    presets = tuple(presets)
+    if not presets:
+        raise ValueError("presets must name at least one camera preset")
+    unknown = [p for p in presets if p not in Camera.presets()]
+    if unknown:
+        raise ValueError(f"unknown camera preset(s) {unknown}; known: {list(Camera.presets())}")
+    sizes = {(Camera.preset(p).width, Camera.preset(p).height) for p in presets}
+    if len(sizes) > 1:
+        raise ValueError(f"presets {list(presets)} have frames of different sizes "
+                         f"{sorted(sizes)}; bench one size at a time")
+    return presets
+
+
+def render_bench_set(n: int, negatives: int, seed: int, progress: bool = False,
+                     presets: Sequence[str] = _PRESETS_382) -> dict[str, Any]:
+    """Rendered frames and their truth: ``frames (N, H, W) uint16`` (frame ``i`` from camera
+    preset ``presets[i % len(presets)]``, one frame size; default the three 382x288 Optris
+    lenses), per-frame camera dicts, altitudes, true orientation/width (NaN for negatives)
+    and a positive mask (``progress``: a bar on stderr)."""
     from tqdm import tqdm
 
     from ledgepose.synth.thermal import render_scene
 
+    presets = check_presets(presets)
     frames, cams, alts, orient, width, pos = [], [], [], [], [], []
     for i in tqdm(range(n + negatives), desc="rendering frames", unit="frame", file=sys.stderr,
                   disable=not progress, leave=False, mininterval=2.0):
         negative = i >= n
-        scene = render_scene(seed + i, preset=_PRESETS_382[i % 3], negative=negative)
+        scene = render_scene(seed + i, preset=presets[i % len(presets)], negative=negative)
         frames.append(scene.frame)
         cams.append(scene.camera.to_dict())
         alts.append(float(scene.altitude_m))
@@ -78,16 +100,19 @@ def render_bench_set(n: int, negatives: int, seed: int, progress: bool = False
 
 
 def _cached_set(cache: str | None, n: int, negatives: int, seed: int,
-                progress: bool = False) -> dict[str, Any]:
+                progress: bool = False, presets: Sequence[str] = _PRESETS_382
+                ) -> dict[str, Any]:
     """:func:`render_bench_set`, read from / written to ``cache`` when given."""
     key = f"{n}-{negatives}-{seed}"
+    if tuple(presets) != _PRESETS_382:  # the default's key as before, so old caches stay good
+        key += "-" + ",".join(presets)
     if cache and Path(cache).is_file():
         with np.load(cache, allow_pickle=False) as z:
             if str(z["key"]) == key:
                 meta = json.loads(str(z["meta"]))
                 return {"frames": z["frames"], **{k: np.asarray(v) if k != "cameras" else v
                                                   for k, v in meta.items()}}
-    data = render_bench_set(n, negatives, seed, progress)
+    data = render_bench_set(n, negatives, seed, progress, presets)
     if cache:
         meta = {k: (v if k == "cameras" else np.asarray(v).tolist())
                 for k, v in data.items() if k != "frames"}
@@ -314,6 +339,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--n", type=int, default=300, help="rendered frames with a ledge")
     p.add_argument("--negatives", type=int, default=100, help="rendered frames without one")
     p.add_argument("--seed", type=int, default=900_000, help="first render seed")
+    p.add_argument("--preset", action="append", default=None, metavar="NAME",
+                   help="camera preset of the rendered frames (repeat for several of one "
+                        "frame size, used in turn; default the three 382x288 Optris lenses)")
     p.add_argument("--threads", type=int, default=2, help="threads per runtime (cores)")
     p.add_argument("--warmup", type=int, default=10, help="untimed frames first")
     p.add_argument("--runtimes", default="onnx,onnx-int8,torch",
@@ -357,8 +385,13 @@ def cli(argv: list[str]) -> int:
         print(f"ledgepose bench pipeline: --min-score and the --sweep thresholds must lie in "
               f"[0, 1], got {args.min_score} and {args.sweep!r}", file=sys.stderr)
         return 2
+    try:
+        presets = check_presets(args.preset or _PRESETS_382)
+    except ValueError as exc:
+        print(f"ledgepose bench pipeline: --preset: {exc}", file=sys.stderr)
+        return 2
     load_before = os.getloadavg()
-    truth = _cached_set(args.cache, args.n, args.negatives, args.seed, not args.quiet)
+    truth = _cached_set(args.cache, args.n, args.negatives, args.seed, not args.quiet, presets)
     rows = []
     runs = [(rt, 1) for rt in runtimes]
     runs += [(rt, args.processes) for rt in runtimes] if args.processes > 1 else []
@@ -379,7 +412,9 @@ def cli(argv: list[str]) -> int:
     print(format_table(rows))
     if args.min_score is not None:
         print("\n" + format_sweep(rows, [t for t in sweep if t >= args.min_score]))
-    result = {"bench": "pipeline", "frame_size": [382, 288], "threads": args.threads,
+    h, w = truth["frames"].shape[1:3]
+    result = {"bench": "pipeline", "frame_size": [int(w), int(h)], "presets": list(presets),
+              "threads": args.threads,
               "seed": args.seed, "n": args.n, "negatives": args.negatives,
               "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
                           "loadavg_before": list(load_before),
