@@ -156,6 +156,19 @@ class PipelineConfig:
             held out, 622 / 27 -> 636 / 28 on 1000 + 1000 new frames (seed 960000), and
             more right poses at every number of false ones (on all 1600 + 1600, at 8 / 16 /
             24 / 41 false 669 / 831 / 892 / 963 -> 685 / 851 / 914 / 971).
+        lsd_reference_width_px: on frames wider than this (pixels), LSD's scale in the
+            detector's crops (``SegmentConfig.lsd_scale`` of the geometry config) is
+            multiplied by this / the frame width, so that LSD sees a crop at about the
+            resolution it has on the 382-pixel-wide frames the stage was tuned on (0.6 ->
+            0.36 on a 640 x 512 FLIR Boson); ``None`` turns it off; narrower frames are left
+            as they are. On rendered Boson frames (``ledgepose bench pipeline --preset
+            flir-boson-640 --n 300 --negatives 300``, every pose returned, counted at the
+            verifier's threshold; ``docs/experiments/s28/det.py`` ``noref`` / ``shipped``)
+            right / false poses 185 / 6 without it and 187 / 5 with it (seed 970000), 186 /
+            3 and 193 / 3 held out (seed 975000); in two interleaved rounds of the held-out
+            run 25.1 / 26.9 -> 29.5 / 31.0 frames/s on one core, p99 131.8 / 124.5 -> 89.8 /
+            88.2 ms, LSD 13.5 / 12.6 -> 9.4 / 9.0 ms a frame. On the 160 x 120 Lepton a finer
+            scale gained nothing held out (LSD at 1.0 instead of 0.6: 124 / 4 -> 122 / 4).
     """
 
     max_candidates: int = 2
@@ -166,8 +179,14 @@ class PipelineConfig:
     dedup_offset_frac: float = 1.0
     retry_growth: float = 0.0
     pair_alternatives: int = 3
+    lsd_reference_width_px: float | None = 382.0
 
     def __post_init__(self) -> None:
+        ref = self.lsd_reference_width_px
+        if ref is not None and not (isinstance(ref, (int, float)) and not isinstance(ref, bool)
+                                    and math.isfinite(ref) and ref > 0):
+            raise ValueError(f"lsd_reference_width_px must be a positive number or None, got "
+                             f"{ref!r}")
         if isinstance(self.pair_alternatives, bool) or not isinstance(self.pair_alternatives,
                                                                       int) \
                 or self.pair_alternatives < 1:
@@ -570,7 +589,8 @@ class LedgePoseEstimator:
         prior = det.angle_deg if self.config.use_angle_prior else None
         pose, gdebug = estimate(frame, det.box, camera=camera, altitude_m=altitude_m,
                                 attitude_deg=attitude_deg,
-                                config=self._geometry_config(camera, altitude_m),
+                                config=self._geometry_config(camera, altitude_m,
+                                                             frame.shape[1]),
                                 prior_deg=prior, return_debug=True)
         debug.crops.append(gdebug.get("crop_box") if isinstance(gdebug, dict) else None)
         debug.geometry.append(gdebug)
@@ -665,14 +685,21 @@ class LedgePoseEstimator:
         return feats, make(frame, edges, nadir) if callable(make) \
             else strip_patch(frame, edges, nadir)
 
-    def _geometry_config(self, camera: Camera | None, altitude_m: float | None) -> Any:
+    def _geometry_config(self, camera: Camera | None, altitude_m: float | None,
+                         frame_width: int | None = None) -> Any:
         """The geometry config of one frame: with the pair search's alternatives when the
-        verifier will choose among them (it needs a camera and an altitude)."""
+        verifier will choose among them (it needs a camera and an altitude), and LSD's scale
+        shrunk on frames wider than :attr:`PipelineConfig.lsd_reference_width_px`."""
         k = self.config.pair_alternatives
         gcfg = self.geometry_config
         if k > 1 and self.verifier is not None and camera is not None and altitude_m is not None \
                 and getattr(gcfg, "alternatives", k) != k:
-            return replace(gcfg, alternatives=k)
+            gcfg = replace(gcfg, alternatives=k)
+        ref = self.config.lsd_reference_width_px
+        seg = getattr(gcfg, "segments", None)
+        if ref is not None and frame_width is not None and frame_width > ref \
+                and hasattr(seg, "lsd_scale"):
+            gcfg = replace(gcfg, segments=replace(seg, lsd_scale=seg.lsd_scale * ref / frame_width))
         return gcfg
 
     @staticmethod

@@ -61,6 +61,37 @@ def test_config_checks():
         PipelineConfig(max_candidates=0)
     with pytest.raises(ValueError, match="min_score"):
         PipelineConfig(min_score=1.5)
+    for bad in (0.0, -5.0, math.inf, True, "382"):
+        with pytest.raises(ValueError, match="lsd_reference_width_px"):
+            PipelineConfig(lsd_reference_width_px=bad)
+
+
+def test_lsd_scale_shrinks_on_wide_frames_only(monkeypatch):
+    """On frames wider than the reference the geometry stage gets LSD's scale times
+    reference / width; frames up to it, and the setting off, get the configured scale."""
+    from ledgepose.synth.thermal import render_scene
+
+    seen = []
+    real = geometry.estimate
+
+    def spy(frame, box, **kw):
+        seen.append((frame.shape[1], kw["config"].segments.lsd_scale))
+        return real(frame, box, **kw)
+
+    monkeypatch.setattr(geometry, "estimate", spy)
+    wide = render_scene(7, preset="flir-boson-640", negative=False)
+    small = render_scene(8, preset="flir-lepton-3.5", negative=False)
+    base = default_geometry_config().segments.lsd_scale
+    for cfg, want_wide in ((PipelineConfig(min_score=0), base * 382.0 / 640.0),
+                           (PipelineConfig(min_score=0, lsd_reference_width_px=None), base),
+                           (PipelineConfig(min_score=0, lsd_reference_width_px=800.0), base)):
+        seen.clear()
+        for sc in (wide, small):
+            det = Detection(box=tuple(sc.ledge.box), score=0.9, label="ledge",
+                            angle_deg=sc.ledge.orientation_deg)
+            LedgePoseEstimator(lambda f, d=det: [d], config=cfg)(sc.frame, camera=sc.camera,
+                                                                 altitude_m=sc.altitude_m)
+        assert seen == [(640, pytest.approx(want_wide)), (160, base)], cfg
 
 
 def test_composition_prior_margin_and_score(scenes, monkeypatch):
