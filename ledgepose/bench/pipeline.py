@@ -120,11 +120,21 @@ def _cached_set(cache: str | None, n: int, negatives: int, seed: int,
     return data
 
 
-def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
+def _write_frames(frames: np.ndarray, folder: str) -> None:
+    """One ``NNNNNN.npy`` per frame in ``folder``, for :func:`_child` to read one at a time."""
+    os.makedirs(folder, exist_ok=True)
+    for i, f in enumerate(frames):
+        np.save(os.path.join(folder, f"{i:06d}.npy"), f)
+
+
+def _child(runtime: str, frames_dir: str, meta: str, threads: int, warmup: int,
            factory: str | None, shard: tuple[int, int] = (0, 1), without: str | None = None,
            min_score: float | None = None) -> dict[str, Any]:
     """Runs in a fresh process: load the estimator, time every frame of its shard (frames
     ``k, k + P, ...`` of ``shard = (k, P)``, on cores ``k * threads ...``), report.
+    Frames are read from ``frames_dir`` (:func:`_write_frames`) one at a time, untimed, so
+    that the peak RSS is the estimator's with one frame, not the whole set's (it was, until
+    the twenty-eighth session: 132 MiB more for 600 frames of 382x288).
     ``without``: ``"camera"`` or ``"altitude"`` is withheld from the estimator (the pose
     is then back-projected with the true one, untimed); ``min_score``: the estimator's
     ``config.min_score`` is set to it."""
@@ -142,9 +152,11 @@ def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
 
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
-    data = np.load(npz)
-    frames = data["frames"]
     info = json.loads(Path(meta).read_text())
+
+    def frame_at(i: int) -> np.ndarray:
+        return np.load(os.path.join(frames_dir, f"{i:06d}.npy"))
+
     cams = [Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
             for c in info["cameras"]]
     t0 = time.perf_counter()
@@ -160,13 +172,17 @@ def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
             return {"camera": cams[i]}
         return {"camera": cams[i], "altitude_m": info["altitude_m"][i]}
 
-    for i in range(min(warmup, len(frames))):
-        est(frames[i], **given(i))
+    n_frames = len(info["altitude_m"])
+    for i in range(min(warmup, n_frames)):
+        est(frame_at(i), **given(i))
     lat, cpu, stages, poses = [], [], [], []
-    mine = list(range(k, len(frames), n_shards))
+    mine = list(range(k, n_frames, n_shards))
+    read_s = 0.0
     t_loop = time.perf_counter()
     for i in mine:
-        frame = frames[i]
+        t = time.perf_counter()
+        frame = frame_at(i)
+        read_s += time.perf_counter() - t  # not the estimator's time: left out of loop_s
         c, t = time.process_time(), time.perf_counter()
         pose = est(frame, **given(i))
         lat.append(1e3 * (time.perf_counter() - t))
@@ -175,7 +191,7 @@ def _child(runtime: str, npz: str, meta: str, threads: int, warmup: int,
         if pose is not None and without is not None:
             pose = _back_projected(pose, cams[i], info["altitude_m"][i], without)
         poses.append(None if pose is None else [pose.orientation_deg, pose.width_m, pose.score])
-    loop_s = time.perf_counter() - t_loop
+    loop_s = time.perf_counter() - t_loop - read_s
     rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     keys = sorted({key for st in stages for key in st})
     return {"runtime": runtime, "latency_ms": lat, "cpu_ms": cpu, "poses": poses,
@@ -209,7 +225,7 @@ def _make_estimator(runtime: str, threads: int, factory: str | None) -> Any:
     return default_estimator(runtime=runtime, threads=threads)
 
 
-def measure(runtime: str, npz: str, meta: str, threads: int = 2, warmup: int = 10,
+def measure(runtime: str, frames_dir: str, meta: str, threads: int = 2, warmup: int = 10,
             factory: str | None = None, processes: int = 1, without: str | None = None,
             min_score: float | None = None) -> dict[str, Any]:
     """:func:`_child` in fresh (spawned) processes, so that peak RSS is this runtime's own.
@@ -217,12 +233,13 @@ def measure(runtime: str, npz: str, meta: str, threads: int = 2, warmup: int = 1
     ``processes > 1`` shares the frames between that many at once (``threads`` cores each,
     as ``ledgepose batch --workers`` does): the result then has every frame in order, the
     largest peak RSS of one process, and ``loop_s`` the wall time of the slowest.
-    ``without``, ``min_score``: as :func:`_child`'s."""
+    ``frames_dir``: the frames, one ``.npy`` each (:func:`_write_frames`); ``without``,
+    ``min_score``: as :func:`_child`'s."""
     from ledgepose.workers import exit_with_parent
 
     ctx = mp.get_context("spawn")
     with ctx.Pool(processes, initializer=exit_with_parent) as pool:
-        parts = pool.starmap(_child, [(runtime, npz, meta, threads, warmup, factory,
+        parts = pool.starmap(_child, [(runtime, frames_dir, meta, threads, warmup, factory,
                                        (k, processes), without, min_score)
                                       for k in range(processes)])
     if processes == 1:
@@ -396,13 +413,13 @@ def cli(argv: list[str]) -> int:
     runs = [(rt, 1) for rt in runtimes]
     runs += [(rt, args.processes) for rt in runtimes] if args.processes > 1 else []
     with tempfile.TemporaryDirectory() as tmp:
-        npz, meta = os.path.join(tmp, "frames.npz"), os.path.join(tmp, "meta.json")
-        np.savez(npz, frames=truth["frames"])
+        frames_dir, meta = os.path.join(tmp, "frames"), os.path.join(tmp, "meta.json")
+        _write_frames(truth["frames"], frames_dir)
         Path(meta).write_text(json.dumps({"cameras": truth["cameras"],
                                           "altitude_m": truth["altitude_m"].tolist()}))
         for k, (rt, procs) in enumerate(runs):
             t0 = time.perf_counter()
-            rows.append(summarize(measure(rt, npz, meta, args.threads, args.warmup,
+            rows.append(summarize(measure(rt, frames_dir, meta, args.threads, args.warmup,
                                           args.estimator, procs, args.without, args.min_score),
                                   truth))
             if not args.quiet:  # between the timed runs, so it costs them nothing
