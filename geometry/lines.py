@@ -70,17 +70,23 @@ def canonicalize(seg: np.ndarray) -> np.ndarray:
     return out
 
 
+PAIR_CHUNK = 1 << 16
+"""Candidate pairs :func:`close_angle_pairs` forms at once (a bound on its memory)."""
+
+
 def close_angle_pairs(ang: np.ndarray, tol_deg: float, strict: bool = False,
                       where: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
                       ) -> tuple[np.ndarray, np.ndarray]:
     """Index pairs ``i < j`` with undirected angle difference ``<= tol_deg`` (``<`` when
     ``strict``), found by sorting (``O(N log N + pairs)``, not an ``N x N`` matrix).
 
-    ``where``: optional ``(i, j) -> bool mask`` over candidate pairs (``i <= j`` index
-    arrays), a further condition applied before the final sort; the result is then the
-    pairs above that pass it, in the same order. On the textured crops where most of the
+    ``where``: optional elementwise ``(i, j) -> bool mask`` over candidate pairs (``i <= j``
+    index arrays), a further condition applied before the final sort; the result is then
+    the pairs above that pass it, in the same order. On the textured crops where most of the
     cost lies, the angle pairs are many (~300 k of 2,000 segments) and a cheap spatial test
-    keeps a few percent of them: filtering first spares sorting the rest.
+    keeps a few percent of them: filtering first spares sorting the rest. The candidates
+    are formed and tested :data:`PAIR_CHUNK` at a time, so that memory stays bounded when
+    they are millions (4,838 segments of a textured 640 x 512 crop).
 
     Returns ``(i, j)`` sorted lexicographically.
     """
@@ -93,18 +99,25 @@ def close_angle_pairs(ang: np.ndarray, tol_deg: float, strict: bool = False,
     side = "left" if strict else "right"
     hi = np.searchsorted(ext, a + tol_deg, side=side)
     hi = np.minimum(hi, np.arange(n) + n)  # never pair with itself
-    cnt = hi - np.arange(n) - 1
-    src = np.repeat(np.arange(n), np.maximum(cnt, 0))
-    if len(src) == 0:
+    cnt = np.maximum(hi - np.arange(n) - 1, 0)  # the partners of sorted piece s: s+1 .. s+cnt
+    ends = np.cumsum(cnt)
+    keys, s0 = [], 0
+    while s0 < n and ends[-1] > (ends[s0 - 1] if s0 else 0):
+        done = ends[s0 - 1] if s0 else 0  # sources s0 .. s1 - 1: about PAIR_CHUNK pairs
+        s1 = max(int(np.searchsorted(ends, done + PAIR_CHUNK, side="right")), s0 + 1)
+        c = cnt[s0:s1]
+        src = np.repeat(np.arange(s0, s1), c)
+        dst = (src + 1 + np.arange(len(src)) - np.repeat(np.cumsum(c) - c, c)) % n
+        i, j = order[src], order[dst]
+        i, j = np.minimum(i, j), np.maximum(i, j)
+        keep = i != j
+        if where is not None:
+            keep &= where(i, j)
+        keys.append(i[keep] * n + j[keep])
+        s0 = s1
+    if not keys:
         return np.zeros(0, np.intp), np.zeros(0, np.intp)
-    start = np.repeat(np.cumsum(np.maximum(cnt, 0)) - np.maximum(cnt, 0), np.maximum(cnt, 0))
-    dst = (src + 1 + np.arange(len(src)) - start) % n
-    i, j = order[src], order[dst]
-    i, j = np.minimum(i, j), np.maximum(i, j)
-    keep = i != j
-    if where is not None:
-        keep &= where(i, j)
-    key = np.sort(i[keep] * n + j[keep])
+    key = np.sort(np.concatenate(keys))
     if tol_deg >= 90.0 and len(key):  # only a window of half the circle or more meets a pair twice
         key = key[np.concatenate([[True], key[1:] != key[:-1]])]
     return key // n, key % n  # (np.unique's hashing costs ~10x this sort)

@@ -158,6 +158,35 @@ def test_close_angle_pairs_where_keeps_the_passing_pairs_in_order(n, tol, strict
     np.testing.assert_array_equal(b, j[odd])
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 60), st.sampled_from([0.5, 4.0, 30.0, 100.0]), st.booleans(),
+       st.sampled_from([1, 3, 50]), st.integers(0, 10_000))
+def test_close_angle_pairs_in_chunks_are_every_close_pair(n, tol, strict, chunk, seed) -> None:
+    """Formed a few candidates at a time (``PAIR_CHUNK``), the pairs are still every pair
+    of an all-pairs comparison, in lexicographic order, with ``where`` applied."""
+    from ledgepose.geometry import lines
+
+    rng = np.random.default_rng(seed)
+    ang = rng.uniform(0.0, 180.0, n)
+    ang[rng.random(n) < 0.2] = ang[0]  # equal angles
+    a, b = np.triu_indices(n, 1)
+    d = np.abs(ang[a] - ang[b])
+    d = np.minimum(d, 180.0 - d)
+    close = d < tol if strict else d <= tol
+    odd = (a + 2 * b) % 3 == 0
+    was = lines.PAIR_CHUNK
+    try:
+        lines.PAIR_CHUNK = chunk
+        i, j = lines.close_angle_pairs(ang, tol, strict)
+        p, q = lines.close_angle_pairs(ang, tol, strict, where=lambda x, y: (x + 2 * y) % 3 == 0)
+    finally:
+        lines.PAIR_CHUNK = was
+    np.testing.assert_array_equal(i, a[close])
+    np.testing.assert_array_equal(j, b[close])
+    np.testing.assert_array_equal(p, a[close & odd])
+    np.testing.assert_array_equal(q, b[close & odd])
+
+
 @settings(max_examples=40, deadline=None)
 @given(_segs, st.integers(0, 3), st.integers(0, 10_000),
        st.sampled_from([MergeConfig(), MergeConfig(angle_tol_deg=10.0, offset_tol_px=4.0,

@@ -452,3 +452,22 @@ def test_bench_pipeline_presets(tmp_path, capsys):
     assert cli(["--preset", "flir-lepton-3.5", "--preset", "flir-boson-640",
                 "--out", str(out)]) == 2
     assert not out.exists()
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="needs Linux's /proc")
+def test_bench_peak_rss_is_the_workers_own():
+    """A spawned bench worker's peak RSS does not count what its parent holds (getrusage's
+    ru_maxrss of a fork + exec child does: every row once read the parent's)."""
+    import multiprocessing as mp
+
+    from ledgepose.bench.pipeline import peak_rss_mib
+
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(1) as pool:
+        alone = pool.apply(peak_rss_mib)
+    held = np.ones(768 * 2**20 // 8)  # 768 MiB, touched: resident in the parent
+    with ctx.Pool(1) as pool:
+        beside = pool.apply(peak_rss_mib)
+    assert peak_rss_mib() >= 768 + 0.5 * alone  # it measures real memory
+    assert 20 < alone < 700 and abs(beside - alone) < 64, (alone, beside)
+    del held

@@ -1,4 +1,4 @@
-"""``ledgepose bench pipeline``: the estimator end to end on rendered 382x288 frames.
+"""``ledgepose bench pipeline``: the estimator end to end on rendered frames (382x288 by default).
 
 One run renders ``--n`` ledge frames and ``--negatives`` frames without a ledge (fixed seeds,
 the same frames for every runtime; the three 382x288 Optris lenses in turn, or the
@@ -45,8 +45,8 @@ import numpy as np
 
 from ledgepose.types import RUNTIMES
 
-__all__ = ["cli", "render_bench_set", "check_presets", "measure", "pose_is_right", "summarize",
-           "format_table", "format_sweep"]
+__all__ = ["cli", "render_bench_set", "check_presets", "measure", "peak_rss_mib",
+           "pose_is_right", "summarize", "format_table", "format_sweep"]
 
 _PRESETS_382 = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80")
 _ORIENT_TOL_DEG = 2.0
@@ -120,6 +120,28 @@ def _cached_set(cache: str | None, n: int, negatives: int, seed: int,
     return data
 
 
+def peak_rss_mib() -> float:
+    """This process's own peak resident set (MiB).
+
+    On Linux ``VmHWM`` of ``/proc/self/status``, the high-water mark of this process's
+    memory since it started its program: ``getrusage``'s ``ru_maxrss`` of a process started
+    by fork + exec (a ``spawn`` worker) is at least its parent's resident set at the fork,
+    which the kernel carries across exec, so a parent holding the rendered frames set every
+    worker's figure (every bench row read the parent's 537 MiB on 600 frames of 382x288,
+    until the twenty-ninth session). Elsewhere ``ru_maxrss`` (bytes on macOS, KiB else)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0  # kB
+    except OSError:
+        pass
+    import resource
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2**20 if sys.platform == "darwin" else peak / 1024.0
+
+
 def _write_frames(frames: np.ndarray, folder: str) -> None:
     """One ``NNNNNN.npy`` per frame in ``folder``, for :func:`_child` to read one at a time."""
     os.makedirs(folder, exist_ok=True)
@@ -134,7 +156,7 @@ def _child(runtime: str, frames_dir: str, meta: str, threads: int, warmup: int,
     ``k, k + P, ...`` of ``shard = (k, P)``, on cores ``k * threads ...``), report.
     Frames are read from ``frames_dir`` (:func:`_write_frames`) one at a time, untimed, so
     that the peak RSS is the estimator's with one frame, not the whole set's (it was, until
-    the twenty-eighth session: 132 MiB more for 600 frames of 382x288).
+    the twenty-eighth session); the peak is :func:`peak_rss_mib`'s, this process's own.
     ``without``: ``"camera"`` or ``"altitude"`` is withheld from the estimator (the pose
     is then back-projected with the true one, untimed); ``min_score``: the estimator's
     ``config.min_score`` is set to it."""
@@ -143,8 +165,6 @@ def _child(runtime: str, frames_dir: str, meta: str, threads: int, warmup: int,
     from ledgepose.workers import pin_to_cores
 
     pin_to_cores(k, threads)  # "2 cores"
-    import resource
-
     import cv2
     import torch
 
@@ -192,11 +212,10 @@ def _child(runtime: str, frames_dir: str, meta: str, threads: int, warmup: int,
             pose = _back_projected(pose, cams[i], info["altitude_m"][i], without)
         poses.append(None if pose is None else [pose.orientation_deg, pose.width_m, pose.score])
     loop_s = time.perf_counter() - t_loop - read_s
-    rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     keys = sorted({key for st in stages for key in st})
     return {"runtime": runtime, "latency_ms": lat, "cpu_ms": cpu, "poses": poses,
             "load_s": load_s, "indices": mine, "loop_s": loop_s, "processes": n_shards,
-            "peak_rss_mib": rss_kib / 1024.0,
+            "peak_rss_mib": peak_rss_mib(),
             "stage_ms": {key: float(np.mean([st.get(key, 0.0) for st in stages]))
                          for key in keys}}
 
