@@ -153,21 +153,24 @@ def to_scalar(frame: Any, name: str = "frame") -> np.ndarray:
 
 
 def percentiles(values: np.ndarray, pcts: tuple[float, ...]) -> np.ndarray:
-    """``np.percentile(values, pcts)`` (method "linear"), the same numbers, by one sort.
+    """``np.percentile(values, pcts)`` (method "linear"), the same numbers, by one selection.
 
-    NumPy 2.x answers a percentile with a selection that takes several times longer than
-    sorting these arrays (measured: 2.0 ms vs 0.2 ms for 27k float32 values), so this sorts
-    once and interpolates exactly as NumPy does (its ``_lerp``, which takes the upper
-    neighbour for fractions >= 0.5). ``values`` is flattened; it must not be empty.
+    Only the order statistics either side of each percentile are needed: one
+    ``np.partition`` puts them in place (every one at once), and they are interpolated
+    exactly as NumPy does (its ``_lerp``, which takes the upper neighbour for fractions >=
+    0.5). NumPy's own percentile costs more (2.3 against 1.6 ms for 145k float32 values on
+    this project's CPU, where a full sort took 5.3 ms: ``docs/experiments/s29/README.md``).
+    ``values`` is flattened; it must not be empty.
     """
     a = np.asarray(values).ravel()
-    a = np.sort(a if a.dtype.kind == "f" else a.astype(np.float64))
     if a.size == 0:
         raise ValueError("percentiles of an empty array")
+    a = a if a.dtype.kind == "f" else a.astype(np.float64)
     q = np.asarray(pcts, np.float64) / 100.0
     idx = q * (a.size - 1)
     lo = np.floor(idx).astype(np.intp)
     hi = np.minimum(lo + 1, a.size - 1)
+    a = np.partition(a, np.unique(np.concatenate([lo, hi])))
     t = idx - lo
     va, vb = a[lo], a[hi]
     diff = vb - va  # in the input's precision, as NumPy's _lerp

@@ -160,5 +160,10 @@ def test_percentiles_equal_numpy_exactly():
         q = (0.0, 1.0, float(rng.uniform(0, 100)), 99.0, 100.0)
         want, got = np.percentile(x, q), percentiles(x, q)
         assert got.dtype == want.dtype and np.array_equal(got, want), (dt, n)
+    for n in (1, 2, 65_536, 150_001):  # a large crop's pixels, with ties; the input unchanged
+        x = np.round(rng.normal(3000, 200, n) * 4).astype(np.float32) / 4
+        keep = x.copy()
+        q = (1.0, 50.0, 99.0)
+        assert np.array_equal(percentiles(x, q), np.percentile(x, q)) and np.array_equal(x, keep)
     with pytest.raises(ValueError, match="empty"):
         percentiles(np.zeros(0), (1.0,))
