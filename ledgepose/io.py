@@ -158,14 +158,17 @@ def percentiles(values: np.ndarray, pcts: tuple[float, ...]) -> np.ndarray:
     Only the order statistics either side of each percentile are needed: one
     ``np.partition`` puts them in place (every one at once), and they are interpolated
     exactly as NumPy does (its ``_lerp``, which takes the upper neighbour for fractions >=
-    0.5). NumPy's own percentile costs more (2.3 against 1.6 ms for 145k float32 values on
-    this project's CPU, where a full sort took 5.3 ms: ``docs/experiments/s29/README.md``).
-    ``values`` is flattened; it must not be empty.
+    0.5). The 1st and 99th percentiles of 145k float32 values took 2.2 ms, NumPy's own 2.4
+    ms and the full sort used before 5.5 ms on this project's CPU
+    (``docs/experiments/s29/percentile_cost.py``). ``values`` is flattened; it must not be
+    empty; with a NaN among them the answer is NumPy's (NaN).
     """
     a = np.asarray(values).ravel()
     if a.size == 0:
         raise ValueError("percentiles of an empty array")
     a = a if a.dtype.kind == "f" else a.astype(np.float64)
+    if np.isnan(a).any():  # NumPy's answer is NaN; a partition would put NaN last instead
+        return np.percentile(a, pcts)
     q = np.asarray(pcts, np.float64) / 100.0
     idx = q * (a.size - 1)
     lo = np.floor(idx).astype(np.intp)

@@ -167,3 +167,35 @@ def test_percentiles_equal_numpy_exactly():
         assert np.array_equal(percentiles(x, q), np.percentile(x, q)) and np.array_equal(x, keep)
     with pytest.raises(ValueError, match="empty"):
         percentiles(np.zeros(0), (1.0,))
+
+
+def test_percentiles_of_large_arrays_are_numpys():
+    """On large arrays (a crop's pixels) with ties, skewed, sorted and strided data, the
+    selection gives NumPy's numbers; a NaN gives NumPy's NaN."""
+    from ledgepose.io import percentiles
+
+    rng = np.random.default_rng(11)
+    n = 20_000
+    cases = {
+        "normal": rng.normal(3000, 200, n).astype(np.float32),
+        "few values": rng.integers(0, 4, n).astype(np.float32),  # ties at every bound
+        "constant": np.full(n, 7.0),
+        "sorted": np.sort(rng.normal(0, 1, n)),
+        "reversed": np.sort(rng.normal(0, 1, n))[::-1].copy(),
+        "skewed": rng.exponential(1.0, n) ** 4,
+        "uint16": rng.integers(0, 2**14, n).astype(np.uint16),
+        "outliers": np.concatenate([np.zeros(n - 300), rng.normal(1e4, 1, 300)]),
+    }
+    for sign in (-1.0, 1.0):  # the extremes at a regular stride
+        x = np.zeros(n)
+        x[:: n // 2048] = sign * np.arange(1, len(x[:: n // 2048]) + 1)
+        cases[f"strided {sign:+.0f}"] = x
+    for name, x in cases.items():
+        for size in (8_192, 9_001, n):
+            v = x[:size]
+            for q in ((1.0, 99.0), (0.0, 100.0), (0.5, 99.5), (4.9, 95.1), (1.0,), (99.0,),
+                      (10.0, 90.0), (1.0, 50.0, 99.0)):
+                assert np.array_equal(percentiles(v, q), np.percentile(v, q)), (name, size, q)
+    y = cases["normal"].copy()
+    y[5] = np.nan
+    assert np.isnan(percentiles(y, (1.0, 99.0))).all()
