@@ -126,9 +126,10 @@ def peak_rss_mib() -> float:
     On Linux ``VmHWM`` of ``/proc/self/status``, the high-water mark of this process's
     memory since it started its program: ``getrusage``'s ``ru_maxrss`` of a process started
     by fork + exec (a ``spawn`` worker) is at least its parent's resident set at the fork,
-    which the kernel carries across exec, so a parent holding the rendered frames set every
-    worker's figure (every bench row read the parent's 537 MiB on 600 frames of 382x288,
-    until the twenty-ninth session). Elsewhere ``ru_maxrss`` (bytes on macOS, KiB else)."""
+    which the kernel carries across exec: while the parent, holding the rendered frames, was
+    the larger, every worker reported the parent's figure (537 MiB on every row for 600
+    frames of 382x288, until the twenty-ninth session). Elsewhere ``ru_maxrss`` (bytes on
+    macOS, KiB else)."""
     try:
         with open("/proc/self/status", encoding="ascii") as f:
             for line in f:
