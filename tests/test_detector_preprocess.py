@@ -35,6 +35,9 @@ def test_normalize_percentiles_and_flat():
     assert float(y[0].min()) == 0.0 and float(y[0].max()) == 1.0
     assert abs(float((y[0] > 0.5).float().mean()) - 0.5) < 0.01
     assert float(y[1].abs().max()) == 0.0  # a flat frame maps to zeros
+    z = torch.rand(1, 1, 50, 60) * 1e4  # alone (nothing to zero) as beside a flat frame
+    both = normalize_batch(torch.cat([z, torch.full_like(z, 3.0)]))
+    assert torch.equal(normalize_batch(z)[0], both[0]) and float(both[1].abs().max()) == 0.0
 
 
 def test_normalize_ignores_nonfinite():
