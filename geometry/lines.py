@@ -100,14 +100,13 @@ def close_angle_pairs(ang: np.ndarray, tol_deg: float, strict: bool = False,
     hi = np.searchsorted(ext, a + tol_deg, side=side)
     hi = np.minimum(hi, np.arange(n) + n)  # never pair with itself
     cnt = np.maximum(hi - np.arange(n) - 1, 0)  # the partners of sorted piece s: s+1 .. s+cnt
-    ends = np.cumsum(cnt)
+    first = np.concatenate([[0], np.cumsum(cnt)])  # pairs of the pieces before s
     keys, s0 = [], 0
-    while s0 < n and ends[-1] > (ends[s0 - 1] if s0 else 0):
-        done = ends[s0 - 1] if s0 else 0  # sources s0 .. s1 - 1: about PAIR_CHUNK pairs
-        s1 = max(int(np.searchsorted(ends, done + PAIR_CHUNK, side="right")), s0 + 1)
+    while first[s0] < first[-1]:  # sources s0 .. s1 - 1: about PAIR_CHUNK pairs
+        s1 = max(int(np.searchsorted(first, first[s0] + PAIR_CHUNK, side="right")) - 1, s0 + 1)
         c = cnt[s0:s1]
         src = np.repeat(np.arange(s0, s1), c)
-        dst = (src + 1 + np.arange(len(src)) - np.repeat(np.cumsum(c) - c, c)) % n
+        dst = (src + 1 + np.arange(len(src)) - np.repeat(first[s0:s1] - first[s0], c)) % n
         i, j = order[src], order[dst]
         i, j = np.minimum(i, j), np.maximum(i, j)
         keep = i != j
