@@ -178,8 +178,7 @@ def _child(runtime: str, frames_dir: str, meta: str, threads: int, warmup: int,
     def frame_at(i: int) -> np.ndarray:
         return np.load(os.path.join(frames_dir, f"{i:06d}.npy"))
 
-    cams = [Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
-            for c in info["cameras"]]
+    cams = [Camera(**c) for c in info["cameras"]]
     t0 = time.perf_counter()
     from ledgepose.batch import with_overrides
 

@@ -33,8 +33,7 @@ def main() -> None:
     variants["installed"] = lio.percentiles
     z = np.load(sys.argv[-1], allow_pickle=False)
     frames, meta = z["frames"], json.loads(str(z["meta"]))
-    cams = [Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
-            for c in meta["cameras"]]
+    cams = [Camera(**c) for c in meta["cameras"]]
     est = default_estimator(runtime="onnx", threads=1)
 
     def run(name: str, i: int):

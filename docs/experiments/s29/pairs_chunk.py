@@ -30,8 +30,7 @@ def main() -> None:
     spec.loader.exec_module(old)
     z = np.load(sys.argv[2], allow_pickle=False)
     frames, meta = z["frames"], json.loads(str(z["meta"]))
-    cams = [Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
-            for c in meta["cameras"]]
+    cams = [Camera(**c) for c in meta["cameras"]]
     est = default_estimator(runtime="onnx", threads=1)
     new_fn = search.close_angle_pairs
     variants = {"all at once": old.close_angle_pairs, "in chunks": new_fn}

@@ -27,8 +27,7 @@ def main() -> None:
     prev = peak_rss_mib()
     print(f"start: {prev:.0f} MiB")
     for i in range(len(frames)):
-        c = meta["cameras"][i]
-        cam = Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
+        cam = Camera(**meta["cameras"][i])
         _, dbg = est(frames[i], camera=cam, altitude_m=meta["altitude_m"][i], return_debug=True)
         now = peak_rss_mib()
         if now > prev + 10.0:

@@ -23,8 +23,7 @@ def main() -> None:
     torch.set_num_threads(1)
     z = np.load(sys.argv[1], allow_pickle=False)
     frames, meta = z["frames"], json.loads(str(z["meta"]))
-    cams = [Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
-            for c in meta["cameras"]]
+    cams = [Camera(**c) for c in meta["cameras"]]
     ests = {s: LedgePoseEstimator.from_pretrained(
         runtime="onnx", threads=1, config=PipelineConfig(confident_stop=s))
         for s in (None, 0.8, 0.7, 0.5)}
