@@ -27,7 +27,7 @@ def main() -> None:
     errs = []
     for i in range(n):
         c = data["cameras"][i]
-        cam = Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
+        cam = Camera(**c)
         p = est(data["frames"][i], camera=cam, altitude_m=float(data["altitude_m"][i]))
         if p is not None:
             d = abs((p.orientation_deg - data["orientation_deg"][i] + 90.0) % 180.0 - 90.0)

@@ -39,7 +39,7 @@ def main() -> None:
     rows = []
     for i, frame in enumerate(data["frames"]):
         c = data["cameras"][i]
-        cam = Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
+        cam = Camera(**c)
         alt = float(data["altitude_m"][i])
         pose, dbg = est(frame, camera=cam, altitude_m=alt, return_debug=True)
         row = {"positive": bool(data["positive"][i]), "score": None, "ok": False}

@@ -26,8 +26,7 @@ from ledgepose.workers import pin_to_cores  # noqa: E402
 def load(npz: str) -> tuple[np.ndarray, dict, list[Camera]]:
     z = np.load(npz, allow_pickle=False)
     meta = json.loads(str(z["meta"]))
-    cams = [Camera(**{k: v for k, v in c.items() if k != "dist"}, dist=tuple(c["dist"]))
-            for c in meta["cameras"]]
+    cams = [Camera(**c) for c in meta["cameras"]]
     return z["frames"], meta, cams
 
 
