@@ -4,13 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from ledgepose.train.det_metrics import box_iou_np
+
 
 def iou(a: Sequence[float], b: Sequence[float]) -> float:
-    """IoU of two ``(x1, y1, x2, y2)`` boxes (0 for an empty union)."""
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - ix * iy
-    return ix * iy / union if union > 0 else 0.0
+    """IoU of two ``(x1, y1, x2, y2)`` boxes (the package's pairwise ``box_iou_np``)."""
+    return float(box_iou_np(a, b)[0, 0])
 
 
 def near_axis_samples(n: int = 550) -> list:
