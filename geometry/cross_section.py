@@ -47,7 +47,7 @@ import numpy as np
 
 __all__ = ["PROFILE_BINS", "ALONG_SAMPLES", "CHANNELS", "cross_section", "line_offsets",
            "pair_angle_deg", "rank_order", "CrossSectionModel", "rerank_order",
-           "default_cross_section_model", "joint_best", "ship_cross_section_model"]
+           "default_cross_section_model", "ship_cross_section_model"]
 
 #: Offsets sampled across the pair: ``PROFILE_BINS`` lines one pixel apart, offsets
 #: ``-PROFILE_BINS / 2 .. PROFILE_BINS / 2 - 1`` px from the centre.
@@ -254,24 +254,8 @@ class CrossSectionModel:
         return cls(net, d.get("rank_weight", 1.0), d.get("candidates", 8), d.get("meta"))
 
 
-def joint_best(log_probs: np.ndarray, width_range_px: Any) -> tuple[np.ndarray, float]:
-    """The network's own best pair: the offsets ``(2,)`` (px, ascending, as
-    :func:`line_offsets` counts them) maximising the sum of the first edge's
-    log-probability at the lower and the second's at the higher, their separation inside
-    ``width_range_px``; and that sum (``-inf`` when no separation fits the profile)."""
-    lo, hi = (float(v) for v in width_range_px)
-    a = np.arange(PROFILE_BINS)
-    sep = a[None, :] - a[:, None]
-    s = np.where((sep >= lo) & (sep <= hi), log_probs[0][:, None] + log_probs[1][None, :],
-                 -np.inf)
-    k = int(np.argmax(s))
-    i, j = divmod(k, PROFILE_BINS)
-    return np.array([i, j], np.float64) - PROFILE_BINS / 2, float(s[i, j])
-
-
 def rerank_order(image: Any, edges: list[Any], box: Any, nadir_px: Any,
-                 model: CrossSectionModel, width_range_px: Any = None,
-                 propose_margin: float | None = None) -> tuple[list[int], dict[str, Any]]:
+                 model: CrossSectionModel) -> tuple[list[int], dict[str, Any]]:
     """The order of the cross-section rule for the search's best candidates.
 
     Args:
@@ -279,11 +263,6 @@ def rerank_order(image: Any, edges: list[Any], box: Any, nadir_px: Any,
         edges: each candidate's ``(2, 4)`` edges (working-crop px), the search's order.
         nadir_px: as :func:`cross_section`.
         model: the :class:`CrossSectionModel`.
-        width_range_px: the separations a pair may have (px); with ``propose_margin``.
-        propose_margin: when set, the network's own best pair (:func:`joint_best`) is
-            proposed (``info["proposal"]``, ``(2, 4)`` lines along the profile, crop px,
-            ascending offset) when its score beats the new first candidate's by more than
-            this.
 
     Returns:
         ``(order, info)``: indices into ``edges``, best first, and ``info`` with ``order``,
@@ -304,19 +283,6 @@ def rerank_order(image: Any, edges: list[Any], box: Any, nadir_px: Any,
                             "normal": normal}
     order = rank_order(scores, model.rank_weight)
     info["order"] = order
-    if propose_margin is not None and width_range_px is not None:
-        offs_j, s_j = joint_best(lp, width_range_px)
-        info["joint"], info["joint_score"] = offs_j, s_j
-        import os
-        far_px = float(os.environ.get("LP_XS_FAR", "0"))
-        dist = np.nanmin(np.abs(offs - offs_j[None]).max(1)) if far_px > 0 else np.inf
-        if np.isfinite(scores[order[0]]) and s_j > scores[order[0]] + propose_margin \
-                and dist > far_px:
-            t = np.array([normal[1], -normal[0]])
-            half = 0.5 * float(np.hypot(*np.asarray(image).shape[:2]))
-            info["proposal"] = np.stack([np.concatenate([center + o * normal - half * t,
-                                                         center + o * normal + half * t])
-                                         for o in offs_j])
     return order, info
 
 

@@ -119,7 +119,6 @@ class GeometryConfig:
     alternatives: int = 1
     cross_section: bool = True
     cross_section_candidates: int | None = None
-    cross_section_propose_margin: float | None = None
 
     def __post_init__(self) -> None:
         c = self.cross_section_candidates
@@ -454,11 +453,9 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
     xs = default_cross_section_model() if cfg.cross_section else None
     reorder = None
     if xs is not None:
-        def reorder(edges: list[np.ndarray]) -> tuple[list[int], Any]:
-            order, info = rerank_order(crop.image, edges, crop.box, nadir, xs, wr,
-                                       cfg.cross_section_propose_margin)
-            debug["cross_section"] = info
-            return order, info.get("proposal")
+        def reorder(edges: list[np.ndarray]) -> list[int]:
+            order, debug["cross_section"] = rerank_order(crop.image, edges, crop.box, nadir, xs)
+            return order
 
     pairs: list[LedgePair] = []
     for seg_cfg in _segment_configs(cfg, crop.image.shape, wr):

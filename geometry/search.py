@@ -609,11 +609,8 @@ def find_ledges(lines: Any, config: SearchConfig | None = None,
     img_u = img if image is not None and cfg.use_image else None
     out = []
     picks = _best_k(score, hand, k if reorder is None else max(k, reorder_k))
-    proposal = None
     if reorder is not None and len(picks) > 1:
-        r = reorder([_clip_edges(lines, p, i) for i in picks])
-        order, proposal = r if isinstance(r, tuple) else (r, None)
-        picks = [picks[i] for i in order]
+        picks = [picks[i] for i in reorder([_clip_edges(lines, p, i) for i in picks])]
     picks = picks[:k]
     if hand is not None and len(picks) > 1:  # the ranker's logits: close ones only
         picks = picks[:1] + [i for i in picks[1:]
@@ -623,25 +620,7 @@ def find_ledges(lines: Any, config: SearchConfig | None = None,
         chosen = dict(cands, chosen=best) if cands else {}
         out.append(_finish(lines, p, best, best_score, terms, n_cand, chosen, cfg, rng,
                            nadir_px, img_u, box_frame))
-    if proposal is not None and picks:
-        out = [_proposed(lines, p, picks[0], np.asarray(proposal, np.float64), out[0], terms,
-                         n_cand, cands)] + out[:k - 1]
     return out
-
-
-def _proposed(lines: np.ndarray, p: _Pairs, k: int, proposal: np.ndarray, first: LedgePair,
-              terms: dict[str, np.ndarray], n_cand: int, cands: dict[str, Any]) -> LedgePair:
-    """The pair of two proposed ``(2, 4)`` lines in candidate ``k``'s frame (its direction
-    and overlap), scored and termed as the finished first pair ``first``."""
-    f = {name: getattr(p, name)[k:k + 1].copy() for name in p.__dataclass_fields__}
-    for key, row in zip(("i", "j"), proposal, strict=True):
-        rho, slope = _line_at(row[None], 0, p, k)
-        f[key][0], f["rho_" + key][0], f["slope_" + key][0] = -1, rho, slope
-    f["width"][0] = abs(f["rho_j"][0] - f["rho_i"][0])
-    t1 = {n: v[k:k + 1] for n, v in terms.items()}
-    t1["xs_proposal"] = np.array([1.0])
-    return _result(lines, _Pairs(**f), 0, first.score, t1, n_cand,
-                   dict(cands, chosen=k) if cands else {})
 
 
 def _best_k(score: np.ndarray, hand: np.ndarray | None, k: int) -> list[int]:
