@@ -47,7 +47,7 @@ import numpy as np
 
 __all__ = ["PROFILE_BINS", "ALONG_SAMPLES", "CHANNELS", "cross_section", "line_offsets",
            "pair_angle_deg", "rank_order", "CrossSectionModel", "rerank_order",
-           "default_cross_section_model", "ship_cross_section_model"]
+           "default_cross_section_model", "ship_cross_section_model", "joint_best"]
 
 #: Offsets sampled across the pair: ``PROFILE_BINS`` lines one pixel apart, offsets
 #: ``-PROFILE_BINS / 2 .. PROFILE_BINS / 2 - 1`` px from the centre.
@@ -162,10 +162,15 @@ class CrossSectionModel:
         candidates: how many of the search's best pairs are re-ranked.
         meta: the training recipe and measured numbers.
         runtime: ``"onnx"`` (default) or ``"torch"`` (see :meth:`log_probs`).
+        rule: a :class:`ledgepose.geometry.rerank_rule.RerankRule` ordering the candidates
+            instead of ``rank_weight`` (when the search passes their factors), or ``None``.
+        keep_order: compute everything (the rule's features too) but keep the search's
+            order (for collecting training data).
     """
 
     def __init__(self, net: Any, rank_weight: float = 1.0, candidates: int = 8,
-                 meta: dict[str, Any] | None = None, runtime: str = "onnx") -> None:
+                 meta: dict[str, Any] | None = None, runtime: str = "onnx",
+                 rule: Any = None, keep_order: bool = False) -> None:
         if runtime not in ("onnx", "torch"):
             raise ValueError(f"runtime must be 'onnx' or 'torch', got {runtime!r}")
         self.net = net.eval()
@@ -173,6 +178,8 @@ class CrossSectionModel:
         self.candidates = int(candidates)
         self.meta = meta or {}
         self.runtime = runtime
+        self.rule = rule
+        self.keep_order = bool(keep_order)
         self._runner: Any = None
 
     def log_probs(self, profiles: np.ndarray) -> np.ndarray:
@@ -228,7 +235,8 @@ class CrossSectionModel:
                     "along": ALONG_SAMPLES, "config": self.net.config,
                     "state_dict": self.net.state_dict(),
                     "rank_weight": self.rank_weight, "candidates": self.candidates,
-                    "meta": self.meta}, path)
+                    "meta": self.meta,
+                    "rule": None if self.rule is None else self.rule.to_dict()}, path)
 
     @classmethod
     def load(cls, path: str | Path) -> CrossSectionModel:
@@ -251,11 +259,36 @@ class CrossSectionModel:
             net.load_state_dict(d["state_dict"])
         except (KeyError, TypeError, RuntimeError) as exc:
             raise ValueError(f"cross-section model {path}: cannot be read ({exc})") from None
-        return cls(net, d.get("rank_weight", 1.0), d.get("candidates", 8), d.get("meta"))
+        rule = None
+        if d.get("rule") is not None:
+            from ledgepose.geometry.rerank_rule import RerankRule
+
+            try:
+                rule = RerankRule.from_dict(d["rule"])
+            except ValueError as exc:
+                raise ValueError(f"cross-section model {path}: {exc}") from None
+        return cls(net, d.get("rank_weight", 1.0), d.get("candidates", 8), d.get("meta"),
+                   rule=rule)
+
+
+def joint_best(log_probs: np.ndarray, width_range_px: Any) -> tuple[np.ndarray, float]:
+    """The network's own best pair in one profile's ``(2, L)`` log-probabilities: the
+    ascending offsets ``(2,)`` (px, as :func:`line_offsets` counts them) whose first-edge
+    plus second-edge log-probability is highest with their separation inside
+    ``width_range_px``, and that sum (``-inf`` when no separation fits)."""
+    lo, hi = (float(v) for v in width_range_px)
+    n = log_probs.shape[1]
+    a = np.arange(n)
+    sep = a[None, :] - a[:, None]
+    s = np.where((sep >= lo) & (sep <= hi), log_probs[0][:, None] + log_probs[1][None, :],
+                 -np.inf)
+    i, j = divmod(int(np.argmax(s)), n)
+    return np.array([i, j], np.float64) - n / 2, float(s[i, j])
 
 
 def rerank_order(image: Any, edges: list[Any], box: Any, nadir_px: Any,
-                 model: CrossSectionModel) -> tuple[list[int], dict[str, Any]]:
+                 model: CrossSectionModel, terms: dict[str, np.ndarray] | None = None,
+                 width_range_px: Any = None) -> tuple[list[int], dict[str, Any]]:
     """The order of the cross-section rule for the search's best candidates.
 
     Args:
@@ -263,13 +296,19 @@ def rerank_order(image: Any, edges: list[Any], box: Any, nadir_px: Any,
         edges: each candidate's ``(2, 4)`` edges (working-crop px), the search's order.
         nadir_px: as :func:`cross_section`.
         model: the :class:`CrossSectionModel`.
+        terms: the search's factors of the candidates (``(K,)`` each, see
+            :func:`ledgepose.geometry.rerank_rule.rule_features`) and ``width_range_px``
+            its separations: with both, the rule's features are computed and, when the
+            model has a rule, the rule orders the candidates.
 
     Returns:
         ``(order, info)``: indices into ``edges``, best first, and ``info`` with ``order``,
         ``scores`` (profile scores, ``-inf`` outside the profile) and ``offsets`` (``(K,
         2)``, :func:`line_offsets`) of the input candidates, ``profile`` and ``normal``
-        (:func:`cross_section`, across the first candidate). With fewer than two
-        candidates, or when the first lies outside the profile, the input order.
+        (:func:`cross_section`, across the first candidate), and with ``terms``
+        ``features`` (``(K, F)``) and, with a rule, ``rule_scores``. Without a rule: with
+        fewer than two candidates, or when the first lies outside the profile, the input
+        order. With ``model.keep_order``, always the input order.
     """
     if len(edges) < 2:
         return list(range(len(edges))), {"order": list(range(len(edges)))}
@@ -281,7 +320,23 @@ def rerank_order(image: Any, edges: list[Any], box: Any, nadir_px: Any,
     scores = model.pair_scores(lp, offs)
     info: dict[str, Any] = {"scores": scores, "offsets": offs, "profile": prof,
                             "normal": normal}
-    order = rank_order(scores, model.rank_weight)
+    order = None
+    if terms is not None and width_range_px is not None:
+        from ledgepose.geometry.rerank_rule import rule_features
+
+        zero = np.zeros_like(lp[0])
+        edge_lp = np.stack([model.pair_scores(np.stack([lp[0], zero]), offs),
+                            model.pair_scores(np.stack([zero, lp[1]]), offs)], -1)
+        feats = rule_features(scores, edge_lp, joint_best(lp, width_range_px)[1],
+                              lp.max(axis=1), terms, width_range_px)
+        info["features"] = feats
+        if model.rule is not None:
+            info["rule_scores"] = model.rule.scores(feats)
+            order = [int(i) for i in np.argsort(-info["rule_scores"], kind="stable")]
+    if order is None:
+        order = rank_order(scores, model.rank_weight)
+    if model.keep_order:
+        order = list(range(len(edges)))
     info["order"] = order
     return order, info
 
@@ -325,7 +380,11 @@ def ship_cross_section_model(path: str | Path, out_dir: str | Path | None = None
     fields = {"config": model.net.config, "rank_weight": model.rank_weight,
               "candidates": model.candidates, "training": model.meta.get("command"),
               "recipe": model.meta.get("recipe"),
-              "validation": model.meta.get("validation")}
+              "validation": model.meta.get("validation"),
+              "rule": None if model.rule is None else {
+                  "hidden": [int(w.shape[1]) for w, _ in model.rule.layers[:-1]],
+                  "training": model.rule.meta.get("command"),
+                  "validation": model.rule.meta.get("validation")}}
     dst = ship_listed_file(path, out_dir, "cross_section.pt", "cross_section", fields)
     default_cross_section_model.cache_clear()
     return dst

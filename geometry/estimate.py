@@ -453,8 +453,9 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
     xs = default_cross_section_model() if cfg.cross_section else None
     reorder = None
     if xs is not None:
-        def reorder(edges: list[np.ndarray]) -> list[int]:
-            order, debug["cross_section"] = rerank_order(crop.image, edges, crop.box, nadir, xs)
+        def reorder(edges: list[np.ndarray], factors: dict[str, np.ndarray]) -> list[int]:
+            order, debug["cross_section"] = rerank_order(crop.image, edges, crop.box, nadir, xs,
+                                                         factors, wr)
             return order
 
     pairs: list[LedgePair] = []

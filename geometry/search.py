@@ -521,9 +521,12 @@ def find_ledges(lines: Any, config: SearchConfig | None = None,
             that can tell a right pose from a wrong one better than the ranking can. With
             the learned ranker only those within ``config.alternative_max_gap`` of the best
             pair's logit.
-        reorder: optional ``f(edges) -> order``: given the best ``max(k, reorder_k)``
-            candidates' ``(2, 4)`` edges (best first, before the wall split and edge move),
-            the order to take them in (indices into that list); the ``k`` first of it are
+        reorder: optional ``f(edges, factors) -> order``: given the best ``max(k,
+            reorder_k)`` candidates' ``(2, 4)`` edges (best first, before the wall split and
+            edge move) and their factors (a dict of ``(K,)`` arrays: the score's terms,
+            ``ranker_logit`` among them, ``hand`` the hand-made score, ``width_px``,
+            ``orientation_deg``), the order to take them in (indices into that list); the
+            ``k`` first of it are
             then finished (the gap rule applies against the new first). The geometry stage
             passes the cross-section re-ranking
             (:func:`ledgepose.geometry.cross_section.rerank_order`) here, so that only the
@@ -610,7 +613,12 @@ def find_ledges(lines: Any, config: SearchConfig | None = None,
     out = []
     picks = _best_k(score, hand, k if reorder is None else max(k, reorder_k))
     if reorder is not None and len(picks) > 1:
-        picks = [picks[i] for i in reorder([_clip_edges(lines, p, i) for i in picks])]
+        sel = np.array(picks)
+        facts = {n: np.asarray(v)[sel] for n, v in terms.items()}
+        facts["hand"] = (score if hand is None else hand)[sel]
+        facts["width_px"] = p.width[sel]
+        facts["orientation_deg"] = np.degrees(np.arctan2(p.t[sel, 1], p.t[sel, 0])) % 180.0
+        picks = [picks[i] for i in reorder([_clip_edges(lines, p, i) for i in picks], facts)]
     picks = picks[:k]
     if hand is not None and len(picks) > 1:  # the ranker's logits: close ones only
         picks = picks[:1] + [i for i in picks[1:]

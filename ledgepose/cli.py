@@ -25,6 +25,7 @@ COMMANDS: dict[tuple[str, str | None], str] = {
     ("train", "edge-offsets"): "ledgepose.train.edge_offsets:cli",
     ("train", "pose-verifier"): "ledgepose.train.pose_verifier:cli",
     ("train", "cross-section"): "ledgepose.train.cross_section:cli",
+    ("train", "rerank-rule"): "ledgepose.train.rerank_rule:cli",
     ("export", "ledge"): "ledgepose.detector:cli_export",
     ("export", "landmarks"): "ledgepose.landmarks:cli_export",
     ("bench", "geometry"): "ledgepose.bench.geometry:cli",

@@ -142,8 +142,10 @@ def test_search_takes_the_new_order() -> None:
     assert len(base) == 3
     seen = []
 
-    def reverse(edges):
+    def reverse(edges, factors):
         seen.append(len(edges))
+        assert all(len(v) == len(edges) for v in factors.values())
+        assert {"hand", "width_px", "orientation_deg", "contrast"} <= set(factors)
         return list(range(len(edges)))[::-1]
 
     rev = find_ledges(lines, cfg, (5.0, 30.0), image=img, box=(0, 0, 119, 100), k=2,

@@ -2,7 +2,8 @@
 beats the re-ranked first candidate by a margin (``GeometryConfig.cross_section_propose_margin``),
 on the geometry bench's kind of scenes (true box, camera, altitude, no prior).
 
-usage: python propose.py N SEED MARGIN [MARGIN ...]   ("off" for the shipped stage)
+Runs at commit b1594f9 (the prototype, reverted in the next commit: the option is not in the
+package). usage: python propose.py N SEED MARGIN [MARGIN ...]   ("off" for the shipped stage)
 Prints success (orientation < 2 deg and width < 10 %) per margin, and the per-scene changes
 against the first margin given.
 """
