@@ -35,6 +35,11 @@ rendered scenes (true boxes and the shipped detector's boxes); shipped as
 sha256, recipe and measured numbers as ``cross_section`` in the manifest).
 ``GeometryConfig(cross_section=False)`` turns it off. Like every learned part here it learned
 the renderer's scenes.
+
+A model file may also hold a learned rule (:mod:`ledgepose.geometry.rerank_rule`, fitted by
+``ledgepose train rerank-rule`` to the network it is shipped with): when it does and the
+search passes the candidates' factors, the rule orders them instead of the profile score
+minus ``rank_weight`` per place.
 """
 
 from __future__ import annotations

@@ -94,6 +94,9 @@ class GeometryConfig:
             ``search`` timing.
         cross_section_candidates: how many pairs it re-ranks (``None``: the model's own
             number).
+        cross_section_rule: order them by the model's learned rule when it has one
+            (:mod:`ledgepose.geometry.rerank_rule`); off: by the profile score minus the
+            model's rank weight per place in the search's order.
     """
 
     segments: SegmentConfig = field(default_factory=SegmentConfig)
@@ -119,6 +122,7 @@ class GeometryConfig:
     alternatives: int = 1
     cross_section: bool = True
     cross_section_candidates: int | None = None
+    cross_section_rule: bool = True
 
     def __post_init__(self) -> None:
         c = self.cross_section_candidates
@@ -454,8 +458,9 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
     reorder = None
     if xs is not None:
         def reorder(edges: list[np.ndarray], factors: dict[str, np.ndarray]) -> list[int]:
-            order, debug["cross_section"] = rerank_order(crop.image, edges, crop.box, nadir, xs,
-                                                         factors, wr)
+            order, debug["cross_section"] = rerank_order(
+                crop.image, edges, crop.box, nadir, xs,
+                factors if cfg.cross_section_rule else None, wr)
             return order
 
     pairs: list[LedgePair] = []

@@ -128,3 +128,25 @@ def test_trainer_cli(tmp_path, capsys) -> None:
     assert "--n 12" in m.rule.meta["command"]
     assert cli(["--n", "3", "--detector-n", "0"]) == 2 and cli(["--workers", "0"]) == 2
     assert cli(["--hidden", "-1"]) == 2 and cli(["--out", str(tmp_path / "x.json")]) == 2
+
+
+def test_stage_switch() -> None:
+    """The shipped model's rule orders the stage's candidates; ``cross_section_rule=False``
+    gives the profile rule's order."""
+    from ledgepose.geometry import GeometryConfig, estimate
+    from ledgepose.geometry.cross_section import default_cross_section_model, rank_order
+
+    from ledgepose.synth.thermal import render_scene, scene_seed
+
+    model = default_cross_section_model()
+    assert model is not None and model.rule is not None  # shipped with a rule
+    sc = render_scene(scene_seed(7, 3), negative=False)
+    kw = {"camera": sc.camera, "altitude_m": sc.altitude_m, "return_debug": True}
+    _, on = estimate(sc.frame, sc.ledge.box, **kw)
+    info = on["cross_section"]
+    assert info["order"] == [int(i) for i in np.argsort(-info["rule_scores"], kind="stable")]
+    _, off = estimate(sc.frame, sc.ledge.box, config=GeometryConfig(cross_section_rule=False),
+                      **kw)
+    info_off = off["cross_section"]
+    assert "rule_scores" not in info_off
+    assert info_off["order"] == rank_order(info_off["scores"], model.rank_weight)

@@ -10,7 +10,10 @@ stand-in for the detector's angle head; it uses truth, the main row does not); a
 ``geometry_no_edge_offset``, is this stage without the learned near-edge offset
 (:mod:`ledgepose.geometry.edge_offsets`), so its effect is measured in the same run; a
 sixth, ``geometry_no_cross_section``, is this stage without the learned cross-section
-re-ranking (:mod:`ledgepose.geometry.cross_section`), likewise. A scene
+re-ranking (:mod:`ledgepose.geometry.cross_section`), likewise; a seventh,
+``geometry_no_rerank_rule``, is this stage with the re-ranking's learned rule off
+(:mod:`ledgepose.geometry.rerank_rule`; the profile score minus the rank weight per place
+orders the candidates, as until the thirty-second session). A scene
 succeeds when a pose is returned with orientation error < 2 deg and width error < 10 %.
 Error statistics are over the scenes where the method returned a pose (``found``); time is
 the median wall time of one call, one thread (``torch.set_num_threads(1)``,
@@ -31,7 +34,8 @@ import numpy as np
 __all__ = ["cli", "run_bench", "format_table", "METHODS"]
 
 METHODS: tuple[str, ...] = ("geometry", "paper_literal", "canny_hough", "geometry_truthprior",
-                            "geometry_no_edge_offset", "geometry_no_cross_section")
+                            "geometry_no_edge_offset", "geometry_no_cross_section",
+                            "geometry_no_rerank_rule")
 PRIOR_NOISE_DEG = 3.0
 
 
@@ -45,7 +49,9 @@ def _methods() -> dict[str, Callable[..., Any]]:
             "geometry_no_edge_offset": partial(estimate,
                                                config=GeometryConfig(edge_offsets=False)),
             "geometry_no_cross_section": partial(estimate,
-                                                 config=GeometryConfig(cross_section=False))}
+                                                 config=GeometryConfig(cross_section=False)),
+            "geometry_no_rerank_rule": partial(estimate,
+                                               config=GeometryConfig(cross_section_rule=False))}
 
 
 def _truth_prior(truth: Any, seed: int) -> float:
