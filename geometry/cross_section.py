@@ -304,7 +304,9 @@ def rerank_order(image: Any, edges: list[Any], box: Any, nadir_px: Any,
         terms: the search's factors of the candidates (``(K,)`` each, see
             :func:`ledgepose.geometry.rerank_rule.rule_features`) and ``width_range_px``
             its separations: with both, the rule's features are computed and, when the
-            model has a rule, the rule orders the candidates.
+            model has a rule and ``terms`` holds the learned ranker's ``ranker_logit``
+            (the search ran it, as the rule's training searches did), the rule orders the
+            candidates.
 
     Returns:
         ``(order, info)``: indices into ``edges``, best first, and ``info`` with ``order``,
@@ -335,7 +337,9 @@ def rerank_order(image: Any, edges: list[Any], box: Any, nadir_px: Any,
         feats = rule_features(scores, edge_lp, joint_best(lp, width_range_px)[1],
                               lp.max(axis=1), terms, width_range_px)
         info["features"] = feats
-        if model.rule is not None:
+        # the rule was fitted on searches ranked by the learned ranker; without its logits
+        # (``SearchConfig(use_ranker=False)``) the profile rule orders them
+        if model.rule is not None and "ranker_logit" in terms:
             info["rule_scores"] = model.rule.scores(feats)
             order = [int(i) for i in np.argsort(-info["rule_scores"], kind="stable")]
     if order is None:

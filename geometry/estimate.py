@@ -95,7 +95,8 @@ class GeometryConfig:
         cross_section_candidates: how many pairs it re-ranks (``None``: the model's own
             number).
         cross_section_rule: order them by the model's learned rule when it has one
-            (:mod:`ledgepose.geometry.rerank_rule`); off: by the profile score minus the
+            (:mod:`ledgepose.geometry.rerank_rule`) and a camera and an altitude are given
+            (as in its training); off, or without them: by the profile score minus the
             model's rank weight per place in the search's order.
     """
 
@@ -458,9 +459,11 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
     reorder = None
     if xs is not None:
         def reorder(edges: list[np.ndarray], factors: dict[str, np.ndarray]) -> list[int]:
+            # the rule was fitted on searches with a camera and an altitude (a metric
+            # width range); without them the profile rule orders the candidates
+            use_rule = cfg.cross_section_rule and camera is not None and alt is not None
             order, debug["cross_section"] = rerank_order(
-                crop.image, edges, crop.box, nadir, xs,
-                factors if cfg.cross_section_rule else None, wr)
+                crop.image, edges, crop.box, nadir, xs, factors if use_rule else None, wr)
             return order
 
     pairs: list[LedgePair] = []

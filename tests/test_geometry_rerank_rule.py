@@ -101,6 +101,10 @@ def test_rule_orders_the_candidates() -> None:
     # without the factors the rule cannot run: the profile rule orders them
     order2, info2 = rerank_order(img, cands, (0, 0, 119, 100), None, model)
     assert "features" not in info2 and "rule_scores" not in info2 and sorted(order2) == [0, 1, 2]
+    # a search without the learned ranker (no logits): the profile rule, as fitted
+    no_logit = {k: v for k, v in terms.items() if k != "ranker_logit"}
+    _, info4 = rerank_order(img, cands, (0, 0, 119, 100), None, model, no_logit, (5.0, 30.0))
+    assert "rule_scores" not in info4 and info4["features"].shape == (3, len(RULE_FEATURES))
     # kept in the search's order, the features are still there (for collecting)
     model.keep_order = True
     order3, info3 = rerank_order(img, cands, (0, 0, 119, 100), None, model, terms, (5.0, 30.0))
