@@ -37,7 +37,8 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["collect", "fit", "rank_scores", "choose_rank_weight", "cli"]
+__all__ = ["collect", "collect_rows", "cached_sets", "fit", "rank_scores", "choose_rank_weight",
+           "cli"]
 
 _ORIENT_TOL_DEG = 2.0
 _WIDTH_TOL = 0.10
@@ -116,24 +117,18 @@ def _detector_rows(seed: int, indices: list[int], k: int) -> list[tuple]:
     return rows
 
 
-def collect(n: int, seed: int, kind: str = "true", candidates: int = 8, workers: int = 1,
-            progress: bool = True) -> dict[str, np.ndarray]:
-    """Profiles and candidates of ``n`` scenes of ``kind`` (``"true"``: true boxes,
-    ``"detector"``: the shipped detector's best box; see the module doc): ``profile (R, C,
-    L)``, ``y (R, 2)`` true offsets, ``offsets (R, K, 2)`` (NaN past ``count``), ``right
-    (R, K)``, ``count (R,)``; R <= n (scenes without a pose or a box are left out)."""
+def collect_rows(true_fn: Any, detector_fn: Any, n: int, seed: int, kind: str,
+                 candidates: int, workers: int, progress: bool) -> list[tuple]:
+    """The rows ``fn(seed, indices, candidates)`` gives for ``n`` scenes of ``kind``
+    (``true_fn`` for ``"true"``, ``detector_fn`` for ``"detector"``), in chunks of scenes,
+    on ``workers`` processes, with a progress line every 1000 scenes or so; ``ValueError``
+    when none gives a row. Shared by this trainer and ``train rerank-rule``."""
     if kind not in ("true", "detector"):
         raise ValueError(f"kind must be 'true' or 'detector', got {kind!r}")
-    fn = _true_box_rows if kind == "true" else _detector_rows
+    fn = true_fn if kind == "true" else detector_fn
     chunks = [list(range(a, min(a + _CHUNK, n))) for a in range(0, n, _CHUNK)]
     rows: list[tuple] = []
     t0 = time.time()
-
-    def report(j: int) -> None:
-        if progress and (j % 25 == 0 or j == len(chunks)):
-            print(f"  {kind} boxes: {chunks[j - 1][-1] + 1}/{n} scenes, {len(rows)} kept, "
-                  f"{time.time() - t0:.0f} s", flush=True)
-
     if workers > 1:
         from ledgepose.workers import spawn_map
 
@@ -142,9 +137,46 @@ def collect(n: int, seed: int, kind: str = "true", candidates: int = 8, workers:
         parts = (fn(seed, c, candidates) for c in chunks)
     for j, part in enumerate(parts, 1):
         rows += part
-        report(j)
+        if progress and (j % 25 == 0 or j == len(chunks)):
+            print(f"  {kind} boxes: {chunks[j - 1][-1] + 1}/{n} scenes, {len(rows)} kept, "
+                  f"{time.time() - t0:.0f} s", flush=True)
     if not rows:
         raise ValueError(f"collect: none of the {n} scenes (seed {seed}) gave a pose")
+    return rows
+
+
+def cached_sets(sets: dict[str, tuple[int, int, str]], candidates: int, cache: Path | None,
+                collect_set: Any) -> dict[str, dict[str, np.ndarray]]:
+    """Each named ``(n, seed, kind)`` set collected by ``collect_set(n, seed, kind)`` (sets
+    of 0 scenes left out), or read from ``cache`` when it holds the same sets; written to
+    ``cache`` when given. Shared by this trainer and ``train rerank-rule``."""
+    key = json.dumps([sets, candidates])
+    data: dict[str, dict[str, np.ndarray]] = {}
+    if cache is not None and cache.is_file() and str(np.load(cache)["key"]) == key:
+        z = np.load(cache)
+        for name in sets:
+            if f"{name}/count" in z.files:
+                data[name] = {k.split("/", 1)[1]: z[k] for k in z.files
+                              if k.startswith(name + "/")}
+        return data
+    for name, (n, seed, kind) in sets.items():
+        if n > 0:
+            print(f"collecting {name} ({n} scenes)", flush=True)
+            data[name] = collect_set(n, seed, kind)
+    if cache is not None:
+        np.savez(cache, key=key, **{f"{name}/{k}": v for name, d in data.items()
+                                    for k, v in d.items()})
+    return data
+
+
+def collect(n: int, seed: int, kind: str = "true", candidates: int = 8, workers: int = 1,
+            progress: bool = True) -> dict[str, np.ndarray]:
+    """Profiles and candidates of ``n`` scenes of ``kind`` (``"true"``: true boxes,
+    ``"detector"``: the shipped detector's best box; see the module doc): ``profile (R, C,
+    L)``, ``y (R, 2)`` true offsets, ``offsets (R, K, 2)`` (NaN past ``count``), ``right
+    (R, K)``, ``count (R,)``; R <= n (scenes without a pose or a box are left out)."""
+    rows = collect_rows(_true_box_rows, _detector_rows, n, seed, kind, candidates, workers,
+                        progress)
     prof, y, offs, right, count = zip(*rows, strict=True)
     return {"profile": np.stack(prof), "y": np.stack(y), "offsets": np.stack(offs),
             "right": np.stack(right), "count": np.array(count)}
@@ -294,23 +326,9 @@ def cli(argv: list[str]) -> int:
             "train_detector": (args.detector_n, args.detector_seed, "detector"),
             "val_true": (args.val_n, args.val_seed, "true"),
             "val_detector": (args.val_detector_n, args.val_detector_seed, "detector")}
-    key = json.dumps([sets, args.candidates])
-    cache = Path(args.cache) if args.cache else None
-    data: dict[str, dict[str, np.ndarray]] = {}
-    if cache is not None and cache.is_file() and str(np.load(cache)["key"]) == key:
-        z = np.load(cache)
-        for name in sets:
-            if f"{name}/count" in z.files:
-                data[name] = {k.split("/", 1)[1]: z[k] for k in z.files
-                              if k.startswith(name + "/")}
-    else:
-        for name, (n, seed, kind) in sets.items():
-            if n > 0:
-                print(f"collecting {name} ({n} scenes)", flush=True)
-                data[name] = collect(n, seed, kind, args.candidates, args.workers)
-        if cache is not None:
-            np.savez(cache, key=key, **{f"{name}/{k}": v for name, d in data.items()
-                                        for k, v in d.items()})
+    data = cached_sets(sets, args.candidates, Path(args.cache) if args.cache else None,
+                       lambda n, seed, kind: collect(n, seed, kind, args.candidates,
+                                                     args.workers))
     train = [d for name, d in data.items() if name.startswith("train")]
     net = fit({k: np.concatenate([d[k] for d in train]) for k in ("profile", "y")},
               epochs=args.epochs, width=args.width)

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -34,7 +33,6 @@ import torch
 
 __all__ = ["collect", "fit_rule", "first_right", "cli"]
 
-_CHUNK = 40
 
 
 def _estimate_rows(scenes: Any, cfg: Any, k: int) -> list[tuple]:
@@ -112,25 +110,10 @@ def collect(n: int, seed: int, kind: str = "true", candidates: int = 8, workers:
     see the module doc): ``features (R, K, F)``, ``scores (R, K)`` (profile scores),
     ``right (R, K)``, ``count (R,)``; R <= n (scenes without a pose or a box are left out).
     """
-    if kind not in ("true", "detector"):
-        raise ValueError(f"kind must be 'true' or 'detector', got {kind!r}")
-    fn = _true_rows if kind == "true" else _detector_rows
-    chunks = [list(range(a, min(a + _CHUNK, n))) for a in range(0, n, _CHUNK)]
-    rows: list[tuple] = []
-    t0 = time.time()
-    if workers > 1:
-        from ledgepose.workers import spawn_map
+    from ledgepose.train.cross_section import collect_rows
 
-        parts = spawn_map(fn, [(seed, c, candidates) for c in chunks], workers)
-    else:
-        parts = (fn(seed, c, candidates) for c in chunks)
-    for j, part in enumerate(parts, 1):
-        rows += part
-        if progress and (j % 25 == 0 or j == len(chunks)):
-            print(f"  {kind} boxes: {chunks[j - 1][-1] + 1}/{n} scenes, {len(rows)} kept, "
-                  f"{time.time() - t0:.0f} s", flush=True)
-    if not rows:
-        raise ValueError(f"collect: none of the {n} scenes (seed {seed}) gave a pose")
+    rows = collect_rows(_true_rows, _detector_rows, n, seed, kind, candidates, workers,
+                        progress)
     f, s, r, c = zip(*rows, strict=True)
     return {"features": np.stack(f), "scores": np.stack(s), "right": np.stack(r),
             "count": np.array(c)}
@@ -236,6 +219,7 @@ def cli(argv: list[str]) -> int:
         default_cross_section_model,
         ship_cross_section_model,
     )
+    from ledgepose.train.cross_section import cached_sets
     from ledgepose.weights import save_or_ship
 
     base = default_cross_section_model()
@@ -248,23 +232,9 @@ def cli(argv: list[str]) -> int:
             "train_detector": (args.detector_n, args.detector_seed, "detector"),
             "val_true": (args.val_n, args.val_seed, "true"),
             "val_detector": (args.val_detector_n, args.val_detector_seed, "detector")}
-    key = json.dumps([sets, args.candidates])
-    cache = Path(args.cache) if args.cache else None
-    data: dict[str, dict[str, np.ndarray]] = {}
-    if cache is not None and cache.is_file() and str(np.load(cache)["key"]) == key:
-        z = np.load(cache)
-        for name in sets:
-            if f"{name}/count" in z.files:
-                data[name] = {k.split("/", 1)[1]: z[k] for k in z.files
-                              if k.startswith(name + "/")}
-    else:
-        for name, (n, seed, kind) in sets.items():
-            if n > 0:
-                print(f"collecting {name} ({n} scenes)", flush=True)
-                data[name] = collect(n, seed, kind, args.candidates, args.workers)
-        if cache is not None:
-            np.savez(cache, key=key, **{f"{name}/{k}": v for name, d in data.items()
-                                        for k, v in d.items()})
+    data = cached_sets(sets, args.candidates, Path(args.cache) if args.cache else None,
+                       lambda n, seed, kind: collect(n, seed, kind, args.candidates,
+                                                     args.workers))
     train = [d for name, d in data.items() if name.startswith("train")]
     rule = fit_rule({k: np.concatenate([d[k] for d in train]) for k in train[0]},
                     hidden=args.hidden, epochs=args.epochs)
