@@ -124,8 +124,8 @@ def main(n, seed, maxw=14.0, out=None):
     fin_w, tru_w, pre_w, fit_w = a[:, 2] - a[:, 1], a[:, 4] - a[:, 3], a[:, 6] - a[:, 5], \
         a[:, 8] - a[:, 7]
     print(f"{len(a)} scenes under {maxw} px with the orientation right (seed {seed})")
-    print("| edges | near-edge err median / mean | far-edge err median / mean | width err "
-          "< 10 % | width err median (px) |")
+    print("| edges | near-edge err median / mean / abs median | far-edge err median / mean / "
+          "abs median | width err < 10 % | width err median (px) |")
     print("|---|---|---|---|---|")
     for name, lo_, hi_, ww in (("final", 1, 2, fin_w), ("refined, before the learned offset",
                                                           5, 6, pre_w),
@@ -133,8 +133,9 @@ def main(n, seed, maxw=14.0, out=None):
         e1 = -(a[:, lo_] - a[:, 3])  # + outward (nadir side is the lower offset)
         e2 = a[:, hi_] - a[:, 4]
         rel = np.abs(ww - tru_w) / tru_w
-        print(f"| {name} | {np.nanmedian(e1):+.3f} / {np.nanmean(e1):+.3f} | "
-              f"{np.nanmedian(e2):+.3f} / {np.nanmean(e2):+.3f} | "
+        print(f"| {name} | {np.nanmedian(e1):+.3f} / {np.nanmean(e1):+.3f} / "
+              f"{np.nanmedian(np.abs(e1)):.2f} | {np.nanmedian(e2):+.3f} / "
+              f"{np.nanmean(e2):+.3f} / {np.nanmedian(np.abs(e2)):.2f} | "
               f"{100 * np.nanmean(rel < 0.1):.1f} % | {np.nanmedian(ww - tru_w):+.3f} |")
     print("blur sigma present:", np.isfinite(a[:, 10]).sum(), " fitted sigma median",
           np.nanmedian(a[:, 9]))
