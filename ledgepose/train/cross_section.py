@@ -37,7 +37,8 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["collect", "collect_rows", "cached_sets", "fit", "rank_scores", "choose_rank_weight",
+__all__ = ["collect", "collect_rows", "cached_sets", "collected_sets",
+           "add_scene_set_arguments", "scene_set_error", "fit", "rank_scores", "choose_rank_weight",
            "cli"]
 
 _ORIENT_TOL_DEG = 2.0
@@ -274,28 +275,73 @@ def choose_rank_weight(model: Any, val: dict[str, dict[str, np.ndarray]],
     return float(best), report
 
 
+def add_scene_set_arguments(p: argparse.ArgumentParser, defaults: dict[str, int],
+                            cache_help: str) -> None:
+    """The scene-set options of this trainer and ``train rerank-rule``: ``--n``, ``--seed``,
+    ``--detector-n``, ``--detector-seed``, ``--val-n``, ``--val-seed``,
+    ``--val-detector-n``, ``--val-detector-seed`` (their ``defaults``, keyed by the
+    attribute names), ``--candidates``, ``--workers``, ``--cache`` and ``--out``."""
+    p.add_argument("--n", type=int, default=defaults["n"],
+                   help="training scenes with true boxes")
+    p.add_argument("--seed", type=int, default=defaults["seed"])
+    p.add_argument("--detector-n", type=int, default=defaults["detector_n"],
+                   help="training frames searched in the detector's box")
+    p.add_argument("--detector-seed", type=int, default=defaults["detector_seed"])
+    p.add_argument("--val-n", type=int, default=defaults["val_n"])
+    p.add_argument("--val-seed", type=int, default=defaults["val_seed"])
+    p.add_argument("--val-detector-n", type=int, default=defaults["val_detector_n"])
+    p.add_argument("--val-detector-seed", type=int, default=defaults["val_detector_seed"])
+    p.add_argument("--candidates", type=int, default=8, help="pairs re-ranked per box")
+    p.add_argument("--workers", type=int, default=1, help="processes collecting scenes")
+    p.add_argument("--cache", default=None, metavar="F.npz", help=cache_help)
+    p.add_argument("--out", default=None, help="model file to write (.pt; default: ship it "
+                                               "as models/weights/cross_section.pt)")
+
+
+def scene_set_error(args: argparse.Namespace, prog: str, extra_ok: bool, extra: str) -> bool:
+    """Print what is wrong with the options of :func:`add_scene_set_arguments` (the
+    trainer's own condition ``extra_ok``, described by ``extra``, is checked with
+    ``--workers`` and ``--epochs``) and return True; False when nothing is."""
+    if min(args.n + args.detector_n, args.val_n + args.val_detector_n) < 10 or min(
+            args.n, args.detector_n, args.val_n, args.val_detector_n) < 0:
+        print(f"{prog}: --n + --detector-n and --val-n + --val-detector-n must be at least "
+              f"10 (none negative)")
+        return True
+    if args.workers < 1 or args.candidates < 2 or args.epochs < 1 or not extra_ok:
+        print(f"{prog}: --workers and --epochs must be at least 1, --candidates at least 2, "
+              f"{extra}")
+        return True
+    if args.out and Path(args.out).suffix != ".pt":
+        print(f"{prog}: --out must end in .pt, got {args.out}")
+        return True
+    return False
+
+
+def collected_sets(args: argparse.Namespace, collect_set: Any
+                   ) -> dict[str, dict[str, np.ndarray]]:
+    """The four scene sets the options name (``train_true``, ``train_detector``,
+    ``val_true``, ``val_detector``), collected by ``collect_set(n, seed, kind, candidates,
+    workers)`` or read from ``--cache`` (:func:`cached_sets`)."""
+    sets = {"train_true": (args.n, args.seed, "true"),
+            "train_detector": (args.detector_n, args.detector_seed, "detector"),
+            "val_true": (args.val_n, args.val_seed, "true"),
+            "val_detector": (args.val_detector_n, args.val_detector_seed, "detector")}
+    return cached_sets(sets, args.candidates, Path(args.cache) if args.cache else None,
+                       lambda n, seed, kind: collect_set(n, seed, kind, args.candidates,
+                                                         args.workers))
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ledgepose train cross-section",
                                 description="Fit the geometry stage's cross-section re-ranking "
                                             "on rendered scenes.")
-    p.add_argument("--n", type=int, default=12000, help="training scenes with true boxes")
-    p.add_argument("--seed", type=int, default=2500000)
-    p.add_argument("--detector-n", type=int, default=12000,
-                   help="training frames searched in the detector's box")
-    p.add_argument("--detector-seed", type=int, default=3000000)
-    p.add_argument("--val-n", type=int, default=500)
-    p.add_argument("--val-seed", type=int, default=2600000)
-    p.add_argument("--val-detector-n", type=int, default=500)
-    p.add_argument("--val-detector-seed", type=int, default=3100000)
-    p.add_argument("--candidates", type=int, default=8, help="pairs re-ranked per box")
+    add_scene_set_arguments(p, {"n": 12000, "seed": 2500000, "detector_n": 12000,
+                                "detector_seed": 3000000, "val_n": 500, "val_seed": 2600000,
+                                "val_detector_n": 500, "val_detector_seed": 3100000},
+                            "keep the collected profiles here (reused when present)")
     p.add_argument("--epochs", type=int, default=20)
     p.add_argument("--width", type=int, default=48,
                    help="channels of the network's convolutions (the shipped model: 48)")
-    p.add_argument("--workers", type=int, default=1, help="processes collecting scenes")
-    p.add_argument("--cache", default=None, metavar="F.npz",
-                   help="keep the collected profiles here (reused when present)")
-    p.add_argument("--out", default=None, help="model file to write (.pt; default: ship it "
-                                               "as models/weights/cross_section.pt)")
     return p
 
 
@@ -303,17 +349,7 @@ def cli(argv: list[str]) -> int:
     """``ledgepose train cross-section [--n N] [--detector-n M] ... [--out F.pt]``."""
     args = _parser().parse_args(argv)
     prog = "ledgepose train cross-section"
-    if min(args.n + args.detector_n, args.val_n + args.val_detector_n) < 10 or min(
-            args.n, args.detector_n, args.val_n, args.val_detector_n) < 0:
-        print(f"{prog}: --n + --detector-n and --val-n + --val-detector-n must be at least "
-              f"10 (none negative)")
-        return 2
-    if args.workers < 1 or args.candidates < 2 or args.epochs < 1 or args.width < 4:
-        print(f"{prog}: --workers and --epochs must be at least 1, --candidates at least 2, "
-              f"--width at least 4")
-        return 2
-    if args.out and Path(args.out).suffix != ".pt":
-        print(f"{prog}: --out must end in .pt, got {args.out}")
+    if scene_set_error(args, prog, args.width >= 4, "--width at least 4"):
         return 2
     import cv2
 
@@ -322,13 +358,7 @@ def cli(argv: list[str]) -> int:
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
-    sets = {"train_true": (args.n, args.seed, "true"),
-            "train_detector": (args.detector_n, args.detector_seed, "detector"),
-            "val_true": (args.val_n, args.val_seed, "true"),
-            "val_detector": (args.val_detector_n, args.val_detector_seed, "detector")}
-    data = cached_sets(sets, args.candidates, Path(args.cache) if args.cache else None,
-                       lambda n, seed, kind: collect(n, seed, kind, args.candidates,
-                                                     args.workers))
+    data = collected_sets(args, collect)
     train = [d for name, d in data.items() if name.startswith("train")]
     net = fit({k: np.concatenate([d[k] for d in train]) for k in ("profile", "y")},
               epochs=args.epochs, width=args.width)

@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -173,26 +172,17 @@ def first_right(data: dict[str, np.ndarray], rule: Any, rank_weight: float) -> d
 
 
 def _parser() -> argparse.ArgumentParser:
+    from ledgepose.train.cross_section import add_scene_set_arguments
+
     p = argparse.ArgumentParser(prog="ledgepose train rerank-rule",
                                 description="Fit the cross-section re-ranking's learned rule "
                                             "on rendered scenes (the shipped network).")
-    p.add_argument("--n", type=int, default=4000, help="training scenes with true boxes")
-    p.add_argument("--seed", type=int, default=4300000)
-    p.add_argument("--detector-n", type=int, default=12000,
-                   help="training frames searched in the detector's box")
-    p.add_argument("--detector-seed", type=int, default=4400000)
-    p.add_argument("--val-n", type=int, default=500)
-    p.add_argument("--val-seed", type=int, default=4500000)
-    p.add_argument("--val-detector-n", type=int, default=1000)
-    p.add_argument("--val-detector-seed", type=int, default=4600000)
-    p.add_argument("--candidates", type=int, default=8, help="pairs re-ranked per box")
+    add_scene_set_arguments(p, {"n": 4000, "seed": 4300000, "detector_n": 12000,
+                                "detector_seed": 4400000, "val_n": 500, "val_seed": 4500000,
+                                "val_detector_n": 1000, "val_detector_seed": 4600000},
+                            "keep the collected candidates here (reused when present)")
     p.add_argument("--hidden", type=int, default=32, help="hidden units (0: a linear rule)")
     p.add_argument("--epochs", type=int, default=40)
-    p.add_argument("--workers", type=int, default=1, help="processes collecting scenes")
-    p.add_argument("--cache", default=None, metavar="F.npz",
-                   help="keep the collected candidates here (reused when present)")
-    p.add_argument("--out", default=None, help="model file to write (.pt; default: ship it "
-                                               "as models/weights/cross_section.pt)")
     return p
 
 
@@ -200,17 +190,9 @@ def cli(argv: list[str]) -> int:
     """``ledgepose train rerank-rule [--n N] [--detector-n M] ... [--out F.pt]``."""
     args = _parser().parse_args(argv)
     prog = "ledgepose train rerank-rule"
-    if min(args.n + args.detector_n, args.val_n + args.val_detector_n) < 10 or min(
-            args.n, args.detector_n, args.val_n, args.val_detector_n) < 0:
-        print(f"{prog}: --n + --detector-n and --val-n + --val-detector-n must be at least "
-              f"10 (none negative)")
-        return 2
-    if args.workers < 1 or args.candidates < 2 or args.epochs < 1 or args.hidden < 0:
-        print(f"{prog}: --workers and --epochs must be at least 1, --candidates at least 2, "
-              f"--hidden at least 0")
-        return 2
-    if args.out and Path(args.out).suffix != ".pt":
-        print(f"{prog}: --out must end in .pt, got {args.out}")
+    from ledgepose.train.cross_section import collected_sets, scene_set_error
+
+    if scene_set_error(args, prog, args.hidden >= 0, "--hidden at least 0"):
         return 2
     import cv2
 
@@ -219,7 +201,6 @@ def cli(argv: list[str]) -> int:
         default_cross_section_model,
         ship_cross_section_model,
     )
-    from ledgepose.train.cross_section import cached_sets
     from ledgepose.weights import save_or_ship
 
     base = default_cross_section_model()
@@ -228,13 +209,7 @@ def cli(argv: list[str]) -> int:
         return 2
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
-    sets = {"train_true": (args.n, args.seed, "true"),
-            "train_detector": (args.detector_n, args.detector_seed, "detector"),
-            "val_true": (args.val_n, args.val_seed, "true"),
-            "val_detector": (args.val_detector_n, args.val_detector_seed, "detector")}
-    data = cached_sets(sets, args.candidates, Path(args.cache) if args.cache else None,
-                       lambda n, seed, kind: collect(n, seed, kind, args.candidates,
-                                                     args.workers))
+    data = collected_sets(args, collect)
     train = [d for name, d in data.items() if name.startswith("train")]
     rule = fit_rule({k: np.concatenate([d[k] for d in train]) for k in train[0]},
                     hidden=args.hidden, epochs=args.epochs)
