@@ -458,10 +458,11 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
     xs = default_cross_section_model() if cfg.cross_section else None
     reorder = None
     if xs is not None:
+        # the rule was fitted on searches with a camera and an altitude (a metric width
+        # range); without them the profile rule orders the candidates
+        use_rule = cfg.cross_section_rule and camera is not None and alt is not None
+
         def reorder(edges: list[np.ndarray], factors: dict[str, np.ndarray]) -> list[int]:
-            # the rule was fitted on searches with a camera and an altitude (a metric
-            # width range); without them the profile rule orders the candidates
-            use_rule = cfg.cross_section_rule and camera is not None and alt is not None
             order, debug["cross_section"] = rerank_order(
                 crop.image, edges, crop.box, nadir, xs, factors if use_rule else None, wr)
             return order
