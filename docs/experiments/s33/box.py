@@ -1,0 +1,71 @@
+"""Factories for `ledgepose bench pipeline --estimator box:NAME` (PYTHONPATH=docs/experiments/s33):
+the shipped estimator with every pose returned, its detector boxes moved towards the truth
+(an oracle, to measure what a better box is worth through the pipeline and the shipped
+verifier), or refined by a box refiner file.
+
+mix: each detector box with IoU >= 0.1 to the frame's true box moves a fraction $MIX of the
+     way to it (the truth re-rendered from $ORACLE_SEED, $ORACLE_N ledge frames, the three
+     382 x 288 lenses, as the pipeline bench renders them); other boxes as they are.
+refiner: the box refiner checkpoint $REFINER (``best.pt`` of ``train ledge-refiner``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+
+import numpy as np
+
+from ledgepose.pipeline import LedgePoseEstimator, PipelineConfig
+
+PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80")
+
+
+def _iou(a, b):
+    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    u = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - iw * ih
+    return iw * ih / max(u, 1e-9)
+
+
+class OracleMix:
+    """``refine(frame, boxes)`` moving boxes a fraction of the way to the true box."""
+
+    def __init__(self, seed: int, n: int, frac: float) -> None:
+        from ledgepose.synth.thermal import render_scene
+
+        self.frac = frac
+        self.truth = {}
+        for i in range(n):
+            sc = render_scene(seed + i, preset=PRESETS[i % 3], negative=False)
+            self.truth[hashlib.sha1(sc.frame.tobytes()).hexdigest()] = np.array(sc.ledge.box)
+
+    def refine(self, frame, boxes):
+        b = np.asarray(boxes, np.float64).reshape(-1, 4).copy()
+        t = self.truth.get(hashlib.sha1(np.ascontiguousarray(frame).tobytes()).hexdigest())
+        if t is not None:
+            for k in range(len(b)):
+                if _iou(b[k], t) >= 0.1:
+                    b[k] += self.frac * (t - b[k])
+        return b, np.ones(len(b))
+
+
+def _est(runtime, threads, refiner=None):
+    est = LedgePoseEstimator.from_pretrained(runtime=runtime, threads=threads,
+                                             config=PipelineConfig(min_score=0.0))
+    est.box_refiner = refiner
+    return est
+
+
+def mix(runtime="onnx", threads=1):
+    return _est(runtime, threads, OracleMix(int(os.environ["ORACLE_SEED"]),
+                                            int(os.environ.get("ORACLE_N", "300")),
+                                            float(os.environ["MIX"])))
+
+
+def refiner(runtime="onnx", threads=1):
+    import torch
+    from ledgepose.models.ledge_refiner import LedgeRefiner
+
+    payload = torch.load(os.environ["REFINER"], map_location="cpu", weights_only=True)
+    return _est(runtime, threads, LedgeRefiner.from_payload(payload))
