@@ -21,7 +21,11 @@ the validation frames' detector boxes the mean IoU went 0.716 -> 0.746 (median 0
 0.85: 32 -> 42 %). Through the pipeline on 300 + 300 tuning frames (seed 800000, the shipped
 verifier): the top box's median IoU 0.783 -> 0.828, but IoU >= 0.5 only 81.3 -> 81.7 %, right
 poses before the verifier 180 -> 185 of 300, after it 131 -> 130, false poses 9 -> 8 of 300:
-no gain beyond noise, so still not shipped. :class:`ledgepose.LedgePoseEstimator` runs a
+no gain beyond noise, so still not shipped. The thirty-third session retrained it for the
+geometry stage of then (14,000 new frames, 35 min): detector-box IoU 0.705 -> 0.751 on its
+validation frames; through the pipeline more right poses at any score on two of three sets
+but fewer at the verifier's strict end on all 3,200 frames (719 against 811 at 8 false;
+``docs/experiments/s33/README.md``). :class:`ledgepose.LedgePoseEstimator` runs a
 refiner only when the manifest lists one (``box_refiner``), so none runs today.
 
 Layout (``input_hw = (64, 64)``, ``channels = (16, 32, 64, 128)``):

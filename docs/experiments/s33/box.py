@@ -69,3 +69,22 @@ def refiner(runtime="onnx", threads=1):
 
     payload = torch.load(os.environ["REFINER"], map_location="cpu", weights_only=True)
     return _est(runtime, threads, LedgeRefiner.from_payload(payload))
+
+
+def refiner_geometry_only(runtime="onnx", threads=1):
+    """As ``refiner``, but the verifier reads the detector's own box (its size feature), not
+    the refined one: the refined box feeds the geometry stage only."""
+    est = refiner(runtime, threads)
+    geometry, final = est._geometry, est._final_score
+    original = []
+
+    def recording_geometry(frame, detections, *a, **k):
+        original[:] = list(detections)
+        return geometry(frame, detections, *a, **k)
+
+    def final_score(pose, det, gdebug, rank, frame, camera):
+        src = original[rank] if rank < len(original) else det
+        return final(pose, src, gdebug, rank, frame, camera)
+
+    est._geometry, est._final_score = recording_geometry, final_score
+    return est
