@@ -88,3 +88,22 @@ def refiner_geometry_only(runtime="onnx", threads=1):
 
     est._geometry, est._final_score = recording_geometry, final_score
     return est
+
+
+class _PartStep:
+    """The refiner's box moved only ``step`` of the way from the detector's box."""
+
+    def __init__(self, refiner, step):
+        self.refiner, self.step = refiner, step
+
+    def refine(self, frame, boxes):
+        b = np.asarray(boxes, np.float64).reshape(-1, 4)
+        new, prob = self.refiner.refine(frame, b)
+        return b + self.step * (new - b), prob
+
+
+def refiner_step(runtime="onnx", threads=1):
+    """As ``refiner``, the box moved a fraction $STEP of the refiner's correction."""
+    est = refiner(runtime, threads)
+    est.box_refiner = _PartStep(est.box_refiner, float(os.environ["STEP"]))
+    return est
