@@ -11,6 +11,21 @@ import sys
 import numpy as np
 
 
+def record_looks(est):
+    """A list that the estimator's box looks append their raw poses to (cleared by the
+    caller before each frame; the same order as ``debug.geometry``)."""
+    raw = []
+    look = est._look
+
+    def recording_look(*a, **k):
+        q = look(*a, **k)
+        raw.append(q)
+        return q
+
+    est._look = recording_look
+    return raw
+
+
 def main():
     import cv2
     import torch
@@ -26,15 +41,7 @@ def main():
     data = _cached_set(cache, n, n, seed)
     est = LedgePoseEstimator.from_pretrained(runtime="onnx", threads=1,
                                              config=PipelineConfig(min_score=0.0))
-    raw = []
-    look = est._look
-
-    def recording_look(*a, **k):
-        q = look(*a, **k)
-        raw.append(q)
-        return q
-
-    est._look = recording_look
+    raw = record_looks(est)
     c = dict.fromkeys(("any_pose", "chosen_box_any", "returned", "returned_at_threshold"), 0)
     for i in range(n):
         cd = dict(data["cameras"][i])

@@ -2,7 +2,7 @@
 pair search's further pairs, `PipelineConfig.pair_alternatives`), and whether each is right,
 on the pipeline bench's frames, the shipped estimator with every pose returned.
 
-usage: python choice_collect.py N NEG SEED OUT.npz [CACHE.npz]
+usage: PYTHONPATH=docs/experiments/s33 python choice_collect.py N NEG SEED OUT.npz [CACHE.npz]
 
 OUT holds per frame ``positive`` and, for the box the verifier scored, ``prob (F, 3)``
 and ``right (F, 3)`` (NaN / False where the box had fewer pairs).
@@ -43,15 +43,9 @@ def main():
             return prob
 
     est.verifier = Recorder()
-    raw = []
-    look = est._look
+    from anyright import record_looks
 
-    def recording_look(*a, **k):
-        q = look(*a, **k)
-        raw.append(q)
-        return q
-
-    est._look = recording_look
+    raw = record_looks(est)
     m = len(data["frames"])
     prob = np.full((m, 3), np.nan)
     right = np.zeros((m, 3), bool)
