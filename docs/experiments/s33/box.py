@@ -107,3 +107,33 @@ def refiner_step(runtime="onnx", threads=1):
     est = refiner(runtime, threads)
     est.box_refiner = _PartStep(est.box_refiner, float(os.environ["STEP"]))
     return est
+
+
+class _FlipTTA:
+    """The shipped patch verifier, its probability averaged (in logits, $TTA_MODE "logit", or
+    probabilities, "prob") over each pose's patches as they are and reversed along the
+    ledge (the columns): a mirrored scene is as likely as the scene."""
+
+    def __init__(self, ver, mode):
+        self.ver, self.mode = ver, mode
+        self.needs_patch = True
+        self.threshold = ver.threshold
+
+    def patch(self, *a):
+        return self.ver.patch(*a)
+
+    def __call__(self, x, p):
+        p = np.asarray(p)
+        a = np.asarray(self.ver(x, p), np.float64)
+        b = np.asarray(self.ver(x, np.ascontiguousarray(p[..., ::-1])), np.float64)
+        if self.mode == "prob":
+            return 0.5 * (a + b)
+        la, lb = (np.log(np.clip(v, 1e-9, 1 - 1e-9) / np.clip(1 - v, 1e-9, 1)) for v in (a, b))
+        return 1.0 / (1.0 + np.exp(-0.5 * (la + lb)))
+
+
+def flip_tta(runtime="onnx", threads=1):
+    """The shipped estimator, every pose returned, its verifier averaged over flipped patches."""
+    est = _est(runtime, threads)
+    est.verifier = _FlipTTA(est.verifier, os.environ.get("TTA_MODE", "logit"))
+    return est
