@@ -37,7 +37,8 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["collect", "collect_rows", "cached_sets", "collected_sets",
+__all__ = ["collect", "collect_rows", "cached_sets", "collected_sets", "true_box_scenes",
+           "detector_scenes", "candidates_estimator",
            "add_scene_set_arguments", "scene_set_error", "fit", "rank_scores", "choose_rank_weight",
            "cli"]
 
@@ -76,46 +77,70 @@ def _row(sc: Any, pose: Any, dbg: dict[str, Any], k: int) -> tuple | None:
     return prof, line_offsets(truth, center, normal), offs, right, len(pairs)
 
 
-def _true_box_rows(seed: int, indices: list[int], k: int) -> list[tuple]:
-    from ledgepose.geometry import GeometryConfig, SearchConfig, estimate
+def true_box_scenes(seed: int, indices: Any) -> Any:
+    """``(scene, its true box, None)`` of ``render_scene(scene_seed(seed, i))`` for each
+    index: the geometry bench's kind of scene, searched without an angle prior. Shared by
+    this trainer and ``train rerank-rule``."""
     from ledgepose.synth.thermal import render_scene, scene_seed
+
+    for i in indices:
+        sc = render_scene(scene_seed(seed, i), negative=False)
+        yield sc, sc.ledge.box, None
+
+
+def candidates_estimator() -> Any:
+    """The shipped estimator whose detector and geometry settings the detector-box scenes
+    use (:func:`ledgepose.train.pose_verifier.candidate_estimator`, one thread), made once a
+    process."""
+    global _EST
+    if _EST is None:
+        from ledgepose.train.pose_verifier import candidate_estimator
+
+        _EST = candidate_estimator(threads=1)
+    return _EST
+
+
+def detector_scenes(seed: int, indices: Any) -> Any:
+    """``(scene, the shipped detector's best box, its angle)`` of ``render_scene(seed + i)``
+    on the pipeline bench's three 382x288 lenses in turn, for each index whose frame has a
+    detection. Shared by this trainer and ``train rerank-rule``."""
+    from ledgepose.synth.thermal import render_scene
+
+    det = candidates_estimator().detector
+    for i in indices:
+        sc = render_scene(seed + i, preset=_PRESETS[i % len(_PRESETS)], negative=False)
+        dets = det(sc.frame)
+        if dets:
+            yield sc, dets[0].box, dets[0].angle_deg
+
+
+def _search_rows(scenes: Any, cfg: Any, k: int) -> list[tuple]:
+    """:func:`_row` of each ``(scene, box, prior)`` searched with ``cfg``."""
+    from ledgepose.geometry import estimate
+
+    rows = []
+    for sc, box, prior in scenes:
+        pose, dbg = estimate(sc.frame, box, camera=sc.camera, altitude_m=sc.altitude_m,
+                             config=cfg, prior_deg=prior, return_debug=True)
+        r = _row(sc, pose, dbg, k)
+        if r is not None:
+            rows.append(r)
+    return rows
+
+
+def _true_box_rows(seed: int, indices: list[int], k: int) -> list[tuple]:
+    from ledgepose.geometry import GeometryConfig, SearchConfig
 
     cfg = GeometryConfig(alternatives=k, cross_section=False,
                          search=SearchConfig(alternative_max_gap=np.inf))
-    rows = []
-    for i in indices:
-        sc = render_scene(scene_seed(seed, i), negative=False)
-        pose, dbg = estimate(sc.frame, sc.ledge.box, camera=sc.camera,
-                             altitude_m=sc.altitude_m, config=cfg, return_debug=True)
-        r = _row(sc, pose, dbg, k)
-        if r is not None:
-            rows.append(r)
-    return rows
+    return _search_rows(true_box_scenes(seed, indices), cfg, k)
 
 
 def _detector_rows(seed: int, indices: list[int], k: int) -> list[tuple]:
-    global _EST
-    from ledgepose.geometry import estimate
-    from ledgepose.synth.thermal import render_scene
-    from ledgepose.train.pose_verifier import candidate_estimator
-
-    if _EST is None:
-        _EST = candidate_estimator(threads=1)
-    g = _EST.geometry_config
+    g = candidates_estimator().geometry_config
     cfg = replace(g, alternatives=k, cross_section=False,
                   search=replace(g.search, alternative_max_gap=np.inf))
-    rows = []
-    for i in indices:
-        sc = render_scene(seed + i, preset=_PRESETS[i % len(_PRESETS)], negative=False)
-        dets = _EST.detector(sc.frame)
-        if not dets:
-            continue
-        pose, dbg = estimate(sc.frame, dets[0].box, camera=sc.camera, altitude_m=sc.altitude_m,
-                             config=cfg, prior_deg=dets[0].angle_deg, return_debug=True)
-        r = _row(sc, pose, dbg, k)
-        if r is not None:
-            rows.append(r)
-    return rows
+    return _search_rows(detector_scenes(seed, indices), cfg, k)
 
 
 def collect_rows(true_fn: Any, detector_fn: Any, n: int, seed: int, kind: str,

@@ -33,7 +33,6 @@ import torch
 __all__ = ["collect", "fit_rule", "first_right", "cli"]
 
 
-
 def _estimate_rows(scenes: Any, cfg: Any, k: int) -> list[tuple]:
     """``(features (k, F), scores (k,), right (k,), count)`` of each ``(scene, box,
     prior)``, the shipped model kept in the search's order."""
@@ -71,36 +70,20 @@ def _estimate_rows(scenes: Any, cfg: Any, k: int) -> list[tuple]:
 
 def _true_rows(seed: int, indices: list[int], k: int) -> list[tuple]:
     from ledgepose.geometry import GeometryConfig, SearchConfig
-    from ledgepose.synth.thermal import render_scene, scene_seed
+    from ledgepose.train.cross_section import true_box_scenes
 
     cfg = GeometryConfig(alternatives=k, cross_section_candidates=k,
                          search=SearchConfig(alternative_max_gap=np.inf))
-    scenes = ((sc, sc.ledge.box, None) for sc in
-              (render_scene(scene_seed(seed, i), negative=False) for i in indices))
-    return _estimate_rows(scenes, cfg, k)
+    return _estimate_rows(true_box_scenes(seed, indices), cfg, k)
 
 
 def _detector_rows(seed: int, indices: list[int], k: int) -> list[tuple]:
-    from ledgepose.synth.thermal import render_scene
-    from ledgepose.train import cross_section as xs_train
-    from ledgepose.train.pose_verifier import candidate_estimator
+    from ledgepose.train.cross_section import candidates_estimator, detector_scenes
 
-    if xs_train._EST is None:
-        xs_train._EST = candidate_estimator(threads=1)
-    est = xs_train._EST
-    g = est.geometry_config
+    g = candidates_estimator().geometry_config
     cfg = replace(g, alternatives=k, cross_section_candidates=k,
                   search=replace(g.search, alternative_max_gap=np.inf))
-
-    def scenes() -> Any:
-        for i in indices:
-            sc = render_scene(seed + i, preset=xs_train._PRESETS[i % len(xs_train._PRESETS)],
-                              negative=False)
-            dets = est.detector(sc.frame)
-            if dets:
-                yield sc, dets[0].box, dets[0].angle_deg
-
-    return _estimate_rows(scenes(), cfg, k)
+    return _estimate_rows(detector_scenes(seed, indices), cfg, k)
 
 
 def collect(n: int, seed: int, kind: str = "true", candidates: int = 8, workers: int = 1,

@@ -26,33 +26,26 @@ def main():
     import torch
     from ledgepose.geometry.cross_section import default_cross_section_model
 
-    from ledgepose.synth.thermal import render_scene
     from ledgepose.train import cross_section as xs_train
     from ledgepose.train import rerank_rule as rr
-    from ledgepose.train.pose_verifier import candidate_estimator
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
     mode, n, seed = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-    est = candidate_estimator(threads=1)
-    g = est.geometry_config
+    g = xs_train.candidates_estimator().geometry_config
     k = 8
     cfg = replace(g, alternatives=k, cross_section_candidates=k,
                   search=replace(g.search, alternative_max_gap=np.inf))
     ious = []
 
     def scenes():
-        for i in range(n):
-            sc = render_scene(seed + i, preset=xs_train._PRESETS[i % 3], negative=False)
-            d = est.detector(sc.frame)
-            if not d:
-                continue
-            b, t = np.asarray(d[0].box, float), np.asarray(sc.ledge.box, float)
+        for sc, b, prior in xs_train.detector_scenes(seed, range(n)):
+            b, t = np.asarray(b, float), np.asarray(sc.ledge.box, float)
             box = {"det": b, "true": t}.get(mode)
             if box is None:
                 box = b + float(mode[3:]) * (t - b)
             ious.append(iou(b, t))
-            yield sc, tuple(box), d[0].angle_deg
+            yield sc, tuple(box), prior
 
     rows = rr._estimate_rows(scenes(), cfg, k)
     rule = default_cross_section_model().rule
