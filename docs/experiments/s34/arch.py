@@ -5,7 +5,7 @@ verifier combines its networks with its own); to ask whether the verifier's netw
 its data, limits it.
 
 usage: python arch.py CACHE.npz COMPANION.pt C1,C2,C3 HIDDEN EPOCHS SEED OUT.npz
-(the shipped layout: 16,32,64 64; each run on one thread)
+(the shipped layout: 16,32,64 64; one thread, THREADS=N for more)
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from ledgepose.verifier import PatchPoseVerifier, load_verifier
 def main() -> None:
     cache, comp_file, chans, hidden, epochs, seed, out = sys.argv[1:8]
     chans = tuple(int(c) for c in chans.split(","))
-    torch.set_num_threads(1)
+    torch.set_num_threads(int(os.environ.get("THREADS", 1)))
     with np.load(cache) as z:
         tr = {k[3:]: z[k][:int(os.environ.get("LIMIT", 10**9))]  # LIMIT: a quick check
               for k in ("tr_features", "tr_patch", "tr_label")}
