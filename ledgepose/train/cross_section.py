@@ -129,18 +129,24 @@ def _search_rows(scenes: Any, cfg: Any, k: int) -> list[tuple]:
 
 
 def _true_box_rows(seed: int, indices: list[int], k: int) -> list[tuple]:
-    from ledgepose.geometry import GeometryConfig, SearchConfig
+    from ledgepose.geometry import GeometryConfig
 
-    cfg = GeometryConfig(alternatives=k, cross_section=False,
-                         search=SearchConfig(alternative_max_gap=np.inf))
-    return _search_rows(true_box_scenes(seed, indices), cfg, k)
+    return _search_rows(true_box_scenes(seed, indices),
+                        all_pairs_config(GeometryConfig(), k, cross_section=False), k)
 
 
 def _detector_rows(seed: int, indices: list[int], k: int) -> list[tuple]:
-    g = candidates_estimator().geometry_config
-    cfg = replace(g, alternatives=k, cross_section=False,
-                  search=replace(g.search, alternative_max_gap=np.inf))
-    return _search_rows(detector_scenes(seed, indices), cfg, k)
+    return _search_rows(detector_scenes(seed, indices),
+                        all_pairs_config(candidates_estimator().geometry_config, k,
+                                         cross_section=False), k)
+
+
+def all_pairs_config(base: Any, k: int, **fields: Any) -> Any:
+    """``base`` (a :class:`ledgepose.geometry.GeometryConfig`) measuring the pair search's
+    best ``k`` pairs however far their scores fall below the first (as the trainers'
+    searches do), with ``fields`` changed too."""
+    return replace(base, alternatives=k,
+                   search=replace(base.search, alternative_max_gap=np.inf), **fields)
 
 
 def collect_rows(true_fn: Any, detector_fn: Any, n: int, seed: int, kind: str,

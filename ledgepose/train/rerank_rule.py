@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -69,20 +68,22 @@ def _estimate_rows(scenes: Any, cfg: Any, k: int) -> list[tuple]:
 
 
 def _true_rows(seed: int, indices: list[int], k: int) -> list[tuple]:
-    from ledgepose.geometry import GeometryConfig, SearchConfig
-    from ledgepose.train.cross_section import true_box_scenes
+    from ledgepose.geometry import GeometryConfig
+    from ledgepose.train.cross_section import all_pairs_config, true_box_scenes
 
-    cfg = GeometryConfig(alternatives=k, cross_section_candidates=k,
-                         search=SearchConfig(alternative_max_gap=np.inf))
+    cfg = all_pairs_config(GeometryConfig(), k, cross_section_candidates=k)
     return _estimate_rows(true_box_scenes(seed, indices), cfg, k)
 
 
 def _detector_rows(seed: int, indices: list[int], k: int) -> list[tuple]:
-    from ledgepose.train.cross_section import candidates_estimator, detector_scenes
+    from ledgepose.train.cross_section import (
+        all_pairs_config,
+        candidates_estimator,
+        detector_scenes,
+    )
 
-    g = candidates_estimator().geometry_config
-    cfg = replace(g, alternatives=k, cross_section_candidates=k,
-                  search=replace(g.search, alternative_max_gap=np.inf))
+    cfg = all_pairs_config(candidates_estimator().geometry_config, k,
+                           cross_section_candidates=k)
     return _estimate_rows(detector_scenes(seed, indices), cfg, k)
 
 
