@@ -35,3 +35,23 @@ def test_auto_measures_and_restores_the_model():
         assert torch.equal(v, before[k]), k
     assert all(p.grad is None for p in net.parameters()) and not net.training
     assert set(measure_autocast(net, (1, 3, 8, 8), steps=1)) == {"fp32", "bf16"}
+
+
+class _TwoInputs(torch.nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.conv = torch.nn.Conv2d(2, 4, 3, padding=1)
+        self.fc = torch.nn.Linear(4 + 5, 1)
+
+    def forward(self, x, feats):
+        return self.fc(torch.cat([self.conv(x).mean((2, 3)), feats], 1))
+
+
+def test_extra_inputs_are_passed_after_the_image():
+    net = _TwoInputs()
+    logs = []
+    use, t = choose_bf16("auto", net, (3, 2, 8, 8), logs.append, extra=(torch.zeros(3, 5),))
+    assert use == (t["bf16"] < 0.95 * t["fp32"]) and len(logs) == 1
+    assert all(p.grad is None for p in net.parameters())
+    with pytest.raises(TypeError):   # without the features the model cannot run
+        measure_autocast(net, (3, 2, 8, 8), steps=1)

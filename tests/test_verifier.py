@@ -712,17 +712,46 @@ def test_fit_patch_verifier_learns_from_the_patch_and_workers_change_nothing():
     from ledgepose.train.pose_verifier import choose_threshold, fit_patch_verifier, rates_at
 
     tr, va = _toy_patches(_toy(300, 0), 2), _toy_patches(_toy(200, 1), 3)
-    v = fit_patch_verifier(tr, members=2, epochs=6, progress=False)
-    s = v(va["features"], va["patch"])
     right = (va["label"][0::2] & va["positive"]).sum() / va["positive"].sum()
-    success, false = rates_at(s, va, choose_threshold(s, va, 0.02))
-    assert false <= 0.02 and success >= 0.9 * right
-    v2 = fit_patch_verifier(tr, members=2, epochs=6, progress=False, workers=2)
-    np.testing.assert_allclose(v2(va["features"], va["patch"]), s, rtol=1e-5)
+    for bf16 in ("off", "on"):   # float32 and bfloat16 autocast both learn it
+        v = fit_patch_verifier(tr, members=2, epochs=6, progress=False, bf16=bf16)
+        s = v(va["features"], va["patch"])
+        success, false = rates_at(s, va, choose_threshold(s, va, 0.02))
+        assert false <= 0.02 and success >= 0.9 * right, bf16
+        v2 = fit_patch_verifier(tr, members=2, epochs=6, progress=False, workers=2,
+                                bf16=bf16)
+        np.testing.assert_allclose(v2(va["features"], va["patch"]), s, rtol=1e-5)
     with pytest.raises(ValueError, match="patches=True"):
         fit_patch_verifier(_toy(20, 0))
     with pytest.raises(ValueError, match="members"):
         fit_patch_verifier(tr, members=0)
+
+
+def test_fit_patch_verifier_builds_the_widths_it_is_given(tmp_path):
+    import torch
+    from ledgepose.train.pose_verifier import fit_patch_verifier
+    from ledgepose.verifier import PatchPoseVerifier
+
+    tr = _toy_patches(_toy(60, 0), 2)
+    v = fit_patch_verifier(tr, members=1, epochs=1, progress=False, channels=(4, 6, 10),
+                           hidden=12, bf16="off")
+    net = v.nets[0]
+    assert net.config["channels"] == [4, 6, 10] and net.config["hidden"] == 12
+    assert [m.out_channels for m in net.conv if isinstance(m, torch.nn.Conv2d)] == [4, 6, 10]
+    # the weights are written contiguous (fitted channels-last) and load to the same scores
+    assert all(t.is_contiguous() for t in net.state_dict().values())
+    v.save(tmp_path / "n.pt")
+    back = PatchPoseVerifier.load(tmp_path / "n.pt")
+    assert back.nets[0].config == net.config
+    np.testing.assert_allclose(back(tr["features"], tr["patch"]),
+                               v(tr["features"], tr["patch"]), rtol=1e-6)
+    for bad in ((4, 6), (4, 0, 10)):
+        with pytest.raises(ValueError, match="three positive widths"):
+            fit_patch_verifier(tr, members=1, epochs=1, channels=bad)
+    with pytest.raises(ValueError, match="hidden positive"):
+        fit_patch_verifier(tr, members=1, epochs=1, hidden=0)
+    with pytest.raises(ValueError, match="bf16 must be one of"):
+        fit_patch_verifier(tr, members=1, epochs=1, bf16="fast")
 
 
 def test_train_cli_patch_fits_ships_a_torch_file_and_replaces_the_json(tmp_path, capsys,
@@ -924,6 +953,17 @@ def test_train_cli_patch_reads_the_wide_patch_unless_no_wide(tmp_path, capsys):
                 "--out", str(out)]) == 0
     v = PatchPoseVerifier.load(out)
     assert len(v.contexts) == 1 and v.nets[0].config["in_channels"] == 1
+    # the networks' widths, and what is wrong with bad ones
+    assert cli([*base, "--patch", "--patch-epochs", "1", "--patch-members", "1",
+                "--patch-channels", "4,6,8", "--patch-hidden", "10", "--bf16", "off",
+                "--out", str(out)]) == 0
+    v = PatchPoseVerifier.load(out)
+    assert v.nets[0].config["channels"] == [4, 6, 8] and v.nets[0].config["hidden"] == 10
+    capsys.readouterr()
+    for bad in (["--patch-channels", "4,6"], ["--patch-channels", "4,x,8"],
+                ["--patch-channels", "4,0,8"], ["--patch-hidden", "0"]):
+        assert cli([*base, "--patch", *bad]) == 2, bad
+        assert "--patch-channels must be three positive integers" in capsys.readouterr().out
 
 
 def test_a_threshold_chosen_after_the_fit_is_listed_with_how_it_was_chosen(tmp_path):

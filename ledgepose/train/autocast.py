@@ -18,11 +18,12 @@ __all__ = ["BF16_MODES", "measure_autocast", "choose_bf16"]
 BF16_MODES = ("auto", "on", "off")
 
 
-def measure_autocast(model: torch.nn.Module, shape: Sequence[int], steps: int = 3
-                     ) -> dict[str, float]:
+def measure_autocast(model: torch.nn.Module, shape: Sequence[int], steps: int = 3,
+                     extra: Sequence[torch.Tensor] = ()) -> dict[str, float]:
     """Seconds per training step (forward + backward) in fp32 and bf16 autocast, best of
-    ``steps`` after one warm-up, on random channels-last input of ``shape`` ``(B, C, H, W)``;
-    the model's weights and gradients are restored."""
+    ``steps`` after one warm-up, on random channels-last input of ``shape`` ``(B, C, H, W)``
+    (``extra``: further inputs passed after it, e.g. a feature vector per row); the model's
+    weights and gradients are restored."""
     state = {k: v.clone() for k, v in model.state_dict().items()}
     was_training = model.training
     model.train()
@@ -33,7 +34,7 @@ def measure_autocast(model: torch.nn.Module, shape: Sequence[int], steps: int = 
         for _ in range(steps + 1):
             t0 = time.perf_counter()
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=mode == "bf16"):
-                y = model(x)
+                y = model(x, *extra)
             y.float().square().mean().backward()
             times.append(time.perf_counter() - t0)
         out[mode] = min(times[1:])
@@ -44,9 +45,11 @@ def measure_autocast(model: torch.nn.Module, shape: Sequence[int], steps: int = 
 
 
 def choose_bf16(mode: str | bool, model: torch.nn.Module, shape: Sequence[int],
-                log: Callable[[str], None] = print) -> tuple[bool, dict[str, float]]:
+                log: Callable[[str], None] = print, extra: Sequence[torch.Tensor] = ()
+                ) -> tuple[bool, dict[str, float]]:
     """Resolve a ``bf16`` setting: ``"on"`` / ``True``, ``"off"`` / ``False``, or ``"auto"``
-    (bf16 when :func:`measure_autocast` times it at least 5 % faster; logged).
+    (bf16 when :func:`measure_autocast` times it at least 5 % faster, with ``extra`` the
+    model's further inputs; logged).
 
     Returns:
         ``(use_bf16, timings)`` (timings empty unless measured).
@@ -60,7 +63,7 @@ def choose_bf16(mode: str | bool, model: torch.nn.Module, shape: Sequence[int],
         raise ValueError(f"bf16 must be one of {BF16_MODES}, got {mode!r}")
     if mode != "auto":
         return mode == "on", {}
-    t = measure_autocast(model, shape)
+    t = measure_autocast(model, shape, extra=extra)
     use = t["bf16"] < 0.95 * t["fp32"]
     log(f"autocast check: fp32 {t['fp32']:.3f} s/step, bf16 {t['bf16']:.3f} s/step "
         f"(input {tuple(shape)}) -> {'bf16' if use else 'fp32'}")

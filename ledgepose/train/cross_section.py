@@ -37,23 +37,24 @@ from typing import Any
 import numpy as np
 import torch
 
+# the pipeline bench's success criterion and its 382 x 288 presets (the three Optris lenses)
+from ledgepose.bench.pipeline import _PRESETS_382 as _PRESETS
+from ledgepose.bench.pipeline import pose_is_right
+
 __all__ = ["collect", "collect_rows", "cached_sets", "collected_sets", "true_box_scenes",
            "detector_scenes", "candidates_estimator",
            "add_scene_set_arguments", "scene_set_error", "fit", "rank_scores", "choose_rank_weight",
            "cli"]
 
-_ORIENT_TOL_DEG = 2.0
-_WIDTH_TOL = 0.10
 _CHUNK = 40
-_PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80")
 _RANK_WEIGHTS = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
 _EST: Any = None
 
 
 def _right(pose: Any, truth: Any) -> bool:
-    d = abs((pose.orientation_deg - truth.orientation_deg + 90.0) % 180.0 - 90.0)
-    return bool(d < _ORIENT_TOL_DEG and abs(pose.width_m - truth.width_m) / truth.width_m
-                < _WIDTH_TOL)
+    """:func:`ledgepose.bench.pipeline.pose_is_right` of a pose and a scene's ledge."""
+    return pose_is_right(pose.orientation_deg, pose.width_m, truth.orientation_deg,
+                         truth.width_m)
 
 
 def _row(sc: Any, pose: Any, dbg: dict[str, Any], k: int) -> tuple | None:

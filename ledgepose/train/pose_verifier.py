@@ -1,7 +1,8 @@
 """Training of the pose verifier (:mod:`ledgepose.verifier`).
 
 ``ledgepose train pose-verifier [--n N --negatives M --seed S] [--val-n ...] [--members K]
-[--patch [--no-wide] [--patch-members P] [--patch-epochs E]] [--alternatives K] [--workers W]
+[--patch [--no-wide] [--patch-members P] [--patch-epochs E] [--patch-channels C1,C2,C3]
+[--patch-hidden H] [--bf16 auto|on|off]] [--alternatives K] [--workers W]
 [--cache F.npz] [--out F]``:
 
 1. renders ``N`` frames with a ledge and ``M`` without (``render_scene(S + i)``, every
@@ -46,6 +47,7 @@ import torch
 
 # a pose is right by the pipeline bench's criterion (orientation and width tolerances)
 from ledgepose.bench.pipeline import pose_is_right
+from ledgepose.train.autocast import BF16_MODES, choose_bf16
 
 __all__ = ["collect", "fit_verifier", "fit_patch_verifier", "frame_picks", "rates_at",
            "choose_threshold", "threshold_for", "cli"]
@@ -204,7 +206,8 @@ def fit_patch_verifier(data: dict[str, np.ndarray], members: int = 3, epochs: in
                        lr: float = 2e-3, weight_decay: float = 1e-3, batch: int = 256,
                        seed: int = 0, workers: int = 1, meta: dict[str, Any] | None = None,
                        progress: bool = True, companion: Any = None,
-                       contexts: Any = None) -> Any:
+                       contexts: Any = None, channels: tuple[int, int, int] = (16, 32, 64),
+                       hidden: int = 64, bf16: str | bool = "auto") -> Any:
     """A :class:`ledgepose.verifier.PatchPoseVerifier` fitted to collected poses with
     patches (``collect(..., patches=True)``): ``members`` networks (seeds ``seed``, ``seed +
     1``, ...), each by AdamW with a one-cycle schedule (peak ``lr``) on the logistic loss
@@ -212,8 +215,14 @@ def fit_patch_verifier(data: dict[str, np.ndarray], members: int = 3, epochs: in
     spawned processes fit members side by side (the same networks as one process);
     ``companion`` (a feature verifier, :func:`fit_verifier`) is combined with them (see
     :class:`ledgepose.verifier.PatchPoseVerifier`). ``contexts``: the strip contexts the
-    patches were collected at (one channel each; default the strip patch's alone). The
-    threshold stays 0.5 until :func:`choose_threshold`."""
+    patches were collected at (one channel each; default the strip patch's alone).
+    ``channels`` / ``hidden``: each network's convolution and fully connected widths
+    (:class:`ledgepose.models.pose_verifier.PoseVerifierNet`; the shipped 16, 32, 64 and
+    64). The patches run channels-last (1.7x faster a step than contiguous on one core,
+    the same arithmetic); ``bf16``: bfloat16 autocast of the forward passes, ``"auto"``
+    (timed on one batch, :func:`ledgepose.train.autocast.choose_bf16`; 1.6x faster again
+    with AMX), ``"on"`` or ``"off"``. The threshold stays 0.5 until
+    :func:`choose_threshold`."""
     from ledgepose.models.pose_verifier import PoseVerifierNet
     from ledgepose.verifier import STRIP_CONTEXT, PatchPoseVerifier
 
@@ -228,8 +237,19 @@ def fit_patch_verifier(data: dict[str, np.ndarray], members: int = 3, epochs: in
                          f"context(s) were given")
     x = data["features"].astype(np.float64)
     mean, std = x.mean(0), x.std(0) + 1e-9
+    channels = tuple(int(c) for c in channels)
+    if len(channels) != 3 or min(channels) < 1 or int(hidden) < 1:
+        raise ValueError(f"channels must be three positive widths and hidden positive, got "
+                         f"{channels} and {hidden}")
+    probe = PoseVerifierNet(x.shape[1], channels, int(hidden), in_channels=chans
+                            ).to(memory_format=torch.channels_last)
+    use_bf16, _ = choose_bf16(bf16, probe, (min(batch, len(x)), chans,
+                                            *data["patch"].shape[-2:]),
+                              extra=(torch.zeros(min(batch, len(x)), x.shape[1]),),
+                              log=print if progress else lambda _m: None)
     jobs = [(x, data["patch"], data["label"], mean, std, epochs, lr, weight_decay, batch,
-             seed + m, progress and workers <= 1) for m in range(members)]
+             seed + m, progress and workers <= 1, channels, int(hidden), use_bf16)
+            for m in range(members)]
     if workers > 1:
         from ledgepose.workers import spawn_map
 
@@ -248,7 +268,9 @@ def fit_patch_verifier(data: dict[str, np.ndarray], members: int = 3, epochs: in
 
 def _fit_patch_member(x: np.ndarray, patch: np.ndarray, label: np.ndarray, mean: np.ndarray,
                       std: np.ndarray, epochs: int, lr: float, weight_decay: float,
-                      batch: int, seed: int, progress: bool) -> tuple[dict, dict]:
+                      batch: int, seed: int, progress: bool,
+                      channels: tuple[int, int, int] = (16, 32, 64), hidden: int = 64,
+                      bf16: bool = False) -> tuple[dict, dict]:
     """One network of :func:`fit_patch_verifier`: ``(config, state_dict)``."""
     from ledgepose.models.pose_verifier import PoseVerifierNet
     from ledgepose.verifier import standardize_patches
@@ -258,7 +280,8 @@ def _fit_patch_member(x: np.ndarray, patch: np.ndarray, label: np.ndarray, mean:
     feats = torch.tensor((x - mean) / std, dtype=torch.float32)
     pt = torch.from_numpy(standardize_patches(patch))
     y = torch.tensor(np.asarray(label, np.float32))
-    net = PoseVerifierNet(feats.shape[1], in_channels=pt.shape[1])
+    net = PoseVerifierNet(feats.shape[1], channels, hidden, in_channels=pt.shape[1]
+                          ).to(memory_format=torch.channels_last)
     opt = torch.optim.AdamW(net.parameters(), lr, weight_decay=weight_decay)  # lr: OneCycle's
     per_epoch = (len(y) + batch - 1) // batch
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, lr, total_steps=epochs * per_epoch)
@@ -271,8 +294,9 @@ def _fit_patch_member(x: np.ndarray, patch: np.ndarray, label: np.ndarray, mean:
             p = pt[idx]
             flip = torch.rand(len(idx), generator=g) < 0.5   # along the edges: same pose
             p = torch.where(flip[:, None, None, None], p.flip(3), p)
-            loss = torch.nn.functional.binary_cross_entropy_with_logits(net(p, feats[idx]),
-                                                                        y[idx])
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                logit = net(p.contiguous(memory_format=torch.channels_last), feats[idx])
+            loss = torch.nn.functional.binary_cross_entropy_with_logits(logit.float(), y[idx])
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -281,7 +305,7 @@ def _fit_patch_member(x: np.ndarray, patch: np.ndarray, label: np.ndarray, mean:
             print(f"  network seed {seed}: epoch {ep + 1}/{epochs}, loss {loss.item():.3f}, "
                   f"{time.time() - t0:.0f} s", flush=True)
     net.eval()
-    return net.config, {k: v.detach().clone() for k, v in net.state_dict().items()}
+    return net.config, {k: v.detach().contiguous().clone() for k, v in net.state_dict().items()}
 
 
 def frame_picks(score: np.ndarray, data: dict[str, np.ndarray]
@@ -361,6 +385,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--patch-members", type=int, default=4,
                    help="patch networks averaged; the --members perceptrons are combined "
                         "with them (geometric mean of the two probabilities)")
+    p.add_argument("--patch-channels", default="16,32,64", metavar="C1,C2,C3",
+                   help="widths of each patch network's three convolutions")
+    p.add_argument("--patch-hidden", type=int, default=64,
+                   help="width of each patch network's fully connected layer")
+    p.add_argument("--bf16", choices=BF16_MODES, default="auto",
+                   help="bfloat16 autocast while fitting the patch networks: auto (timed on one "
+                        "batch at the start; 1.6x faster a step with AMX), on or off")
     p.add_argument("--wide", action=argparse.BooleanOptionalAction, default=None,
                    help="with --patch (on by default there, as shipped): the networks also "
                         "read each pose's wide patch (6 w + 24 px of context beyond each "
@@ -478,6 +509,16 @@ def cli(argv: list[str]) -> int:
         print(f"ledgepose train pose-verifier: --patch-epochs and --patch-members must be at "
               f"least 1, got {args.patch_epochs} and {args.patch_members}")
         return 2
+    try:
+        args.patch_channels = tuple(int(c) for c in args.patch_channels.split(","))
+    except ValueError:
+        args.patch_channels = ()
+    if len(args.patch_channels) != 3 or min(args.patch_channels) < 1 or args.patch_hidden < 1:
+        print(f"ledgepose train pose-verifier: --patch-channels must be three positive "
+              f"integers such as 16,32,64 and --patch-hidden positive, got "
+              f"{','.join(map(str, args.patch_channels)) or 'not three integers'} and "
+              f"{args.patch_hidden}")
+        return 2
     if args.wide is not None and not args.patch:
         print("ledgepose train pose-verifier: --wide / --no-wide need --patch (the wide patch "
               "is read by the patch networks)")
@@ -521,7 +562,8 @@ def cli(argv: list[str]) -> int:
         meta["patch_members"] = args.patch_members
         ver = fit_patch_verifier(tr, members=args.patch_members, epochs=args.patch_epochs,
                                  workers=args.workers, meta=meta, companion=ver,
-                                 contexts=_contexts(args))
+                                 contexts=_contexts(args), channels=args.patch_channels,
+                                 hidden=args.patch_hidden, bf16=args.bf16)
         v_score = ver(va["features"], va["patch"])
     else:
         v_score = ver(va["features"])
