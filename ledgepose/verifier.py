@@ -500,6 +500,8 @@ class PatchPoseVerifier:
 
         torch.save({"kind": "pose_patch_verifier", "features": list(FEATURES),
                     "patch_hw": list(PATCH_HW), "config": self.nets[0].config,
+                    # each network's own layout (the networks of one file may differ)
+                    "configs": [net.config for net in self.nets],
                     "state_dicts": [net.state_dict() for net in self.nets],
                     "mean": self.mean.tolist(), "std": self.std.tolist(),
                     "threshold": self.threshold, "meta": self.meta,
@@ -516,9 +518,13 @@ class PatchPoseVerifier:
 
         d = read_torch_kind(path, "pose_patch_verifier", "patch pose verifier", FEATURES,
                             PATCH_HW)
-        cfg = d["config"]
+        # files written before each network's layout was kept hold the first's alone
+        configs = d.get("configs") or [d["config"]] * len(d["state_dicts"])
+        if len(configs) != len(d["state_dicts"]):
+            raise ValueError(f"{path}: {len(configs)} network layouts for "
+                             f"{len(d['state_dicts'])} networks")
         nets = []
-        for sd in d["state_dicts"]:
+        for cfg, sd in zip(configs, d["state_dicts"], strict=True):
             net = PoseVerifierNet(cfg["n_features"], tuple(cfg["channels"]), cfg["hidden"],
                                   cfg.get("dropout", 0.1), cfg.get("in_channels", 1))
             net.load_state_dict(sd)
@@ -571,6 +577,8 @@ def ship_verifier(path: str | Path, out_dir: str | Path | None = None) -> Path:
         fields["patch_hw"] = list(PATCH_HW)
         fields["contexts"] = [list(c) for c in verifier.contexts]
         fields["network"] = verifier.nets[0].config
+        if any(net.config != verifier.nets[0].config for net in verifier.nets):
+            fields["networks"] = [net.config for net in verifier.nets]
         fields["companion_members"] = None if verifier.companion is None \
             else verifier.companion.members
     fields.update({"training": verifier.meta.get("command"),

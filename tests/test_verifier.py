@@ -575,6 +575,43 @@ def test_patch_verifier_file_round_trip_mean_of_members_and_errors(tmp_path):
         _patch_verifier(threshold=2.0)
 
 
+def test_networks_of_different_widths_in_one_file_round_trip_and_ship(tmp_path):
+    import torch
+    from ledgepose.models.pose_verifier import PoseVerifierNet
+
+    import ledgepose.weights
+    from ledgepose.verifier import PATCH_HW, PatchPoseVerifier, load_verifier, ship_verifier
+
+    v = _patch_verifier()
+    torch.manual_seed(5)
+    wide = PoseVerifierNet(len(FEATURES), (8, 12, 20), 24).eval()
+    mixed = PatchPoseVerifier([*v.nets, wide], v.mean, v.std, 0.6)
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(4, len(FEATURES)))
+    p = rng.normal(size=(4, *PATCH_HW)).astype(np.float32)
+    path = tmp_path / "mixed.pt"
+    mixed.save(path)
+    back = load_verifier(path)
+    assert [n.config["channels"] for n in back.nets] == \
+        [n.config["channels"] for n in mixed.nets] and back.nets[-1].config["hidden"] == 24
+    np.testing.assert_allclose(back(x, p), mixed(x, p), rtol=1e-6)
+    wdir = tmp_path / "w"
+    wdir.mkdir()
+    shutil.copyfile(ledgepose.weights.weights_dir() / "manifest.json", wdir / "manifest.json")
+    ship_verifier(path, wdir)
+    entry = json.loads((wdir / "manifest.json").read_text())["pose_verifier"]
+    assert [n["channels"] for n in entry["networks"]][-1] == [8, 12, 20]
+    # a file of the earlier layout (one config for all) still loads; a count mismatch is named
+    d = torch.load(path, weights_only=True)
+    old = dict(d, state_dicts=d["state_dicts"][:-1])
+    del old["configs"]
+    torch.save(old, path)
+    assert load_verifier(path).members == len(v.nets)
+    torch.save(dict(d, configs=d["configs"][:1]), path)
+    with pytest.raises(ValueError, match="1 network layouts for 3 networks"):
+        load_verifier(path)
+
+
 class _RecordingPatch(_Recording):
     """A patch verifier double: records the features and the patch."""
 
@@ -729,6 +766,7 @@ def test_fit_patch_verifier_learns_from_the_patch_and_workers_change_nothing():
 
 def test_fit_patch_verifier_builds_the_widths_it_is_given(tmp_path):
     import torch
+
     from ledgepose.train.pose_verifier import fit_patch_verifier
     from ledgepose.verifier import PatchPoseVerifier
 
