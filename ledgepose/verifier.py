@@ -524,10 +524,15 @@ class PatchPoseVerifier:
             raise ValueError(f"{path}: {len(configs)} network layouts for "
                              f"{len(d['state_dicts'])} networks")
         nets = []
-        for cfg, sd in zip(configs, d["state_dicts"], strict=True):
+        for i, (cfg, sd) in enumerate(zip(configs, d["state_dicts"], strict=True)):
             net = PoseVerifierNet(cfg["n_features"], tuple(cfg["channels"]), cfg["hidden"],
                                   cfg.get("dropout", 0.1), cfg.get("in_channels", 1))
-            net.load_state_dict(sd)
+            try:
+                net.load_state_dict(sd)
+            except RuntimeError as exc:
+                lines = str(exc).splitlines()   # torch's first line names only the class
+                raise ValueError(f"{path}: network {i + 1}'s weights do not fit its layout "
+                                 f"{cfg}: {lines[-1].strip()}") from None
             nets.append(net)
         comp = d.get("companion")
         try:

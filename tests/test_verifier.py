@@ -610,6 +610,10 @@ def test_networks_of_different_widths_in_one_file_round_trip_and_ship(tmp_path):
     torch.save(dict(d, configs=d["configs"][:1]), path)
     with pytest.raises(ValueError, match="1 network layouts for 3 networks"):
         load_verifier(path)
+    # weights that do not fit the layout given for them: named, not torch's RuntimeError
+    torch.save(dict(d, configs=[d["configs"][0]] * 3), path)
+    with pytest.raises(ValueError, match=r"mixed.pt: network 3's weights do not fit"):
+        load_verifier(path)
 
 
 class _RecordingPatch(_Recording):
