@@ -218,10 +218,10 @@ def fit_patch_verifier(data: dict[str, np.ndarray], members: int = 3, epochs: in
     patches were collected at (one channel each; default the strip patch's alone).
     ``channels`` / ``hidden``: each network's convolution and fully connected widths
     (:class:`ledgepose.models.pose_verifier.PoseVerifierNet`; the shipped 16, 32, 64 and
-    64). The patches run channels-last (1.7x faster a step than contiguous on one core,
-    the same arithmetic); ``bf16``: bfloat16 autocast of the forward passes, ``"auto"``
-    (timed on one batch, :func:`ledgepose.train.autocast.choose_bf16`; 1.6x faster again
-    with AMX), ``"on"`` or ``"off"``. The threshold stays 0.5 until
+    64). The patches run channels-last (1.2-1.7x faster a step than contiguous on one core
+    here, the same arithmetic); ``bf16``: bfloat16 autocast of the forward passes,
+    ``"auto"`` (timed on one batch, :func:`ledgepose.train.autocast.choose_bf16`; 1.6-2x
+    faster again with AMX), ``"on"`` or ``"off"``. The threshold stays 0.5 until
     :func:`choose_threshold`."""
     from ledgepose.models.pose_verifier import PoseVerifierNet
     from ledgepose.verifier import STRIP_CONTEXT, PatchPoseVerifier
@@ -391,7 +391,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="width of each patch network's fully connected layer")
     p.add_argument("--bf16", choices=BF16_MODES, default="auto",
                    help="bfloat16 autocast while fitting the patch networks: auto (timed on one "
-                        "batch at the start; 1.6x faster a step with AMX), on or off")
+                        "batch at the start; 1.6-2x faster a step with AMX), on or off")
     p.add_argument("--wide", action=argparse.BooleanOptionalAction, default=None,
                    help="with --patch (on by default there, as shipped): the networks also "
                         "read each pose's wide patch (6 w + 24 px of context beyond each "
