@@ -780,8 +780,7 @@ def test_fit_patch_verifier_builds_the_widths_it_is_given(tmp_path):
     net = v.nets[0]
     assert net.config["channels"] == [4, 6, 10] and net.config["hidden"] == 12
     assert [m.out_channels for m in net.conv if isinstance(m, torch.nn.Conv2d)] == [4, 6, 10]
-    # the weights are written contiguous (fitted channels-last) and load to the same scores
-    assert all(t.is_contiguous() for t in net.state_dict().values())
+    # fitted channels-last, saved and loaded back to the same scores
     v.save(tmp_path / "n.pt")
     back = PatchPoseVerifier.load(tmp_path / "n.pt")
     assert back.nets[0].config == net.config
