@@ -525,8 +525,7 @@ class PatchPoseVerifier:
                              f"{len(d['state_dicts'])} networks")
         nets = []
         for i, (cfg, sd) in enumerate(zip(configs, d["state_dicts"], strict=True)):
-            net = PoseVerifierNet(cfg["n_features"], tuple(cfg["channels"]), cfg["hidden"],
-                                  cfg.get("dropout", 0.1), cfg.get("in_channels", 1))
+            net = PoseVerifierNet.from_config(cfg)
             try:
                 net.load_state_dict(sd)
             except RuntimeError as exc:

@@ -61,6 +61,13 @@ class PoseVerifierNet(nn.Module):
         self.head = nn.Sequential(nn.Linear(c3 + int(n_features), int(hidden)), nn.ReLU(),
                                   nn.Dropout(float(dropout)), nn.Linear(int(hidden), 1))
 
+    @classmethod
+    def from_config(cls, config: dict) -> PoseVerifierNet:
+        """A network of the layout :attr:`config` describes (untrained); ``dropout`` and
+        ``in_channels`` default to 0.1 and 1, as files written before they were kept."""
+        return cls(config["n_features"], tuple(config["channels"]), config["hidden"],
+                   config.get("dropout", 0.1), config.get("in_channels", 1))
+
     def forward(self, patches: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         """``(B, C, rows, cols)`` (or ``(B, rows, cols)`` for one channel) normalised
         patches + ``(B, F)`` normalised features -> ``(B,)`` logits."""

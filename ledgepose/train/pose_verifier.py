@@ -258,8 +258,7 @@ def fit_patch_verifier(data: dict[str, np.ndarray], members: int = 3, epochs: in
         states = [_fit_patch_member(*job) for job in jobs]
     nets = []
     for cfg, sd in states:
-        net = PoseVerifierNet(cfg["n_features"], tuple(cfg["channels"]), cfg["hidden"],
-                              cfg["dropout"], cfg["in_channels"])
+        net = PoseVerifierNet.from_config(cfg)
         net.load_state_dict(sd)
         nets.append(net)
     return PatchPoseVerifier(nets, mean, std, meta=meta, companion=companion,
@@ -305,7 +304,7 @@ def _fit_patch_member(x: np.ndarray, patch: np.ndarray, label: np.ndarray, mean:
             print(f"  network seed {seed}: epoch {ep + 1}/{epochs}, loss {loss.item():.3f}, "
                   f"{time.time() - t0:.0f} s", flush=True)
     net.eval()
-    return net.config, {k: v.detach().contiguous().clone() for k, v in net.state_dict().items()}
+    return net.config, {k: v.detach().clone() for k, v in net.state_dict().items()}
 
 
 def frame_picks(score: np.ndarray, data: dict[str, np.ndarray]
