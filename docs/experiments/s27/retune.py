@@ -38,25 +38,34 @@ def counts(data, t: float) -> str:
             f"{int((~pos).sum())} ({100 * (keep & ~pos).sum() / (~pos).sum():.1f} %)")
 
 
-def main() -> None:
-    max_false = float(sys.argv[1])
-    tune, held = load(sys.argv[2]), load(sys.argv[3])
+def retune(max_false: float, ver, tuning: str, held_out: str, out: str | None,
+           script: str, args: list[str], whose: str) -> None:
+    """Choose ``ver``'s threshold on the TUNING files, count it there and on the HELDOUT
+    files beside its own, and with ``out`` write ``ver`` there with it (``script`` and
+    ``args``: the command kept in its meta; ``whose``: how the printout names the old
+    threshold)."""
+    tune, held = load(tuning), load(held_out)
     t = threshold_for(tune[1][~tune[0]], max_false)  # the trainer's rule
-    ver = default_verifier()
-    print(f"threshold {t:.4f} (the shipped verifier's: {ver.threshold:.4f})")
+    print(f"threshold {t:.4f} ({whose}: {ver.threshold:.4f})")
     for name, data in (("tuning", tune), ("held out", held)):
         print(f"  {name}: at {t:.4f} {counts(data, t)}; at {ver.threshold:.4f} "
               f"{counts(data, ver.threshold)}")
-    if len(sys.argv) > 4:
+    if out:
         ver.meta["threshold_choice"] = {
             "max_false": max_false, "threshold": t, "previous": ver.threshold,
             "frames": "pipeline bench frames of the 382x288 presets, every pose returned "
                       "(seeds 800000 and 950000, 300 + 300 each)",
-            "command": "python docs/experiments/s27/retune.py " + " ".join(sys.argv[1:]),
+            "command": f"python {script} " + " ".join(args),
             "tuning": counts(tune, t), "held_out": counts(held, t)}
         ver.threshold = t
-        ver.save(sys.argv[4])
-        print(f"wrote {sys.argv[4]}")
+        ver.save(out)
+        print(f"wrote {out}")
+
+
+def main() -> None:
+    retune(float(sys.argv[1]), default_verifier(), sys.argv[2], sys.argv[3],
+           sys.argv[4] if len(sys.argv) > 4 else None, "docs/experiments/s27/retune.py",
+           sys.argv[1:], "the shipped verifier's")
 
 
 if __name__ == "__main__":
