@@ -70,7 +70,7 @@ def _finish(crop: np.ndarray, lines: np.ndarray, origin: np.ndarray, box: tuple[
     und = raw if camera is None else undistort_pixels(raw.reshape(4, 2), camera).reshape(2, 4)
     pair = LedgePair(pair.edges, pair.index, 1.0, pair.width_px, pair.orientation_deg)
     sig = torch.full((2,), cfg.unrefined_sigma_px, dtype=torch.float64)
-    return _poses(box, [pair], und[None], sig[None], camera, alt, attitude_deg)[0]
+    return _poses(box, [pair], und[None], sig[None], camera, alt, attitude_deg, cfg)[0][0]
 
 
 def paper_baseline(frame: Any, box: Any, camera: Any = None, altitude_m: float | None = None,

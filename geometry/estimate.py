@@ -53,6 +53,23 @@ class GeometryConfig:
             (seed 0: 84.4 -> 85.4 %, orientation failures 16 -> 5;
             ``docs/experiments/s22/refine_guard.py``). ``math.inf``: no guard.
         unrefined_sigma_px: endpoint noise assumed for unrefined edges (uncertainty only).
+        sigma_endpoint_scale: the pose's sigmas take each edge endpoint's noise as this
+            many times the edge fit's own 1-sigma (:func:`refine_edges`'
+            ``endpoint_sigma_px``, or ``unrefined_sigma_px``) ...
+        sigma_offset_px: ... plus this 1-sigma of each edge's position as a whole (shared
+            by its endpoints: a blurred step, a wall, roughness), pixels
+            (:func:`back_project`'s ``offset_sigma_px``). The fit's residuals see only the
+            noise along the edge, not such biases: with ``1.0`` and ``0.0`` (the sigmas of
+            the fit alone, as until the thirty-sixth session) the right poses' width errors
+            were a median 3.4-3.7 sigmas and their orientation errors 1.55 (a calibrated
+            1-sigma gives 0.674). The defaults are calibrated on the right poses of 2,000
+            rendered scenes (seeds 2 and 3, true boxes): the scale so the orientation
+            errors' median is 0.674 sigmas (an edge's offset does not turn it), then the
+            offset so the width errors' is. On seeds 0 and 1 (875 right poses) 58.5 / 81.3 %
+            of the width errors and 63.7 / 85.5 % of the orientation errors lie within
+            1 / 2 sigmas: the tails are heavier than a Gaussian's
+            (``docs/experiments/s36/README.md``). A wrong pose (another pair) lies far
+            outside its sigmas: its score, not its sigma, tells it.
         wall_correction: move the nadir-side edge to the top/wall corner when a wall
             broadens its step (:func:`correct_wall_edge`; needs a camera). Off by default:
             on the rendered scenes it lowered the success rate (52 -> 55 % without it;
@@ -109,6 +126,8 @@ class GeometryConfig:
     use_refine: bool = True
     refine_max_turn_deg: float = 1.0
     unrefined_sigma_px: float = 0.5
+    sigma_endpoint_scale: float = 2.38
+    sigma_offset_px: float = 0.144
     undistort_crop: bool = True
     wall_correction: bool = False
     edge_offsets: bool = True
@@ -133,6 +152,12 @@ class GeometryConfig:
         if isinstance(self.alternatives, bool) or not isinstance(self.alternatives, int) \
                 or self.alternatives < 1:
             raise ValueError(f"alternatives must be an integer >= 1, got {self.alternatives!r}")
+        for name, zero_ok in (("sigma_endpoint_scale", False), ("sigma_offset_px", True)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or v < 0 or (v == 0 and not zero_ok):
+                raise ValueError(f"{name} must be a finite number {'>= 0' if zero_ok else '> 0'}"
+                                 f", got {v!r}")
         t = self.refine_max_turn_deg
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not t > 0:
             raise ValueError(f"refine_max_turn_deg must be a number > 0 (math.inf: no guard), "
@@ -349,8 +374,12 @@ def estimate(frame: Any, box: Any, camera: Camera | None = None, altitude_m: flo
             of crop pixel (0, 0), undistorted when ``crop_undistorted``; ``nadir_crop`` the nadir
             point in crop px or None), ``edges_crop`` (the refined edges in crop px before
             the learned edge offset) and ``edge_shift_px`` (that offset, when applied);
+            ``endpoint_sigma_px`` ``(2,)`` the edge fit's endpoint sigmas and ``fit_sigmas``
+            the pose's ``(sigma_orientation_deg, sigma_width_m)`` under that noise alone
+            (``None`` without camera or altitude; what the pipeline's pose verifier reads);
             ``alternatives``: with ``config.alternatives`` > 1, the further pairs' dicts
-            (``pair``, ``edges_raw``, ``edges_crop``, ``pose`` scored by its pair), best
+            (``pair``, ``edges_raw``, ``edges_crop``, ``endpoint_sigma_px``, ``fit_sigmas``,
+            ``pose`` scored by its pair), best
             first (empty otherwise); ``box_crop`` the box in working-crop px;
             ``cross_section``: when the re-ranking ran, its ``info`` dict
             (:func:`ledgepose.geometry.cross_section.rerank_order`).
@@ -495,14 +524,18 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
         with torch.inference_mode():
             und, sig = _edges(crop, *refined[k], camera, cfg, nadir, d)
         und = und.clone()
+        d["endpoint_sigma_px"] = sig.numpy().copy()
         d["edges_raw"] = (und.numpy().copy() if camera is None or not camera.has_distortion
                           else distort_np(camera, und.numpy().reshape(-1, 2)).reshape(2, 4))
         unds.append(und)
         sigs.append(sig)
         dbgs.append(d)
     lap("refine")
-    poses = _poses(box, pairs, torch.stack(unds), torch.stack(sigs), camera, alt, attitude_deg)
+    poses, fit_sigmas = _poses(box, pairs, torch.stack(unds), torch.stack(sigs), camera, alt,
+                               attitude_deg, cfg)
     lap("projection")
+    for d, s in zip(dbgs, fit_sigmas, strict=True):
+        d["fit_sigmas"] = s
     for d, pose in zip(dbgs[1:], poses[1:], strict=True):
         d["pose"] = pose
         debug["alternatives"].append(d)
@@ -510,15 +543,18 @@ def _run(crop: _Crop, box: tuple[float, ...], camera: Camera | None, alt: float 
 
 
 def _poses(box: tuple[float, ...], pairs: list[LedgePair], und: torch.Tensor,
-           sig: torch.Tensor, camera: Camera | None, alt: float | None, attitude_deg: Any
-           ) -> list[LedgePose]:
+           sig: torch.Tensor, camera: Camera | None, alt: float | None, attitude_deg: Any,
+           cfg: GeometryConfig) -> tuple[list[LedgePose], list[tuple[float, float] | None]]:
     """The LedgePose of each pair (``und (K, 2, 4)`` its undistorted edges, ``sig (K, 2)``
-    their endpoint sigmas; metric fields only with camera and altitude), back-projected in
-    one batch."""
+    the edge fit's endpoint sigmas; metric fields only with camera and altitude),
+    back-projected in one batch, and each pose's ``(sigma_orientation_deg, sigma_width_m)``
+    under the fit's own noise alone (``None`` without metric fields)."""
     metric = camera is not None and alt is not None
     if metric:
+        fit = sig.numpy()
         bps = back_project_many(und, camera, alt, attitude_deg, undistorted=True,
-                                sigma_px=sig.numpy())
+                                sigma_px=cfg.sigma_endpoint_scale * fit,
+                                offset_sigma_px=cfg.sigma_offset_px, reference_sigma_px=fit)
     else:
         cam = camera or Camera(1.0, 1.0, 0.0, 0.0, 1, 1)
         bps = back_project_many(und, cam, 1.0, undistorted=True)
@@ -536,4 +572,4 @@ def _poses(box: tuple[float, ...], pairs: list[LedgePair], und: torch.Tensor,
             width_m=bp.width_m.item(), yaw_deg=bp.yaw_deg.item(),
             center_m=tuple(bp.center_m.detach().tolist()),  # type: ignore[arg-type]
             sigma_orientation_deg=bp.sigma_orientation_deg, sigma_width_m=bp.sigma_width_m))
-    return out
+    return out, [bp.reference_sigmas for bp in bps]

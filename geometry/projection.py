@@ -45,6 +45,9 @@ class BackProjection:
         edges_m: ``(2, 2, 3)`` the edge endpoints on the plane.
         sigma_orientation_deg, sigma_width_m: 1-sigma from ``J Sigma J^T`` (``None`` when no
             pixel noise was given).
+        reference_sigmas: ``(sigma_orientation_deg, sigma_width_m)`` under a second noise
+            model, the endpoint noise ``reference_sigma_px`` alone (:func:`back_project_many`);
+            ``None`` when none was asked for.
     """
 
     orientation_deg: torch.Tensor
@@ -56,6 +59,7 @@ class BackProjection:
     edges_m: torch.Tensor
     sigma_orientation_deg: float | None = None
     sigma_width_m: float | None = None
+    reference_sigmas: tuple[float, float] | None = None
 
 
 def plane_normal(attitude_deg: Any, dtype: torch.dtype = torch.float64) -> torch.Tensor:
@@ -196,7 +200,7 @@ def undistort_pixels(uv: torch.Tensor, camera: Any) -> torch.Tensor:
 
 def back_project(lines: Any, camera: Any, altitude_m: float | None = None,
                  attitude_deg: Any = None, *, undistorted: bool = False,
-                 sigma_px: Any = None) -> BackProjection:
+                 sigma_px: Any = None, offset_sigma_px: Any = None) -> BackProjection:
     """Ledge pose from its two edge lines.
 
     Args:
@@ -210,6 +214,11 @@ def back_project(lines: Any, camera: Any, altitude_m: float | None = None,
             value per edge ``(2,)``; the endpoints are taken as independent. Enables
             ``sigma_orientation_deg`` and ``sigma_width_m`` (``J Sigma J^T`` with the
             autograd Jacobian of the outputs w.r.t. the 8 endpoint coordinates).
+        offset_sigma_px: 1-sigma of each edge's position along its normal, shared by its two
+            endpoints (a bias of the edge as a whole: blur, a wall, roughness), pixels: a
+            scalar or ``(2,)``; added to ``sigma_px``'s independent noise (either enables the
+            sigmas). It moves the width, not the orientation (a translated edge keeps its
+            direction).
 
     Returns:
         :class:`BackProjection`.
@@ -224,12 +233,13 @@ def back_project(lines: Any, camera: Any, altitude_m: float | None = None,
     h = check_positive(altitude_m, "altitude_m")
     t = _lines_tensor(lines)
     return _back_project(t[None], camera, h, attitude_deg, undistorted,
-                         None if sigma_px is None else np.asarray(sigma_px, np.float64))[0]
+                         _noises(sigma_px, offset_sigma_px, None))[0]
 
 
 def back_project_many(lines: Any, camera: Any, altitude_m: float | None = None,
                       attitude_deg: Any = None, *, undistorted: bool = False,
-                      sigma_px: Any = None) -> list[BackProjection]:
+                      sigma_px: Any = None, offset_sigma_px: Any = None,
+                      reference_sigma_px: Any = None) -> list[BackProjection]:
     """:func:`back_project` of ``K`` poses at once (one forward pass and, with ``sigma_px``,
     two backward passes for all of them instead of ``K`` and ``2 K``; the pair search's
     alternatives of one crop are measured so: 0.85 against 2.46 ms for three poses with
@@ -240,6 +250,11 @@ def back_project_many(lines: Any, camera: Any, altitude_m: float | None = None,
         camera, altitude_m, attitude_deg, undistorted: as :func:`back_project`, shared.
         sigma_px: 1-sigma perpendicular endpoint noise, pixels: ``(K, 2)`` (per pose and
             edge) or anything that broadcasts to it (a scalar, ``(2,)`` per edge).
+        offset_sigma_px: 1-sigma of each edge's position, shared by its endpoints, as
+            :func:`back_project`; broadcasts to ``(K, 2)``.
+        reference_sigma_px: a second endpoint noise, propagated alone (no offset noise) from
+            the same Jacobians into each result's ``reference_sigmas``; broadcasts to
+            ``(K, 2)``. Needs ``sigma_px`` or ``offset_sigma_px``.
 
     Returns:
         ``K`` :class:`BackProjection`, each what :func:`back_project` gives for that pose
@@ -247,50 +262,77 @@ def back_project_many(lines: Any, camera: Any, altitude_m: float | None = None,
     """
     h = check_positive(altitude_m, "altitude_m")
     return _back_project(_lines_tensor(lines, batched=True), camera, h, attitude_deg,
-                         undistorted, None if sigma_px is None
-                         else np.asarray(sigma_px, np.float64))
+                         undistorted, _noises(sigma_px, offset_sigma_px, reference_sigma_px))
+
+
+_Noise = tuple[np.ndarray, np.ndarray]  # (endpoint sigma, offset sigma), pixels
+
+
+def _noises(sigma_px: Any, offset_sigma_px: Any, reference_sigma_px: Any) -> list[_Noise]:
+    """The noise models to propagate: none, the given one, or it and the reference."""
+    if sigma_px is None and offset_sigma_px is None:
+        if reference_sigma_px is not None:
+            raise ValueError("reference_sigma_px needs sigma_px or offset_sigma_px")
+        return []
+
+    def arr(v: Any) -> np.ndarray:
+        return np.asarray(0.0 if v is None else v, np.float64)
+
+    out = [(arr(sigma_px), arr(offset_sigma_px))]
+    if reference_sigma_px is not None:
+        out.append((arr(reference_sigma_px), arr(0.0)))
+    return out
 
 
 def _back_project(t: torch.Tensor, camera: Any, h: float, attitude_deg: Any,
-                  undistorted: bool, sigma_px: np.ndarray | None) -> list[BackProjection]:
-    """The poses of checked ``(K, 2, 4)`` lines at checked altitude ``h``."""
+                  undistorted: bool, noises: list[_Noise]) -> list[BackProjection]:
+    """The poses of checked ``(K, 2, 4)`` lines at checked altitude ``h``; sigmas under
+    ``noises[0]`` and, when given, reference sigmas under ``noises[1]``."""
     normal = plane_normal(attitude_deg, t.dtype)
-    want_sigma = sigma_px is not None
+    want_sigma = bool(noises)
     x = t if (t.requires_grad or not want_sigma) else t.detach().clone().requires_grad_(True)
     grad_mode = torch.enable_grad() if (want_sigma or t.requires_grad) else torch.no_grad()
     k = t.shape[0]
     with grad_mode:
         und = x if undistorted else undistort_pixels(x.reshape(-1, 2), camera).reshape(k, 2, 4)
         out = _geometry(und, camera, h, normal)
-        sig_o: list[float | None] = [None] * k
-        sig_w: list[float | None] = [None] * k
+        sig = [([None] * k, [None] * k)]
         if want_sigma:
-            sig_o, sig_w = _sigmas(x, out, sigma_px)  # type: ignore[assignment]
+            sig = _sigmas(x, out, noises)
+    ref = [None] * k if len(sig) < 2 else list(zip(*sig[1], strict=True))
     return [BackProjection(out["orientation_deg"][i], out["width_px"][i], out["yaw_deg"][i],
                            out["width_m"][i], out["center_m"][i], und[i], out["edges_m"][i],
-                           sig_o[i], sig_w[i]) for i in range(k)]
+                           sig[0][0][i], sig[0][1][i], ref[i]) for i in range(k)]
 
 
-def _sigmas(x: torch.Tensor, out: dict[str, torch.Tensor], sigma_px: np.ndarray
-            ) -> tuple[list[float], list[float]]:
-    """First-order propagation of perpendicular endpoint noise to each pose's orientation
-    and width (``x (K, 2, 4)``; the poses are independent, so the gradient of the sum over
-    poses holds each pose's own Jacobian)."""
-    k = x.shape[0]
+def _per_edge(v: np.ndarray, k: int, name: str) -> torch.Tensor:
     try:
-        sig = torch.as_tensor(np.broadcast_to(sigma_px, (k, 2)).copy())
+        return torch.as_tensor(np.broadcast_to(v, (k, 2)).copy())
     except ValueError:
-        raise ValueError(f"sigma_px must broadcast to ({k}, 2) (per pose and edge), got shape "
-                         f"{sigma_px.shape}") from None
+        raise ValueError(f"{name} must broadcast to ({k}, 2) (per pose and edge), got shape "
+                         f"{v.shape}") from None
+
+
+def _sigmas(x: torch.Tensor, out: dict[str, torch.Tensor], noises: list[_Noise]
+            ) -> list[tuple[list[float], list[float]]]:
+    """First-order propagation of pixel noise to each pose's orientation and width
+    (``x (K, 2, 4)``; the poses are independent, so the gradient of the sum over poses
+    holds each pose's own Jacobian), for each noise model: ``(orientation, width)`` lists."""
+    k = x.shape[0]
+    models = [(_per_edge(s, k, "sigma_px"), _per_edge(o, k, "offset_sigma_px"))
+              for s, o in noises]
     jo, = torch.autograd.grad(out["orientation_deg"].sum(), x, retain_graph=True)
     jw, = torch.autograd.grad(out["width_m"].sum(), x, retain_graph=True)
     p = x.detach().double().reshape(k, 2, 2, 2)
     d = p[:, :, 1] - p[:, :, 0]
     nrm = torch.stack([-d[..., 1], d[..., 0]], -1) / d.norm(dim=-1, keepdim=True)  # (K, 2, 2)
+    # each Jacobian along the edges' normals: (K, edge, end)
+    proj = [(j.double().reshape(k, 2, 2, 2) * nrm[:, :, None]).sum(-1) for j in (jo, jw)]
 
-    # endpoint noise along each edge's normal: var = sum_e sigma_e^2 (J_e . n_e)^2
-    def std(j: torch.Tensor) -> list[float]:
-        proj = (j.double().reshape(k, 2, 2, 2) * nrm[:, :, None]).sum(-1)        # (K, edge, end)
-        return ((proj ** 2) * (sig[:, :, None] ** 2)).sum((1, 2)).sqrt().tolist()
+    # independent endpoint noise: sum_e,end sigma_e^2 (J . n)^2; an edge's offset moves both
+    # its endpoints: sum_e offset_e^2 (sum_end J . n)^2
+    def std(q: torch.Tensor, sig: torch.Tensor, off: torch.Tensor) -> list[float]:
+        var = ((q ** 2) * (sig[:, :, None] ** 2)).sum((1, 2)) + ((q.sum(2) * off) ** 2).sum(1)
+        return var.sqrt().tolist()
 
-    return std(jo), std(jw)
+    return [(std(proj[0], s, o), std(proj[1], s, o)) for s, o in models]

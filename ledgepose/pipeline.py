@@ -316,15 +316,17 @@ def same_ledge(a: LedgePose, b: LedgePose, angle_deg: float = 8.0,
 
 
 def box_poses(pose: LedgePose, det: Detection, gdebug: dict[str, Any]
-              ) -> list[tuple[LedgePose, Any, Any]]:
-    """``(pose, pair, raw-frame edges)`` of a box's pose and of the pair search's further
-    pairs measured beside it (``gdebug["alternatives"]``, geometry's debug of the box),
-    best first, each scored detector x geometry as ``pose`` is: what the verifier chooses
-    among (:attr:`PipelineConfig.pair_alternatives`), and what its trainer collects."""
-    out = [(pose, gdebug.get("pair"), gdebug.get("edges_raw"))]
+              ) -> list[tuple[LedgePose, Any, Any, tuple[float, float] | None]]:
+    """``(pose, pair, raw-frame edges, fit sigmas)`` of a box's pose and of the pair
+    search's further pairs measured beside it (``gdebug["alternatives"]``, geometry's debug
+    of the box), best first, each scored detector x geometry as ``pose`` is: what the
+    verifier chooses among (:attr:`PipelineConfig.pair_alternatives`), and what its trainer
+    collects. The fit sigmas (geometry's ``fit_sigmas``, ``None`` when absent) are what
+    :func:`ledgepose.verifier.pose_features` reads."""
+    out = [(pose, gdebug.get("pair"), gdebug.get("edges_raw"), gdebug.get("fit_sigmas"))]
     for a in gdebug.get("alternatives", ()):
         out.append((replace(a["pose"], score=float(det.score) * float(a["pose"].score)),
-                    a["pair"], a["edges_raw"]))
+                    a["pair"], a["edges_raw"], a.get("fit_sigmas")))
     return out
 
 
@@ -637,8 +639,9 @@ class LedgePoseEstimator:
         gd = gdebug if isinstance(gdebug, dict) else {}
         choices = box_poses(pose, det, gd)
         scored: list[tuple[int, np.ndarray, np.ndarray | None]] = []
-        for k, (p, pair, edges) in enumerate(choices):
-            inputs = self._verifier_inputs(p, det, pair, edges, gd, rank, frame, camera)
+        for k, (p, pair, edges, fit_sigmas) in enumerate(choices):
+            inputs = self._verifier_inputs(p, det, pair, edges, fit_sigmas, gd, rank, frame,
+                                           camera)
             if inputs is None and k == 0:
                 break  # the verifier cannot score this frame's poses
             if inputs is not None:
@@ -662,17 +665,19 @@ class LedgePoseEstimator:
         return replace(choices[k][0], score=float(prob[j])), thr, k
 
     def _verifier_inputs(self, pose: LedgePose, det: Detection, pair: Any, edges: Any,
-                         gdebug: dict[str, Any], rank: int, frame: np.ndarray,
-                         camera: Camera | None
+                         fit_sigmas: tuple[float, float] | None, gdebug: dict[str, Any],
+                         rank: int, frame: np.ndarray, camera: Camera | None
                          ) -> tuple[np.ndarray, np.ndarray | None] | None:
-        """What the verifier reads of ``pose`` (from ``pair``, raw-frame ``edges``): its
-        features and, for a patch verifier, its strip patch; None when there is no verifier
-        or it cannot score the pose (no camera or altitude, a non-finite feature)."""
+        """What the verifier reads of ``pose`` (from ``pair``, raw-frame ``edges``, the
+        edge fit's sigmas): its features and, for a patch verifier, its strip patch; None
+        when there is no verifier or it cannot score the pose (no camera or altitude, a
+        non-finite feature)."""
         from ledgepose.verifier import pose_features, strip_patch
 
         if self.verifier is None or "width_range_px" not in gdebug:
             return None
-        feats = pose_features(det, pose, pair, gdebug["width_range_px"], rank, frame.shape[:2])
+        feats = pose_features(det, pose, pair, gdebug["width_range_px"], rank, frame.shape[:2],
+                              fit_sigmas)
         if feats is None:
             return None
         if not getattr(self.verifier, "needs_patch", False):

@@ -75,7 +75,12 @@ class LedgePose:
         yaw_deg: the ledge axis on the plane, ``atan2(dY, dX) mod 180`` (camera X right, Y down).
         center_m: ``(X, Y, Z)`` metres, camera frame: the point of the centre line nearest to
             where the optical axis meets the plane.
-        sigma_orientation_deg, sigma_width_m: 1-sigma uncertainties from the edge-fit noise.
+        sigma_orientation_deg, sigma_width_m: 1-sigma uncertainties of a right pose (degrees,
+            metres): the edge fit's endpoint noise, scaled, plus a noise of each edge's
+            position, through the back-projection's Jacobian; calibrated on rendered scenes
+            (``GeometryConfig.sigma_endpoint_scale`` / ``sigma_offset_px``): about 60 % of
+            right poses' errors lie within 1 sigma and 81-86 % within 2 (heavier tails than
+            a Gaussian). They do not tell a wrong pose (another pair of lines): ``score`` does.
 
     Metric fields are ``None`` when no camera or no altitude was given.
     """

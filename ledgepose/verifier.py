@@ -140,7 +140,8 @@ def _term(terms: dict[str, Any], key: str, default: float) -> float:
 
 
 def pose_features(detection: Any, pose: Any, pair: Any, width_range_px: tuple[float, float],
-                  rank: int, frame_hw: tuple[int, int]) -> np.ndarray | None:
+                  rank: int, frame_hw: tuple[int, int],
+                  fit_sigmas: tuple[float, float] | None = None) -> np.ndarray | None:
     """``(len(FEATURES),)`` float64 features of one pose, or ``None`` when the pose has no
     metric width (no camera / altitude) or a non-finite value and cannot be verified.
 
@@ -152,6 +153,11 @@ def pose_features(detection: Any, pose: Any, pair: Any, width_range_px: tuple[fl
         width_range_px: the expected pixel width range the search used.
         rank: the detection's index among the frame's searched detections.
         frame_hw: ``(H, W)`` of the frame.
+        fit_sigmas: ``(sigma_orientation_deg, sigma_width_m)`` of the pose under the edge
+            fit's own noise (geometry's debug ``fit_sigmas``; :func:`ledgepose.pipeline.box_poses`
+            gives them beside each pose): the verifiers were fitted on these, the pose's
+            sigmas before their calibration (thirty-sixth session). ``None``: the pose's own
+            sigmas.
     """
     if pose is None or pose.width_m is None or pair is None:
         return None
@@ -168,8 +174,10 @@ def pose_features(detection: Any, pose: Any, pair: Any, width_range_px: tuple[fl
     w = max(float(pose.width_px), 1e-3)
     f += [da, math.log(w / lo), math.log(hi / w)]
     wm = max(float(pose.width_m), 1e-4)
-    sig_o = pose.sigma_orientation_deg if pose.sigma_orientation_deg is not None else 1.0
-    sig_w = pose.sigma_width_m if pose.sigma_width_m is not None else wm
+    sig_o, sig_w = fit_sigmas if fit_sigmas is not None else (pose.sigma_orientation_deg,
+                                                              pose.sigma_width_m)
+    sig_o = sig_o if sig_o is not None else 1.0
+    sig_w = sig_w if sig_w is not None else wm
     f += [math.log(wm), _log(sig_o, 1e-6), _log(sig_w) - math.log(wm)]
     f += [math.log(max(int(pair.n_candidates), 1)), float(rank)]
     b = detection.box

@@ -22,6 +22,14 @@ def test_bench_geometry_cli_small(tmp_path, capsys) -> None:
         s = report["summary"][m]
         assert 0.0 <= s["success"] <= s["found"] <= 1.0
         assert len(report["scenes"][m]) == 2 and s["ms_per_crop_median"] > 0
+        assert len(s["width_within_1_2_sigma"]) == 2
+    # the fit-sigma row: the stage's poses, with the edge fit's (smaller) sigmas
+    for a, b in zip(report["scenes"]["geometry"], report["scenes"]["geometry_fit_sigmas"],
+                    strict=True):
+        assert a["found"] == b["found"]
+        if a["found"]:
+            assert a["width_rel_err"] == b["width_rel_err"]
+            assert b["width_z"] > a["width_z"] and b["orientation_z"] > a["orientation_z"]
 
 
 def test_bench_geometry_usage_error() -> None:

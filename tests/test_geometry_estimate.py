@@ -314,3 +314,64 @@ def test_alternatives_are_measured_beside_the_pose() -> None:
     assert [a["pair"].index for a in dn["alternatives"]] == close
     with pytest.raises(ValueError, match="alternatives"):
         GeometryConfig(alternatives=0)
+
+
+def test_sigmas_are_the_fit_noise_scaled_plus_an_edge_offset() -> None:
+    """The pose's sigmas: the edge fit's endpoint noise times ``sigma_endpoint_scale`` plus
+    ``sigma_offset_px`` per edge; with 1 and 0 they are the fit's own (``fit_sigmas`` in the
+    debug dict, which the pipeline's verifier reads), and the pose is the same."""
+    frame = _frame(30.0, 12.0)
+    pose, dbg = estimate(frame, BOX, CAM, 3.0, return_debug=True)
+    raw_cfg = GeometryConfig(sigma_endpoint_scale=1.0, sigma_offset_px=0.0)
+    raw, draw = estimate(frame, BOX, CAM, 3.0, config=raw_cfg, return_debug=True)
+    assert raw.edges == pose.edges and raw.width_m == pose.width_m
+    assert draw["fit_sigmas"] == pytest.approx((raw.sigma_orientation_deg, raw.sigma_width_m),
+                                               rel=1e-12)
+    assert dbg["fit_sigmas"] == pytest.approx(draw["fit_sigmas"], rel=1e-12)
+    cfg = GeometryConfig()
+    # orientation: a translated edge keeps its direction, so only the scale acts
+    assert pose.sigma_orientation_deg == pytest.approx(
+        cfg.sigma_endpoint_scale * raw.sigma_orientation_deg, rel=1e-6)
+    # width: at nadir each edge's offset adds sqrt(2) * offset * h / f in quadrature
+    mpp = 3.0 / CAM.fx
+    expect = np.hypot(cfg.sigma_endpoint_scale * raw.sigma_width_m,
+                      np.sqrt(2) * cfg.sigma_offset_px * mpp)
+    assert pose.sigma_width_m == pytest.approx(expect, rel=0.02)
+    assert dbg["endpoint_sigma_px"].shape == (2,)
+    flat, dflat = estimate(frame, BOX, CAM, None, return_debug=True)
+    assert flat.sigma_width_m is None and dflat["fit_sigmas"] is None
+
+
+@pytest.mark.parametrize("name, bad", [
+    ("sigma_endpoint_scale", 0.0), ("sigma_endpoint_scale", -1.0),
+    ("sigma_endpoint_scale", float("nan")), ("sigma_offset_px", -0.1),
+    ("sigma_offset_px", True), ("sigma_offset_px", "0.1")])
+def test_sigma_settings_are_checked(name: str, bad) -> None:
+    with pytest.raises(ValueError, match=name):
+        GeometryConfig(**{name: bad})
+    assert GeometryConfig(sigma_offset_px=0.0).sigma_offset_px == 0.0
+
+
+def test_sigmas_cover_the_errors_of_right_poses_on_rendered_scenes() -> None:
+    """Calibration, on rendered scenes of a seed the defaults were not fitted on (true box):
+    the right poses' errors are about a sigma (median |error| / sigma 0.674 for a calibrated
+    Gaussian). The edge fit's sigmas alone give 3.9 (width) and 1.89 (orientation) on
+    these 80 scenes (3.4-3.7 and 1.55 on 500 of the bench's seeds 0 and 1); the calibrated
+    ones 0.58 and 0.79."""
+    from ledgepose.synth.thermal import render_scene, scene_seed
+
+    zw, zo = [], []
+    for i in range(80):
+        sc = render_scene(scene_seed(8, i), negative=False)
+        t = sc.ledge
+        pose = estimate(sc.frame, t.box, camera=sc.camera, altitude_m=sc.altitude_m)
+        if pose is None:
+            continue
+        eo = (pose.orientation_deg - t.orientation_deg + 90.0) % 180.0 - 90.0
+        ew = pose.width_m - t.width_m
+        if abs(eo) < 2 and abs(ew) < 0.1 * t.width_m:
+            zw.append(abs(ew) / pose.sigma_width_m)
+            zo.append(abs(eo) / pose.sigma_orientation_deg)
+    assert len(zw) >= 50
+    assert 0.35 < np.median(zw) < 1.2
+    assert 0.35 < np.median(zo) < 1.1

@@ -152,6 +152,58 @@ def test_sigma_matches_monte_carlo() -> None:
     assert np.std(os_) == pytest.approx(bp.sigma_orientation_deg, rel=0.15)
 
 
+def test_offset_noise_moves_the_width_not_the_orientation() -> None:
+    # two parallel edges at nadir, 20 px apart at 3 m: each edge's shared offset o moves the
+    # width by o * h / f per edge, the two independently: sigma_w = sqrt(2) o h / f
+    lines = np.array([[0.0, 90.0, 200.0, 90.0], [0.0, 110.0, 200.0, 110.0]])
+    off = back_project(lines, CAM, 3.0, offset_sigma_px=0.5)
+    assert off.sigma_width_m == pytest.approx(math.sqrt(2) * 0.5 * 3.0 / 300.0, rel=1e-9)
+    assert off.sigma_orientation_deg == pytest.approx(0.0, abs=1e-12)
+    ends = back_project(lines, CAM, 3.0, sigma_px=0.3)
+    both = back_project(lines, CAM, 3.0, sigma_px=0.3, offset_sigma_px=0.5)
+    assert both.sigma_width_m ** 2 == pytest.approx(
+        ends.sigma_width_m ** 2 + off.sigma_width_m ** 2, rel=1e-9)
+    assert both.sigma_orientation_deg == pytest.approx(ends.sigma_orientation_deg, rel=1e-9)
+    assert both.reference_sigmas is None
+
+
+def test_offset_noise_matches_monte_carlo() -> None:
+    rng = np.random.default_rng(1)
+    lines = _edges_on_plane(35.0, 0.25, 4.0, DIST)
+    s, o = 0.2, 0.4
+    bp = back_project(lines, DIST, 4.0, sigma_px=s, offset_sigma_px=o)
+    d = lines[:, 2:] - lines[:, :2]
+    n = np.stack([-d[:, 1], d[:, 0]], 1) / np.linalg.norm(d, axis=1, keepdims=True)
+    ws, os_ = [], []
+    for _ in range(400):
+        noisy = lines.copy()
+        for e in range(2):
+            shift = rng.normal(0, o)
+            noisy[e, :2] += (shift + rng.normal(0, s)) * n[e]
+            noisy[e, 2:] += (shift + rng.normal(0, s)) * n[e]
+        b = back_project(noisy, DIST, 4.0)
+        ws.append(float(b.width_m))
+        os_.append(float(b.orientation_deg))
+    assert np.std(ws) == pytest.approx(bp.sigma_width_m, rel=0.15)
+    assert np.std(os_) == pytest.approx(bp.sigma_orientation_deg, rel=0.15)
+
+
+def test_reference_sigmas_are_the_reference_noise_alone() -> None:
+    lines = np.stack([_edges_on_plane(y, 0.2, 3.0, DIST) for y in (20.0, 140.0)])
+    ref = np.array([[0.1, 0.2], [0.3, 0.05]])
+    many = back_project_many(lines, DIST, 3.0, sigma_px=2.0 * ref, offset_sigma_px=0.15,
+                             reference_sigma_px=ref)
+    for k in range(2):
+        alone = back_project(lines[k], DIST, 3.0, sigma_px=ref[k])
+        assert many[k].reference_sigmas == pytest.approx(
+            (alone.sigma_orientation_deg, alone.sigma_width_m), rel=1e-12)
+        assert many[k].sigma_width_m > alone.sigma_width_m
+    with pytest.raises(ValueError, match="reference_sigma_px"):
+        back_project_many(lines, DIST, 3.0, reference_sigma_px=ref)
+    with pytest.raises(ValueError, match="offset_sigma_px"):
+        back_project_many(lines, DIST, 3.0, sigma_px=0.1, offset_sigma_px=np.ones(3))
+
+
 @pytest.mark.parametrize("kwargs, exc, word", [
     ({"lines": np.zeros((3, 4))}, ValueError, "lines"),
     ({"lines": np.full((2, 4), np.nan)}, ValueError, "lines"),

@@ -62,6 +62,14 @@ def test_pose_features_of_a_real_pose(scene):
     assert feat["angle_vs_detector_deg"] == pytest.approx(
         abs((pose.orientation_deg - det.angle_deg + 90) % 180 - 90))
     assert feat["log_width_m"] == pytest.approx(np.log(pose.width_m))
+    assert feat["log_sigma_orientation"] == pytest.approx(np.log(pose.sigma_orientation_deg))
+    # the edge fit's own sigmas, which the verifiers were fitted on, when given
+    so, sw = dbg["fit_sigmas"]
+    xf = dict(zip(FEATURES, pose_features(det, pose, dbg["pair"], dbg["width_range_px"], 1,
+                                          scene.frame.shape, dbg["fit_sigmas"]), strict=True))
+    assert xf["log_sigma_orientation"] == pytest.approx(np.log(so))
+    assert xf["log_sigma_width_rel"] == pytest.approx(np.log(sw / pose.width_m))
+    assert so < pose.sigma_orientation_deg and sw < pose.sigma_width_m
     # no detector angle: a fixed 45 deg; no camera (no metric width): cannot be verified
     x2 = pose_features(Detection(led.box, 0.8), pose, dbg["pair"], dbg["width_range_px"], 0,
                        scene.frame.shape)

@@ -13,11 +13,16 @@ sixth, ``geometry_no_cross_section``, is this stage without the learned cross-se
 re-ranking (:mod:`ledgepose.geometry.cross_section`), likewise; a seventh,
 ``geometry_no_rerank_rule``, is this stage with the re-ranking's learned rule off
 (:mod:`ledgepose.geometry.rerank_rule`; the profile score minus the rank weight per place
-orders the candidates, as until the thirty-second session). A scene
+orders the candidates, as until the thirty-second session); an eighth,
+``geometry_fit_sigmas``, is this stage with the poses' sigmas from the edge fit's noise
+alone (``GeometryConfig(sigma_endpoint_scale=1, sigma_offset_px=0)``, as until the
+thirty-sixth session): the same poses, other sigmas. A scene
 succeeds when a pose is returned with orientation error < 2 deg and width error < 10 %.
 Error statistics are over the scenes where the method returned a pose (``found``); time is
 the median wall time of one call, one thread (``torch.set_num_threads(1)``,
-``cv2.setNumThreads(1)``).
+``cv2.setNumThreads(1)``). How honest the sigmas are: the share of the right poses whose
+width error and orientation error lie within 1 and 2 of their own sigmas (68.3 and 95.4 %
+for a calibrated Gaussian).
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ __all__ = ["cli", "run_bench", "format_table", "METHODS"]
 
 METHODS: tuple[str, ...] = ("geometry", "paper_literal", "canny_hough", "geometry_truthprior",
                             "geometry_no_edge_offset", "geometry_no_cross_section",
-                            "geometry_no_rerank_rule")
+                            "geometry_no_rerank_rule", "geometry_fit_sigmas")
 PRIOR_NOISE_DEG = 3.0
 
 
@@ -51,7 +56,9 @@ def _methods() -> dict[str, Callable[..., Any]]:
             "geometry_no_cross_section": partial(estimate,
                                                  config=GeometryConfig(cross_section=False)),
             "geometry_no_rerank_rule": partial(estimate,
-                                               config=GeometryConfig(cross_section_rule=False))}
+                                               config=GeometryConfig(cross_section_rule=False)),
+            "geometry_fit_sigmas": partial(estimate, config=GeometryConfig(
+                sigma_endpoint_scale=1.0, sigma_offset_px=0.0))}
 
 
 def _truth_prior(truth: Any, seed: int) -> float:
@@ -61,11 +68,18 @@ def _truth_prior(truth: Any, seed: int) -> float:
     return float((truth.orientation_deg + noise) % 180.0)
 
 
-def _errors(pose: Any, truth: Any) -> tuple[float, float, float]:
+def _errors(pose: Any, truth: Any) -> dict[str, float]:
+    """The pose's errors, and each against its own sigma (``nan`` without one)."""
     d = abs((pose.orientation_deg - truth.orientation_deg + 90.0) % 180.0 - 90.0)
-    w = abs(pose.width_m - truth.width_m) / truth.width_m
+    w = abs(pose.width_m - truth.width_m)
     c = float(np.linalg.norm(np.asarray(pose.center_m) - np.asarray(truth.center_m)))
-    return float(d), float(w), c
+
+    def z(err: float, sigma: float | None) -> float:
+        return err / sigma if sigma else float("nan")
+
+    return {"orientation_err_deg": float(d), "width_rel_err": float(w / truth.width_m),
+            "center_err_m": c, "orientation_z": z(d, pose.sigma_orientation_deg),
+            "width_z": z(w, pose.sigma_width_m)}
 
 
 def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -77,6 +91,12 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         vals = [r[key] for r in found]
         return float(np.percentile(vals, q)) if vals else None
 
+    right = [r for r, k in zip(rows, ok, strict=True) if k]
+
+    def within(key: str, k: float) -> float | None:
+        vals = np.array([r[key] for r in right], np.float64)
+        return float(np.mean(vals < k)) if len(vals) else None
+
     return {"n": len(rows), "success": float(np.mean(ok)) if rows else 0.0,
             "found": len(found) / max(len(rows), 1),
             "orientation_err_deg_median": pct("orientation_err_deg", 50),
@@ -84,6 +104,9 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "width_rel_err_median": pct("width_rel_err", 50),
             "width_rel_err_p95": pct("width_rel_err", 95),
             "center_err_m_median": pct("center_err_m", 50),
+            "width_within_1_2_sigma": [within("width_z", 1.0), within("width_z", 2.0)],
+            "orientation_within_1_2_sigma": [within("orientation_z", 1.0),
+                                             within("orientation_z", 2.0)],
             "ms_per_crop_median": float(np.median([r["ms"] for r in rows])) if rows else None}
 
 
@@ -110,8 +133,7 @@ def run_bench(n: int = 500, seed: int = 0, methods: tuple[str, ...] = METHODS,
             row: dict[str, Any] = {"scene": i, "seed": sc.seed, "family": sc.family,
                                    "ms": ms, "found": pose is not None}
             if pose is not None:
-                d, w, c = _errors(pose, truth)
-                row.update(orientation_err_deg=d, width_rel_err=w, center_err_m=c)
+                row.update(_errors(pose, truth))
             per[m].append(row)
         if progress and (i + 1) % 50 == 0:
             print(f"  {i + 1}/{n} scenes", flush=True)
@@ -122,11 +144,15 @@ def run_bench(n: int = 500, seed: int = 0, methods: tuple[str, ...] = METHODS,
 def format_table(report: dict[str, Any]) -> str:
     """Markdown table of the summary rows."""
     head = ("| method | success | found | orient. err median / p95 (deg) | "
-            "width rel. err median / p95 | centre err median (m) | ms / crop (median) |")
-    lines = [head, "|---|---|---|---|---|---|---|"]
+            "width rel. err median / p95 | centre err median (m) | ms / crop (median) | "
+            "right poses within 1 / 2 sigma: width; orientation |")
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
 
     def f(v: Any, spec: str) -> str:
         return "-" if v is None else format(v, spec)
+
+    def cover(pair: list[float | None]) -> str:
+        return " / ".join(f(None if v is None else 100 * v, ".0f") for v in pair) + " %"
 
     for m, s in report["summary"].items():
         lines.append(
@@ -134,7 +160,8 @@ def format_table(report: dict[str, Any]) -> str:
             f"{f(s['orientation_err_deg_median'], '.3f')} / "
             f"{f(s['orientation_err_deg_p95'], '.3f')} | "
             f"{f(s['width_rel_err_median'], '.2%')} / {f(s['width_rel_err_p95'], '.2%')} | "
-            f"{f(s['center_err_m_median'], '.4f')} | {f(s['ms_per_crop_median'], '.2f')} |")
+            f"{f(s['center_err_m_median'], '.4f')} | {f(s['ms_per_crop_median'], '.2f')} | "
+            f"{cover(s['width_within_1_2_sigma'])}; {cover(s['orientation_within_1_2_sigma'])} |")
     return "\n".join(lines)
 
 

@@ -156,8 +156,9 @@ def _collect_frames(frames: Any, n: int, seed: int, estimator: Any,
                 break
             if pose is None:
                 continue
-            for a, (p, pair, edges) in enumerate(box_poses(pose, det, g)):
-                x = pose_features(det, p, pair, g["width_range_px"], r, sc.frame.shape)
+            for a, (p, pair, edges, fit_sigmas) in enumerate(box_poses(pose, det, g)):
+                x = pose_features(det, p, pair, g["width_range_px"], r, sc.frame.shape,
+                                  fit_sigmas)
                 if x is None:
                     continue
                 right = sc.ledge is not None and pose_is_right(

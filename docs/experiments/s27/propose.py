@@ -59,7 +59,8 @@ def proposed_pose(dbg, camera, alt, box, i: int, j: int, cfg: GeometryConfig):
     with torch.inference_mode():
         ref = _refined(crop, [pair], cfg)
         und, sig = _edges(crop, *ref[0], camera, cfg, dbg["nadir_crop"], None)
-    return _poses(box, [pair], und.clone()[None], sig.clone()[None], camera, alt, None)[0]
+    return _poses(box, [pair], und.clone()[None], sig.clone()[None], camera, alt, None,
+                  cfg)[0][0]
 
 
 def main() -> None:

@@ -63,7 +63,7 @@ def main():
         prob[i, :len(p)] = p
         if data["positive"][i]:
             choices = box_poses(raw[c], dbg.refined[c], dbg.geometry[c])
-            for k, (q, _, _) in enumerate(choices[:3]):
+            for k, (q, *_) in enumerate(choices[:3]):
                 right[i, k] = q.width_m is not None and pose_is_right(
                     q.orientation_deg, q.width_m, data["orientation_deg"][i],
                     data["width_m"][i])
