@@ -423,6 +423,25 @@ def test_bench_summary_counts_right_wrong_and_false_poses():
     assert "| 33.3% (3) | 33.3% | 50.0% (2) |" in format_table([row])
     sweep = format_sweep([row], [0.75])
     assert "| onnx | 0.75 | 33.3% (1 of 3) | 33.3% (1) | 0.0% (0 of 2) |" in sweep
+    # poses without sigmas (3 values): no sigma coverage
+    assert math.isnan(row["width_within_1_sigma"]) and "| - / - % |" in format_table([row])
+
+
+def test_bench_summary_tables_sigma_coverage_of_right_poses():
+    """The right poses' errors against their own sigmas: here the first right pose's width
+    error (0.01 m) is inside its 0.02 m sigma and its 0.5 deg inside 1 deg, the second's
+    outside both; the wrong pose does not count."""
+    from ledgepose.bench.pipeline import format_table, summarize
+
+    truth = {"positive": [True, True, True], "orientation_deg": [30.0, 30.0, 30.0],
+             "width_m": [0.2, 0.2, 0.2]}
+    poses = [[30.5, 0.21, 0.9, 1.0, 0.02], [31.0, 0.19, 0.8, 0.5, 0.005],
+             [30.0, 0.3, 0.8, 1.0, 1.0]]
+    raw = {"runtime": "onnx", "latency_ms": [1.0] * 3, "cpu_ms": [1.0] * 3, "poses": poses,
+           "peak_rss_mib": 100.0, "load_s": 0.1, "stage_ms": {"total": 1.0}}
+    row = summarize(raw, truth)
+    assert row["width_within_1_sigma"] == 0.5 and row["orientation_within_1_sigma"] == 0.5
+    assert "| 50 / 50 % |" in format_table([row])
 
 
 def test_bench_pipeline_presets(tmp_path, capsys):

@@ -10,7 +10,10 @@ with ``--threads`` threads (default 2 = this machine's cores):
   p99 latency (ms), peak RSS (MiB), mean ms per stage (``LedgePoseEstimator.last_timings``);
 - success rate on the ledge frames: a pose with orientation error < 2 deg and width error
   < 10 % (metric, with the true camera and altitude); wrong poses on the ledge frames (a
-  pose returned that misses that criterion); false poses on the negatives (any pose).
+  pose returned that misses that criterion); false poses on the negatives (any pose);
+- how honest the poses' sigmas are: the share of the right poses whose width error and
+  orientation error lie within their own ``sigma_width_m`` and ``sigma_orientation_deg``
+  (68 % for a calibrated Gaussian).
 
 Latency is from a frame in memory (uint16 counts) to the pose; file decoding is not in it.
 CPU ms per frame (all threads of the process) and the load average before and after are
@@ -210,7 +213,8 @@ def _child(runtime: str, frames_dir: str, meta: str, threads: int, warmup: int,
         stages.append(dict(est.last_timings))
         if pose is not None and without is not None:
             pose = _back_projected(pose, cams[i], info["altitude_m"][i], without)
-        poses.append(None if pose is None else [pose.orientation_deg, pose.width_m, pose.score])
+        poses.append(None if pose is None else [pose.orientation_deg, pose.width_m, pose.score,
+                                                pose.sigma_orientation_deg, pose.sigma_width_m])
     loop_s = time.perf_counter() - t_loop - read_s
     keys = sorted({key for st in stages for key in st})
     return {"runtime": runtime, "latency_ms": lat, "cpu_ms": cpu, "poses": poses,
@@ -291,7 +295,7 @@ def summarize(raw: dict[str, Any], truth: dict[str, Any]) -> dict[str, Any]:
     """Speed and accuracy numbers of one runtime's raw measurement."""
     lat = np.asarray(raw["latency_ms"])
     pos = np.asarray(truth["positive"], bool)
-    ok, per_frame = [], []
+    ok, per_frame, z = [], [], []
     for i in range(len(pos)):
         p = raw["poses"][i]
         good = False
@@ -299,6 +303,9 @@ def summarize(raw: dict[str, Any], truth: dict[str, Any]) -> dict[str, Any]:
             good = pose_is_right(p[0], p[1], truth["orientation_deg"][i], truth["width_m"][i])
         if pos[i]:
             ok.append(good)
+        if good and len(p) >= 5 and p[3] and p[4]:
+            z.append((abs((p[0] - truth["orientation_deg"][i] + 90.0) % 180.0 - 90.0) / p[3],
+                      abs(p[1] - truth["width_m"][i]) / p[4]))
         per_frame.append({"positive": bool(pos[i]), "found": p is not None, "ok": good,
                           "score": None if p is None else float(p[2])})
     false = [raw["poses"][i] is not None for i in np.nonzero(~pos)[0]]
@@ -318,6 +325,9 @@ def summarize(raw: dict[str, Any], truth: dict[str, Any]) -> dict[str, Any]:
         "false_pose_rate": float(np.mean(false)) if false else math.nan,
         "wrong_pose_rate": float(np.mean(wrong)) if wrong else math.nan,
         "negatives": int((~pos).sum()), "stage_ms": raw["stage_ms"], "per_frame": per_frame,
+        # how honest the sigmas are: the right poses' errors within 1 of their own sigmas
+        "orientation_within_1_sigma": float(np.mean([a < 1 for a, _ in z])) if z else math.nan,
+        "width_within_1_sigma": float(np.mean([b < 1 for _, b in z])) if z else math.nan,
     }
 
 
@@ -330,15 +340,22 @@ def _row_name(row: dict[str, Any]) -> str:
 def format_table(rows: list[dict[str, Any]]) -> str:
     """Markdown table: one row per runtime, then the per-stage breakdown."""
     head = ("| runtime | frames/s | p50 ms | p99 ms | CPU ms/frame | peak RSS MiB | success "
-            "| wrong poses on ledge frames | false poses |\n|---|---|---|---|---|---|---|---|---|")
+            "| wrong poses on ledge frames | false poses | right poses within 1 sigma: width / "
+            "orientation |\n|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
+
+    def pct(v: float | None) -> str:
+        return "-" if v is None or math.isnan(v) else f"{100 * v:.0f}"
+
     for r in rows:
         lines.append(f"| {_row_name(r)} | {r['frames_per_s']:.1f} | {r['p50_ms']:.1f} | "
                      f"{r['p99_ms']:.1f} | {r['cpu_ms_per_frame']:.1f} | "
                      f"{r['peak_rss_mib']:.0f} | "
                      f"{100 * r['success_rate']:.1f}% ({r['positives']}) | "
                      f"{100 * r['wrong_pose_rate']:.1f}% | "
-                     f"{100 * r['false_pose_rate']:.1f}% ({r['negatives']}) |")
+                     f"{100 * r['false_pose_rate']:.1f}% ({r['negatives']}) | "
+                     f"{pct(r.get('width_within_1_sigma'))} / "
+                     f"{pct(r.get('orientation_within_1_sigma'))} % |")
     stages = [k for k in ("preprocess", "detector", "segments", "merge", "search", "refine",
                           "projection", "geometry", "total") if k in rows[0]["stage_ms"]]
     lines += ["", "| ms per frame | " + " | ".join(stages) + " |",
