@@ -552,6 +552,8 @@ def _poses(box: tuple[float, ...], pairs: list[LedgePair], und: torch.Tensor,
     metric = camera is not None and alt is not None
     if metric:
         fit = sig.numpy()
+        # an edge fit without a finite sigma takes the unrefined edges' assumed noise
+        fit = np.where(np.isfinite(fit), fit, cfg.unrefined_sigma_px)
         bps = back_project_many(und, camera, alt, attitude_deg, undistorted=True,
                                 sigma_px=cfg.sigma_endpoint_scale * fit,
                                 offset_sigma_px=cfg.sigma_offset_px, reference_sigma_px=fit)

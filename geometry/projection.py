@@ -275,12 +275,19 @@ def _noises(sigma_px: Any, offset_sigma_px: Any, reference_sigma_px: Any) -> lis
             raise ValueError("reference_sigma_px needs sigma_px or offset_sigma_px")
         return []
 
-    def arr(v: Any) -> np.ndarray:
-        return np.asarray(0.0 if v is None else v, np.float64)
+    def arr(v: Any, name: str) -> np.ndarray:
+        try:
+            a = np.asarray(0.0 if v is None else v, np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"{name} must be a number or an array of them, got "
+                            f"{describe(v)}") from None
+        if not (np.isfinite(a).all() and (a >= 0).all()):
+            raise ValueError(f"{name} must be finite and >= 0 (pixels), got {describe(v)}")
+        return a
 
-    out = [(arr(sigma_px), arr(offset_sigma_px))]
+    out = [(arr(sigma_px, "sigma_px"), arr(offset_sigma_px, "offset_sigma_px"))]
     if reference_sigma_px is not None:
-        out.append((arr(reference_sigma_px), arr(0.0)))
+        out.append((arr(reference_sigma_px, "reference_sigma_px"), np.zeros(())))
     return out
 
 

@@ -205,6 +205,19 @@ def test_reference_sigmas_are_the_reference_noise_alone() -> None:
 
 
 @pytest.mark.parametrize("kwargs, exc, word", [
+    ({"sigma_px": -0.1}, ValueError, "sigma_px"),
+    ({"sigma_px": np.nan}, ValueError, "sigma_px"),
+    ({"offset_sigma_px": -1.0}, ValueError, "offset_sigma_px"),
+    ({"offset_sigma_px": "wide"}, TypeError, "offset_sigma_px"),
+    ({"sigma_px": 0.1, "reference_sigma_px": [np.inf, 0.1]}, ValueError, "reference_sigma_px"),
+])
+def test_bad_noise_is_named(kwargs: dict, exc: type, word: str) -> None:
+    lines = _edges_on_plane(10.0, 0.2, 3.0, CAM)[None]
+    with pytest.raises(exc, match=word):
+        back_project_many(lines, CAM, 3.0, **kwargs)
+
+
+@pytest.mark.parametrize("kwargs, exc, word", [
     ({"lines": np.zeros((3, 4))}, ValueError, "lines"),
     ({"lines": np.full((2, 4), np.nan)}, ValueError, "lines"),
     ({"altitude_m": -1.0}, ValueError, "altitude_m"),
