@@ -2,7 +2,8 @@
 
 Layers (colours in RGB): detector boxes (orange), the searched crop (magenta), LSD segments
 (yellow, thin), merged lines (cyan), the chosen edge pair (green, thick), the ledge axis as an
-arrow from the pose centre (red), and the width / orientation text.
+arrow from the pose centre (red), and the width / orientation text with their 1-sigma
+(:func:`overlay_text`).
 
 Coordinates: segments and boxes are raw frame pixels; ``pose.edges`` are undistorted pixels
 and are mapped back through ``camera.distort_points`` when a camera with distortion is
@@ -23,7 +24,7 @@ from ledgepose.camera import Camera
 from ledgepose.io import robust_normalize, to_scalar
 from ledgepose.types import LedgePose
 
-__all__ = ["draw_overlay", "COLORS"]
+__all__ = ["draw_overlay", "overlay_text", "COLORS"]
 
 COLORS: dict[str, tuple[int, int, int]] = {
     "detection": (255, 150, 0), "crop": (230, 0, 230), "segment": (240, 230, 40),
@@ -76,6 +77,23 @@ def _edges(img: np.ndarray, pose: LedgePose, camera: Camera | None, scale: float
         cv2.polylines(img, [pts], False, COLORS["edge"], 2, cv2.LINE_AA, _SHIFT)
 
 
+def overlay_text(pose: LedgePose) -> str:
+    """The width and orientation of ``pose`` as the overlay writes them, each with its
+    calibrated 1-sigma when the pose has one (ASCII ``+/-``: OpenCV's fonts have no
+    ``±``), e.g. ``w 0.201+/-0.002 m  31.4+/-0.06 deg``; the width in pixels without a
+    camera or an altitude."""
+    if pose.width_m is None:
+        width = f"w {pose.width_px:.1f} px"
+    elif pose.sigma_width_m is not None:
+        width = f"w {pose.width_m:.3f}+/-{pose.sigma_width_m:.3f} m"
+    else:
+        width = f"w {pose.width_m:.3f} m"
+    angle = f"{pose.orientation_deg:.1f}"
+    if pose.sigma_orientation_deg is not None:
+        angle += f"+/-{pose.sigma_orientation_deg:.2f}"
+    return f"{width}  {angle} deg"
+
+
 def _axis_and_text(img: np.ndarray, pose: LedgePose, camera: Camera | None,
                    scale: float) -> None:
     e = np.asarray(pose.edges, np.float64).reshape(4, 2)
@@ -86,8 +104,7 @@ def _axis_and_text(img: np.ndarray, pose: LedgePose, camera: Camera | None,
     c_raw, tip_raw = _to_raw(np.stack([centre, tip]), camera)
     cv2.arrowedLine(img, _pt(*c_raw, scale), _pt(*tip_raw, scale), COLORS["axis"], 2,
                     cv2.LINE_AA, _SHIFT, 0.2)
-    width = f"w {pose.width_m:.3f} m" if pose.width_m is not None else f"w {pose.width_px:.1f} px"
-    text = f"{width}  {pose.orientation_deg:.1f} deg  s {pose.score:.2f}"
+    text = f"{overlay_text(pose)}  s {pose.score:.2f}"
     org = (6, img.shape[0] - 8)
     cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale / 2 + 0.1, (0, 0, 0), 3,
                 cv2.LINE_AA)
