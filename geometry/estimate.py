@@ -62,12 +62,12 @@ class GeometryConfig:
             noise along the edge, not such biases: with ``1.0`` and ``0.0`` (the sigmas of
             the fit alone, as until the thirty-sixth session) the right poses' width errors
             were a median 3.4-3.7 sigmas and their orientation errors 1.55 (a calibrated
-            1-sigma gives 0.674). The defaults are calibrated on the right poses of 2,000
-            rendered scenes (seeds 2 and 3, true boxes): the scale so the orientation
-            errors' median is 0.674 sigmas (an edge's offset does not turn it), then the
-            offset so the width errors' is. On seeds 0 and 1 (875 right poses) 58.5 / 81.3 %
-            of the width errors and 63.7 / 85.5 % of the orientation errors lie within
-            1 / 2 sigmas: the tails are heavier than a Gaussian's
+            1-sigma gives 0.674). The defaults are calibrated on the right poses of 4,000
+            rendered scenes (seeds 2-5, true boxes): the scale so the orientation errors'
+            median is 0.674 sigmas (an edge's offset does not turn it), then the offset so
+            the width errors' is. On seeds 0 and 1 (875 right poses) 59.2 / 82.1 % of the
+            width errors and 63.7 / 85.3 % of the orientation errors lie within 1 / 2
+            sigmas: the tails are heavier than a Gaussian's
             (``docs/experiments/s36/README.md``). A wrong pose (another pair) lies far
             outside its sigmas: its score, not its sigma, tells it.
         wall_correction: move the nadir-side edge to the top/wall corner when a wall
