@@ -229,6 +229,11 @@ def back_project(lines: Any, camera: Any, altitude_m: float | None = None,
         >>> bp = back_project([[0, 90, 200, 90], [0, 110, 200, 110]], cam, altitude_m=3.0)
         >>> round(float(bp.width_m), 6), round(float(bp.orientation_deg), 6)
         (0.2, 0.0)
+        >>> # 0.5 px of noise in each edge's position: sqrt(2) * 0.5 px * 3 m / 300 px
+        >>> bp = back_project([[0, 90, 200, 90], [0, 110, 200, 110]], cam, altitude_m=3.0,
+        ...                   offset_sigma_px=0.5)
+        >>> round(bp.sigma_width_m, 5), round(bp.sigma_orientation_deg, 5)
+        (0.00707, 0.0)
     """
     h = check_positive(altitude_m, "altitude_m")
     t = _lines_tensor(lines)
