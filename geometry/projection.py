@@ -218,7 +218,8 @@ def back_project(lines: Any, camera: Any, altitude_m: float | None = None,
             endpoints (a bias of the edge as a whole: blur, a wall, roughness), pixels: a
             scalar or ``(2,)``; added to ``sigma_px``'s independent noise (either enables the
             sigmas). It moves the width, not the orientation (a translated edge keeps its
-            direction).
+            direction; in raw pixels of a distorted camera it turns the edge a little in
+            undistorted ones, where the orientation is measured).
 
     Returns:
         :class:`BackProjection`.

@@ -8,6 +8,8 @@ import math
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from ledgepose.geometry import back_project, back_project_many, undistort_pixels
 from ledgepose.geometry.projection import plane_normal
 
@@ -202,6 +204,31 @@ def test_reference_sigmas_are_the_reference_noise_alone() -> None:
         back_project_many(lines, DIST, 3.0, reference_sigma_px=ref)
     with pytest.raises(ValueError, match="offset_sigma_px"):
         back_project_many(lines, DIST, 3.0, sigma_px=0.1, offset_sigma_px=np.ones(3))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.0, 180.0), st.floats(0.1, 0.5), st.floats(1.0, 10.0),
+       st.floats(0.0, 1.0), st.floats(0.0, 1.0), st.floats(0.1, 4.0))
+def test_noise_models_add_in_quadrature_and_scale(yaw: float, width: float, h: float,
+                                                  s: float, o: float, c: float) -> None:
+    """The two noises are independent: their variances add; both scaled by c, the sigmas
+    scale by c; in undistorted pixels the offset noise never moves the orientation (with a
+    distorted camera a shift in raw pixels turns an edge a little in undistorted ones)."""
+    lines = _edges_on_plane(yaw, width, h, DIST)
+    both = back_project(lines, DIST, h, sigma_px=s, offset_sigma_px=o)
+    ends = back_project(lines, DIST, h, sigma_px=s)
+    off = back_project(lines, DIST, h, offset_sigma_px=o)
+    assert both.sigma_width_m ** 2 == pytest.approx(
+        ends.sigma_width_m ** 2 + off.sigma_width_m ** 2, rel=1e-9, abs=1e-18)
+    assert both.sigma_orientation_deg ** 2 == pytest.approx(
+        ends.sigma_orientation_deg ** 2 + off.sigma_orientation_deg ** 2, rel=1e-9, abs=1e-18)
+    und = back_project(_edges_on_plane(yaw, width, h, CAM), CAM, h, undistorted=True,
+                       offset_sigma_px=o)
+    assert und.sigma_orientation_deg == pytest.approx(0.0, abs=1e-9)
+    big = back_project(lines, DIST, h, sigma_px=c * s, offset_sigma_px=c * o)
+    assert big.sigma_width_m == pytest.approx(c * both.sigma_width_m, rel=1e-9, abs=1e-15)
+    assert big.sigma_orientation_deg == pytest.approx(c * both.sigma_orientation_deg,
+                                                      rel=1e-9, abs=1e-12)
 
 
 @pytest.mark.parametrize("kwargs, exc, word", [
