@@ -134,20 +134,25 @@ def test_sigmas_scale_with_pixel_noise_and_altitude() -> None:
     assert back_project(lines, CAM, 3.0).sigma_width_m is None
 
 
-def test_sigma_matches_monte_carlo() -> None:
-    rng = np.random.default_rng(0)
-    lines = _edges_on_plane(50.0, 0.3, 5.0, DIST)
-    s = 0.3
-    bp = back_project(lines, DIST, 5.0, sigma_px=s)
+@pytest.mark.parametrize("yaw, width, h, s, o, seed", [
+    (50.0, 0.3, 5.0, 0.3, 0.0, 0),    # independent endpoint noise alone
+    (35.0, 0.25, 4.0, 0.2, 0.4, 1),   # plus each edge's offset, shared by its endpoints
+])
+def test_sigma_matches_monte_carlo(yaw: float, width: float, h: float, s: float, o: float,
+                                   seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    lines = _edges_on_plane(yaw, width, h, DIST)
+    bp = back_project(lines, DIST, h, sigma_px=s, offset_sigma_px=o)
     d = lines[:, 2:] - lines[:, :2]
     n = np.stack([-d[:, 1], d[:, 0]], 1) / np.linalg.norm(d, axis=1, keepdims=True)
     ws, os_ = [], []
     for _ in range(400):
         noisy = lines.copy()
         for e in range(2):
-            noisy[e, :2] += rng.normal(0, s) * n[e]
-            noisy[e, 2:] += rng.normal(0, s) * n[e]
-        b = back_project(noisy, DIST, 5.0)
+            shift = rng.normal(0, o) if o > 0 else 0.0
+            noisy[e, :2] += (shift + rng.normal(0, s)) * n[e]
+            noisy[e, 2:] += (shift + rng.normal(0, s)) * n[e]
+        b = back_project(noisy, DIST, h)
         ws.append(float(b.width_m))
         os_.append(float(b.orientation_deg))
     assert np.std(ws) == pytest.approx(bp.sigma_width_m, rel=0.15)
@@ -167,27 +172,6 @@ def test_offset_noise_moves_the_width_not_the_orientation() -> None:
         ends.sigma_width_m ** 2 + off.sigma_width_m ** 2, rel=1e-9)
     assert both.sigma_orientation_deg == pytest.approx(ends.sigma_orientation_deg, rel=1e-9)
     assert both.reference_sigmas is None
-
-
-def test_offset_noise_matches_monte_carlo() -> None:
-    rng = np.random.default_rng(1)
-    lines = _edges_on_plane(35.0, 0.25, 4.0, DIST)
-    s, o = 0.2, 0.4
-    bp = back_project(lines, DIST, 4.0, sigma_px=s, offset_sigma_px=o)
-    d = lines[:, 2:] - lines[:, :2]
-    n = np.stack([-d[:, 1], d[:, 0]], 1) / np.linalg.norm(d, axis=1, keepdims=True)
-    ws, os_ = [], []
-    for _ in range(400):
-        noisy = lines.copy()
-        for e in range(2):
-            shift = rng.normal(0, o)
-            noisy[e, :2] += (shift + rng.normal(0, s)) * n[e]
-            noisy[e, 2:] += (shift + rng.normal(0, s)) * n[e]
-        b = back_project(noisy, DIST, 4.0)
-        ws.append(float(b.width_m))
-        os_.append(float(b.orientation_deg))
-    assert np.std(ws) == pytest.approx(bp.sigma_width_m, rel=0.15)
-    assert np.std(os_) == pytest.approx(bp.sigma_orientation_deg, rel=0.15)
 
 
 def test_reference_sigmas_are_the_reference_noise_alone() -> None:
