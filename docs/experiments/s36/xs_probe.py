@@ -1,10 +1,13 @@
 """The geometry stage in the shipped detector's top box (the pipeline's geometry settings, one
-pair, the detector's angle prior) with the cross-section re-ranking as shipped, without its
-learned rule, and off; first pairs right by the ledge's true width in pixels.
+pair, the detector's angle prior) under variants of its settings; first pairs right by the
+ledge's true width in pixels. WHAT=xs: the cross-section re-ranking as shipped, without its
+learned rule, and off; WHAT=fit: the tight-box factor's sigma (pixels + fraction of the box
+diagonal) at 8 + 4 %, 12 + 6 %, 20 + 10 % (shipped), 30 + 15 % and off.
 
-usage: python xs_probe.py SEED N   (900000 300: the pipeline bench's frames; 800000 300)
+usage: [WHAT=xs|fit] python xs_probe.py SEED N   (900000 300: the pipeline bench's frames)
 """
 
+import os
 import sys
 from dataclasses import replace
 
@@ -19,8 +22,14 @@ seed, n = int(sys.argv[1]), int(sys.argv[2])
 est = LedgePoseEstimator.from_pretrained(runtime="onnx", threads=1,
                                          config=PipelineConfig(min_score=0.0))
 pipe = replace(default_geometry_config(), alternatives=1)
-cfgs = {"shipped": pipe, "no rule": replace(pipe, cross_section_rule=False),
-        "no re-ranking": replace(pipe, cross_section=False)}
+if os.environ.get("WHAT", "xs") == "xs":
+    cfgs = {"shipped": pipe, "no rule": replace(pipe, cross_section_rule=False),
+            "no re-ranking": replace(pipe, cross_section=False)}
+else:
+    cfgs = {f"fit {px:g}+{frac:.0%}": replace(pipe, search=replace(
+        pipe.search, fit_sigma_px=px, fit_sigma_frac=frac))
+        for px, frac in ((8, 0.04), (12, 0.06), (20, 0.10), (30, 0.15))}
+    cfgs["no box fit"] = replace(pipe, box_fit=False)
 rows = []
 for i in range(n):
     sc = render_scene(seed + i, preset=_PRESETS_382[i % 3], negative=False)
