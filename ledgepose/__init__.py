@@ -26,6 +26,7 @@ _LAZY = {
     "LedgeDetector": ("ledgepose.detector", "LedgeDetector"),
     "LedgePoseEstimator": ("ledgepose.pipeline", "LedgePoseEstimator"),
     "LandmarkDetector": ("ledgepose.landmarks", "LandmarkDetector"),
+    "LedgeTracker": ("ledgepose.track", "LedgeTracker"),
     "landing": ("ledgepose.landing", None),
 }
 

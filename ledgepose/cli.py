@@ -32,6 +32,7 @@ COMMANDS: dict[tuple[str, str | None], str] = {
     ("bench", "detector"): "ledgepose.bench.detector:cli",
     ("bench", "pipeline"): "ledgepose.bench.pipeline:cli",
     ("bench", "landmarks"): "ledgepose.bench.landmarks:cli",
+    ("bench", "track"): "ledgepose.bench.track:cli",
     ("detect", None): "ledgepose.batch:cli_detect",
     ("batch", None): "ledgepose.batch:cli_batch",
     ("demo", None): "ledgepose.batch:cli_demo",

@@ -1,0 +1,371 @@
+"""A ledge tracker: the estimator's per-frame poses of one ledge fused over a flight
+sequence (beyond the paper, which measures each frame alone).
+
+A UAV approaching a ledge sees it in many frames. Per frame the estimator is right about
+two times in three and returns a wrong pose (another pair of lines: a wall, a pipe, a band
+inside the ledge) in about one in ten; a wrong pose is far from the right one, not noise
+around it. :class:`LedgeTracker` keeps a few hypotheses (tracks), each one ledge, folds
+each pose into the track it agrees with, and reports the best-supported track:
+
+- orientation ``orientation_deg`` and its rate (the UAV yaws): a constant-velocity Kalman
+  filter on the circle of axes (innovations wrapped to +-90 deg), white-acceleration process
+  noise as :class:`ledgepose.landing.LandingTargetTracker`;
+- width ``width_m``: constant (it is the same ledge), a random walk with a small process
+  noise;
+- centre ``center_m`` ``(X, Y, Z)``: constant velocity per axis (the UAV moves).
+
+Each pose's own calibrated sigmas (``sigma_orientation_deg``, ``sigma_width_m``, floored and
+scaled by :attr:`TrackerConfig.sigma_scale`) are its measurement noise. A pose agrees with a
+track when its orientation and width innovations together lie within
+:attr:`TrackerConfig.gate` (normalised innovation); it goes to the nearest such track, or
+starts a new one. A track's evidence is the sum of its poses' log-odds
+``log(score / (1 - score))`` (``score`` is the pose verifier's probability that the pose is
+right), decaying with :attr:`TrackerConfig.evidence_tau_s`: poses the verifier doubts weigh
+against a track, so a wrong ledge seen again and again at low scores is not reported. The
+reported track is the one with the most evidence among those with at least
+:attr:`TrackerConfig.confirm_hits` poses and :attr:`TrackerConfig.min_evidence`; another
+replaces it only with :attr:`TrackerConfig.switch_margin` more evidence, or once it has had
+no pose for :attr:`TrackerConfig.timeout_s` and is dropped. On frames without an agreeing
+pose the reported state is the track's prediction (``measured`` False).
+
+Measured on rendered flight sequences (``ledgepose bench track``: 40 sequences of 40
+frames, each one building seen at 4 frames/s while the UAV descends and yaws; the
+settings were chosen on two other sets of 40): frames with a right estimate 60.4 -> 70.9 %,
+wrong 19.3 -> 15.8 %, none 20.2 -> 13.3 % against the estimator alone at its threshold.
+
+Frames of one scene share an error (its edges, its wall), so the fused sigmas, which treat
+each frame's error as independent, are optimistic: with
+:attr:`TrackerConfig.floor_by_frames` (default) the reported sigmas are floored by the
+smallest single pose's that the track has folded in.
+
+Example:
+    >>> import ledgepose as lp
+    >>> tr = lp.LedgeTracker()
+    >>> for t, frame in frames:                                  # doctest: +SKIP
+    ...     state = tr.update(t, est(frame, camera=cam, altitude_m=alt))
+    ...     # state: TrackedLedge, or None while no track is confirmed
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ledgepose.checks import check_positive, describe
+from ledgepose.types import LedgePose
+
+__all__ = ["TrackerConfig", "TrackedLedge", "LedgeTracker", "track_poses"]
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Settings of :class:`LedgeTracker` (defaults chosen on rendered flight sequences,
+    ``docs/experiments/s37``).
+
+    Attributes:
+        min_score: poses scored below this are ignored (the estimator's ``score``; 0 takes
+            every pose the estimator returns).
+        gate: the largest normalised innovation ``sqrt(d_t^2 + d_w^2)`` (orientation and
+            width, each over its innovation sigma) of a pose folded into a track.
+        confirm_hits: poses that must agree (the first included) before a track is reported.
+        timeout_s: a track with no agreeing pose for longer than this is dropped.
+        max_tracks: hypotheses kept at once (the least-supported are dropped).
+        evidence_tau_s: time constant of the evidence's decay, seconds.
+        min_evidence: least evidence (summed log-odds of the track's poses' scores) of a
+            reported track.
+        switch_margin: evidence by which another track must beat the reported one to
+            replace it.
+        max_logit: each pose's log-odds clipped to +-this.
+        sigma_scale: factor on each pose's sigmas (their tails are heavier than a
+            Gaussian's).
+        sigma_floor_deg, sigma_floor_frac: least orientation sigma (deg) and width sigma
+            (fraction of the width) of one pose.
+        orientation_accel: spectral density of the orientation's acceleration, deg^2 / s^3.
+        width_drift: spectral density of the width's random walk, (fraction of the
+            width)^2 / s.
+        center_accel: spectral density of the centre's acceleration per axis, m^2 / s^3.
+        center_sigma_frac: measurement sigma of the centre per axis, fraction of its depth
+            ``Z`` (poses carry no centre sigma).
+        floor_by_frames: report the width and orientation sigmas no smaller than the
+            smallest single pose's (see the module docstring).
+    """
+
+    min_score: float = 0.35
+    gate: float = 4.0
+    confirm_hits: int = 2
+    timeout_s: float = 2.5
+    sigma_scale: float = 1.5
+    sigma_floor_deg: float = 0.1
+    sigma_floor_frac: float = 0.005
+    orientation_accel: float = 20.0
+    width_drift: float = 1e-5
+    center_accel: float = 0.05
+    center_sigma_frac: float = 0.02
+    floor_by_frames: bool = True
+    max_tracks: int = 4
+    evidence_tau_s: float = 6.0
+    min_evidence: float = 1.0
+    switch_margin: float = 1.0
+    max_logit: float = 4.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.min_score, (int, float)) and 0.0 <= self.min_score <= 1.0):
+            raise ValueError(f"min_score must lie in [0, 1], got {self.min_score!r}")
+        if not (isinstance(self.confirm_hits, int) and self.confirm_hits >= 1):
+            raise ValueError(f"confirm_hits must be an integer >= 1, got {self.confirm_hits!r}")
+        if not (isinstance(self.max_tracks, int) and self.max_tracks >= 1):
+            raise ValueError(f"max_tracks must be an integer >= 1, got {self.max_tracks!r}")
+        for key in ("gate", "timeout_s", "sigma_scale", "sigma_floor_deg", "sigma_floor_frac",
+                    "orientation_accel", "width_drift", "center_accel", "center_sigma_frac",
+                    "evidence_tau_s", "max_logit"):
+            check_positive(getattr(self, key), key)
+        for key, least in (("min_evidence", -math.inf), ("switch_margin", 0.0)):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= least):
+                raise ValueError(f"{key} must be a finite number"
+                                 f"{'' if least == -math.inf else f' >= {least:g}'}, got {v!r}")
+
+
+@dataclass(frozen=True)
+class TrackedLedge:
+    """The tracked ledge at one time.
+
+    Attributes:
+        t_s: time of the estimate, seconds.
+        orientation_deg: long-axis angle ``atan2(dv, du) mod 180``, undistorted pixels.
+        orientation_rate_deg_s: its rate of change, deg / s.
+        width_m: ledge width, metres.
+        center_m: ``(X, Y, Z)`` camera frame, metres (as :attr:`LedgePose.center_m`).
+        sigma_orientation_deg, sigma_width_m: 1-sigma uncertainties of the fused estimate.
+        measured: whether a pose of this frame was folded in (else a prediction).
+        age_s: seconds since a pose last agreed with the track.
+        hits: poses folded into the track so far.
+        pose: the frame's pose that was folded in, or ``None``.
+    """
+
+    t_s: float
+    orientation_deg: float
+    orientation_rate_deg_s: float
+    width_m: float
+    center_m: tuple[float, float, float]
+    sigma_orientation_deg: float
+    sigma_width_m: float
+    measured: bool
+    age_s: float
+    hits: int
+    pose: LedgePose | None = None
+
+
+def _logit(p: float, cap: float) -> float:
+    """``log(p / (1 - p))`` clipped to +-``cap``."""
+    p = min(max(float(p), 1e-9), 1.0 - 1e-9)
+    return max(-cap, min(cap, math.log(p / (1.0 - p))))
+
+
+def _wrap90(d: float) -> float:
+    """An axis-angle difference in degrees wrapped to [-90, 90)."""
+    return (d + 90.0) % 180.0 - 90.0
+
+
+def _cv(dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """Transition and white-acceleration process covariance of a (value, rate) state."""
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    Q = q * np.array([[dt ** 3 / 3.0, dt ** 2 / 2.0], [dt ** 2 / 2.0, dt]])
+    return F, Q
+
+
+@dataclass(eq=False)
+class _Track:
+    """One track's filters: orientation (value, rate), width, centre (X, Y, Z, vX, vY, vZ)."""
+
+    t: float
+    theta: np.ndarray
+    P_theta: np.ndarray
+    w: float
+    P_w: float
+    c: np.ndarray
+    P_c: np.ndarray
+    t_hit: float
+    hits: int = 1
+    evidence: float = 0.0
+    min_sigma: tuple[float, float] = (math.inf, math.inf)
+    poses: list[LedgePose] = field(default_factory=list)
+
+    def predict(self, t: float, cfg: TrackerConfig) -> None:
+        dt = t - self.t
+        if dt > 0:
+            self.evidence *= math.exp(-dt / cfg.evidence_tau_s)
+            F, Q = _cv(dt, cfg.orientation_accel)
+            self.theta = F @ self.theta
+            self.theta[0] %= 180.0
+            self.P_theta = F @ self.P_theta @ F.T + Q
+            self.P_w += cfg.width_drift * self.w ** 2 * dt
+            Fc, Qc = _cv(dt, cfg.center_accel)
+            F6, Q6 = np.kron(Fc, np.eye(3)), np.kron(Qc, np.eye(3))
+            self.c = F6 @ self.c
+            self.P_c = F6 @ self.P_c @ F6.T + Q6
+        self.t = t
+
+    def distance(self, z: tuple[float, float, float, float]) -> float:
+        """Normalised innovation of a measurement ``(theta, sigma_theta, w, sigma_w)``."""
+        th, s_th, w, s_w = z
+        d_t = _wrap90(th - self.theta[0]) ** 2 / (self.P_theta[0, 0] + s_th ** 2)
+        d_w = (w - self.w) ** 2 / (self.P_w + s_w ** 2)
+        return math.sqrt(d_t + d_w)
+
+    def correct(self, z: tuple[float, float, float, float], center: np.ndarray, s_c: float,
+                pose: LedgePose, raw_sigmas: tuple[float, float], cfg: TrackerConfig) -> None:
+        th, s_th, w, s_w = z
+        self.evidence += _logit(pose.score, cfg.max_logit)
+        S = float(self.P_theta[0, 0]) + s_th ** 2
+        K = self.P_theta[:, 0] / S
+        self.theta = self.theta + K * _wrap90(th - self.theta[0])
+        self.theta[0] %= 180.0
+        I_KH = np.eye(2) - np.outer(K, [1.0, 0.0])
+        self.P_theta = I_KH @ self.P_theta @ I_KH.T + s_th ** 2 * np.outer(K, K)
+        k_w = self.P_w / (self.P_w + s_w ** 2)
+        self.w += k_w * (w - self.w)
+        self.P_w *= 1.0 - k_w
+        Hc = np.hstack([np.eye(3), np.zeros((3, 3))])
+        R = np.eye(3) * s_c ** 2
+        Sc = Hc @ self.P_c @ Hc.T + R
+        Kc = self.P_c @ Hc.T @ np.linalg.inv(Sc)
+        self.c = self.c + Kc @ (center - Hc @ self.c)
+        I_KHc = np.eye(6) - Kc @ Hc
+        self.P_c = I_KHc @ self.P_c @ I_KHc.T + Kc @ R @ Kc.T
+        self.t_hit = self.t
+        self.hits += 1
+        self.min_sigma = (min(self.min_sigma[0], raw_sigmas[0]),
+                          min(self.min_sigma[1], raw_sigmas[1]))
+        self.poses.append(pose)
+
+
+class LedgeTracker:
+    """Fuse one ledge's per-frame poses over a sequence (see the module docstring).
+
+    Args:
+        config: :class:`TrackerConfig`.
+
+    Call :meth:`update` once per frame, in time order, with the estimator's pose of that
+    frame (``None`` where it returned none); poses need the metric fields (an estimator
+    called with a camera and an altitude).
+    """
+
+    def __init__(self, config: TrackerConfig | None = None) -> None:
+        cfg = config or TrackerConfig()
+        if not isinstance(cfg, TrackerConfig):
+            raise TypeError(f"config must be a TrackerConfig or None, got {describe(cfg)}")
+        self.config = cfg
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every track."""
+        self.tracks: list[_Track] = []      # the hypotheses, each one ledge
+        self.reported: _Track | None = None  # the one last reported
+        self.t: float | None = None
+
+    def _measurement(self, pose: LedgePose) -> tuple[tuple[float, float, float, float],
+                                                      np.ndarray, float, tuple[float, float]]:
+        cfg = self.config
+        if pose.width_m is None or pose.center_m is None:
+            raise ValueError("pose has no metric fields (width_m / center_m are None): call "
+                             "the estimator with a camera and an altitude")
+        w = float(pose.width_m)
+        s_th0 = float(pose.sigma_orientation_deg or 0.0)
+        s_w0 = float(pose.sigma_width_m or 0.0)
+        s_th = max(cfg.sigma_scale * s_th0, cfg.sigma_floor_deg)
+        s_w = max(cfg.sigma_scale * s_w0, cfg.sigma_floor_frac * w)
+        c = np.asarray(pose.center_m, np.float64)
+        s_c = cfg.center_sigma_frac * max(abs(float(c[2])), 1e-3)
+        vals = (float(pose.orientation_deg), w, *c)
+        if not all(math.isfinite(v) for v in vals):
+            raise ValueError(f"pose has non-finite fields: orientation_deg, width_m, center_m "
+                             f"= {vals}")
+        return (float(pose.orientation_deg) % 180.0, s_th, w, s_w), c, s_c, (
+            max(s_th0, cfg.sigma_floor_deg), max(s_w0, cfg.sigma_floor_frac * w))
+
+    @staticmethod
+    def _new(t: float, z: tuple[float, float, float, float], c: np.ndarray, s_c: float,
+             pose: LedgePose, raw: tuple[float, float], cfg: TrackerConfig) -> _Track:
+        th, s_th, w, s_w = z
+        rate_sd = 10.0  # deg / s: a UAV's yaw rate while it approaches
+        return _Track(t, np.array([th, 0.0]), np.diag([s_th ** 2, rate_sd ** 2]), w, s_w ** 2,
+                      np.concatenate([c, np.zeros(3)]),
+                      np.diag([s_c ** 2] * 3 + [0.5 ** 2] * 3), t, 1,
+                      _logit(pose.score, cfg.max_logit), raw, [pose])
+
+    def update(self, t_s: float, pose: LedgePose | None) -> TrackedLedge | None:
+        """Advance to ``t_s`` and fold in ``pose`` where it agrees with the track.
+
+        Args:
+            t_s: time in seconds, non-decreasing between calls.
+            pose: the estimator's pose of this frame, or ``None``.
+
+        Returns:
+            the confirmed track's :class:`TrackedLedge`, or ``None`` while there is none.
+
+        Raises:
+            ValueError: time going backwards or not finite, a pose without metric fields
+                or with non-finite ones.
+            TypeError: ``pose`` neither a :class:`LedgePose` nor ``None``.
+        """
+        t_s = float(t_s)
+        if not math.isfinite(t_s):
+            raise ValueError(f"t_s must be finite, got {t_s}")
+        if self.t is not None and t_s < self.t:
+            raise ValueError(f"t_s must not decrease: got {t_s} after {self.t}")
+        if pose is not None and not isinstance(pose, LedgePose):
+            raise TypeError(f"pose must be a LedgePose or None, got {describe(pose)}")
+        cfg = self.config
+        self.t = t_s
+        meas = None
+        if pose is not None and pose.score >= cfg.min_score:
+            meas = self._measurement(pose)
+        for tr in self.tracks:
+            tr.predict(t_s, cfg)
+        used: _Track | None = None
+        if meas is not None:
+            z, c, s_c, raw = meas
+            dist = [tr.distance(z) for tr in self.tracks]
+            if dist and min(dist) <= cfg.gate:
+                used = self.tracks[int(np.argmin(dist))]
+                used.correct(z, c, s_c, pose, raw, cfg)
+            else:  # nothing agrees: this pose starts a new hypothesis
+                self.tracks.append(self._new(t_s, z, c, s_c, pose, raw, cfg))
+        self.tracks = [tr for tr in self.tracks if t_s - tr.t_hit <= cfg.timeout_s]
+        if len(self.tracks) > cfg.max_tracks:
+            self.tracks = sorted(self.tracks, key=lambda tr: -tr.evidence)[:cfg.max_tracks]
+        ok = [tr for tr in self.tracks
+              if tr.hits >= cfg.confirm_hits and tr.evidence >= cfg.min_evidence]
+        if self.reported is not None and self.reported not in ok:
+            self.reported = None
+        if ok:
+            best = max(ok, key=lambda tr: tr.evidence)
+            if self.reported is None or best.evidence > self.reported.evidence + cfg.switch_margin:
+                self.reported = best
+        if self.reported is None:
+            return None
+        measured = used is self.reported and used is not None
+        return self._state(self.reported, measured, pose if measured else None)
+
+    def _state(self, tr: _Track, measured: bool, pose: LedgePose | None) -> TrackedLedge:
+        s_th = math.sqrt(max(float(tr.P_theta[0, 0]), 0.0))
+        s_w = math.sqrt(max(tr.P_w, 0.0))
+        if self.config.floor_by_frames:
+            s_th, s_w = max(s_th, tr.min_sigma[0]), max(s_w, tr.min_sigma[1])
+        return TrackedLedge(tr.t, float(tr.theta[0]) % 180.0, float(tr.theta[1]), float(tr.w),
+                            tuple(float(v) for v in tr.c[:3]), s_th, s_w, measured,
+                            tr.t - tr.t_hit, tr.hits, pose)
+
+
+def track_poses(times_s: Any, poses: list[LedgePose | None],
+                config: TrackerConfig | None = None) -> list[TrackedLedge | None]:
+    """:class:`LedgeTracker` over a whole sequence: one state (or ``None``) per frame."""
+    times = np.asarray(times_s, np.float64).ravel()
+    if len(times) != len(poses):
+        raise ValueError(f"times_s has {len(times)} entries but poses {len(poses)}")
+    tr = LedgeTracker(config)
+    return [tr.update(float(t), p) for t, p in zip(times, poses, strict=True)]

@@ -1,0 +1,202 @@
+"""The ledge tracker (ledgepose.track) and its bench's scoring (ledgepose.bench.track)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from ledgepose.track import LedgeTracker, TrackerConfig, track_poses
+from ledgepose.types import LedgePose
+
+
+def make_pose(theta: float, width: float, score: float = 0.9, s_o: float = 0.1,
+              s_w: float = 0.003, center: tuple[float, float, float] = (0.1, -0.2, 4.0)
+              ) -> LedgePose:
+    return LedgePose(box=(0.0, 0.0, 10.0, 10.0), score=score,
+                     edges=((0.0, 0.0, 10.0, 0.0), (0.0, 5.0, 10.0, 5.0)),
+                     orientation_deg=theta % 180.0, width_px=5.0, width_m=width,
+                     yaw_deg=theta % 180.0, center_m=center, sigma_orientation_deg=s_o,
+                     sigma_width_m=s_w)
+
+
+def ang_err(a: float, b: float) -> float:
+    d = abs(a - b) % 180.0
+    return min(d, 180.0 - d)
+
+
+def test_fuses_noisy_poses_of_one_ledge() -> None:
+    rng = np.random.default_rng(0)
+    n, fps = 30, 4.0
+    poses = [make_pose(30.0 + rng.normal(0, 0.1), 0.30 + rng.normal(0, 0.003)) for _ in range(n)]
+    # a near-constant orientation model, so the filter averages (the default follows yaw)
+    cfg = TrackerConfig(floor_by_frames=False, orientation_accel=0.05)
+    states = track_poses(np.arange(n) / fps, poses, cfg)
+    assert states[0] is None  # one pose is not yet a confirmed track
+    last = states[-1]
+    assert last is not None and last.measured and last.hits == n
+    fused = np.mean([ang_err(s.orientation_deg, 30.0) for s in states[10:]])
+    single = np.mean([ang_err(p.orientation_deg, 30.0) for p in poses[10:]])
+    assert fused < 0.75 * single
+    fused_w = np.mean([abs(s.width_m - 0.30) for s in states[10:]])
+    assert fused_w < 0.5 * np.mean([abs(p.width_m - 0.30) for p in poses[10:]])
+    assert abs(last.width_m - 0.30) < 0.0015
+    # the fused estimate is surer than one pose (1.5 x 0.003 m each)
+    assert last.sigma_width_m < 0.003
+    assert last.sigma_orientation_deg < 1.5 * 0.1
+    floored = track_poses(np.arange(n) / fps, poses, replace(cfg, floor_by_frames=True))[-1]
+    assert floored.sigma_width_m >= 0.003 - 1e-12  # floored by the surest single pose
+    assert floored.width_m == pytest.approx(last.width_m)
+
+
+def test_follows_a_steady_yaw_and_wraps_at_180() -> None:
+    n, fps, rate = 40, 4.0, 6.0
+    t = np.arange(n) / fps
+    truth = (170.0 + rate * t) % 180.0  # crosses 180 -> 0 after 1.7 s
+    states = track_poses(t, [make_pose(th, 0.2) for th in truth])
+    assert all(s is not None for s in states[1:])
+    errs = [ang_err(s.orientation_deg, th) for s, th in zip(states[5:], truth[5:], strict=True)]
+    assert max(errs) < 0.5
+    assert states[-1].orientation_rate_deg_s == pytest.approx(rate, abs=0.5)
+    assert all(0.0 <= s.orientation_deg < 180.0 for s in states[1:])
+
+
+def test_rejects_poses_of_another_ledge() -> None:
+    n, fps = 32, 4.0
+    poses = [make_pose(95.0, 0.12, score=0.7) if k % 4 == 3 else make_pose(40.0, 0.35)
+             for k in range(n)]
+    states = track_poses(np.arange(n) / fps, poses)
+    for k, s in enumerate(states[1:], start=1):
+        assert s is not None
+        assert ang_err(s.orientation_deg, 40.0) < 0.3 and abs(s.width_m - 0.35) < 0.005
+        assert s.measured == (k % 4 != 3)
+        assert (s.pose is poses[k]) == s.measured
+
+
+def test_needs_evidence_before_reporting() -> None:
+    t = np.arange(10) / 4.0
+    # poses the verifier doubts (score 0.4: log-odds below 0) never make a reported track
+    low = track_poses(t, [make_pose(20.0, 0.2, score=0.4) for _ in t])
+    assert all(s is None for s in low)
+    # under the tracker's min_score they are ignored altogether
+    assert all(s is None for s in track_poses(t, [make_pose(20.0, 0.2, score=0.3)] * 10))
+    # two sure poses do
+    sure = track_poses(t[:2], [make_pose(20.0, 0.2, score=0.95)] * 2)
+    assert sure[0] is None and sure[1] is not None and sure[1].hits == 2
+
+
+def test_switches_to_the_other_ledge_after_the_timeout() -> None:
+    fps = 4.0
+    cfg = TrackerConfig()
+    a = [make_pose(10.0, 0.3) for _ in range(12)]
+    b = [make_pose(70.0, 0.15) for _ in range(20)]
+    states = track_poses(np.arange(32) / fps, a + b, cfg)
+    assert ang_err(states[11].orientation_deg, 10.0) < 0.2
+    # while A is remembered it stays reported (predicted, not measured)
+    assert ang_err(states[12].orientation_deg, 10.0) < 0.5 and not states[12].measured
+    assert states[0] is None and all(s is not None for s in states[1:])
+    switched = [k for k, s in enumerate(states[1:], start=1)
+                if ang_err(s.orientation_deg, 70.0) < 0.2]
+    assert switched, "the tracker never took the second ledge"
+    first = switched[0]
+    assert states[first].t_s - states[11].t_s <= cfg.timeout_s + 1 / fps + 1e-9
+    assert all(k in switched for k in range(first, 32))
+
+
+def test_a_gap_is_predicted_then_dropped() -> None:
+    fps = 4.0
+    poses = [make_pose(30.0, 0.3)] * 6 + [None] * 14
+    states = track_poses(np.arange(20) / fps, poses)
+    gap = states[6:]
+    kept = [s for s in gap if s is not None]
+    assert kept and all(not s.measured for s in kept)
+    assert kept[-1].age_s <= TrackerConfig().timeout_s
+    assert gap[-1] is None
+
+
+def test_deterministic_and_reset() -> None:
+    rng = np.random.default_rng(3)
+    poses = [make_pose(50 + rng.normal(0, 0.2), 0.25 + rng.normal(0, 0.004)) for _ in range(15)]
+    t = np.arange(15) / 4.0
+    a, b = track_poses(t, poses), track_poses(t, poses)
+    assert [s and (s.orientation_deg, s.width_m) for s in a] == \
+        [s and (s.orientation_deg, s.width_m) for s in b]
+    tr = LedgeTracker()
+    for tt, p in zip(t, poses, strict=True):
+        tr.update(tt, p)
+    tr.reset()
+    assert tr.update(0.0, poses[0]) is None  # back to no track; time may start again
+
+
+def test_bad_input_is_named() -> None:
+    tr = LedgeTracker()
+    tr.update(1.0, make_pose(10.0, 0.2))
+    with pytest.raises(ValueError, match="t_s must not decrease"):
+        tr.update(0.5, None)
+    with pytest.raises(ValueError, match="t_s must be finite"):
+        tr.update(math.nan, None)
+    with pytest.raises(TypeError, match="pose must be a LedgePose"):
+        tr.update(2.0, {"orientation_deg": 3.0})
+    with pytest.raises(ValueError, match="width_m"):
+        tr.update(2.0, replace(make_pose(10.0, 0.2), width_m=None, center_m=None))
+    with pytest.raises(ValueError, match="non-finite"):
+        tr.update(2.0, replace(make_pose(10.0, 0.2), width_m=math.inf))
+    with pytest.raises(TypeError, match="config must be a TrackerConfig"):
+        LedgeTracker(config={"gate": 3})
+    with pytest.raises(ValueError, match="min_score"):
+        TrackerConfig(min_score=1.5)
+    with pytest.raises(ValueError, match="confirm_hits"):
+        TrackerConfig(confirm_hits=0)
+    with pytest.raises(ValueError, match="gate"):
+        TrackerConfig(gate=-1.0)
+    with pytest.raises(ValueError, match="max_tracks"):
+        TrackerConfig(max_tracks=0)
+    with pytest.raises(ValueError, match="switch_margin"):
+        TrackerConfig(switch_margin=-1.0)
+    with pytest.raises(ValueError, match="min_evidence"):
+        TrackerConfig(min_evidence=math.nan)
+    with pytest.raises(ValueError, match="times_s has 2 entries but poses 3"):
+        track_poses([0.0, 1.0], [None, None, None])
+
+
+def test_bench_scoring_counts_each_frame() -> None:
+    from ledgepose.bench.track import score_rows
+
+    truth = {"orientation_deg": 30.0, "width_m": 0.3}
+    right, wrong = make_pose(30.5, 0.31), make_pose(30.0, 0.2)
+    seq = {"t": [0.0, 0.25, 0.5, 0.75], "threshold": 0.5,
+           "frames": [{"truth": truth, "pose": p.to_dict() if p else None}
+                      for p in (right, wrong, None, replace(right, score=0.4))]}
+    rows = score_rows([seq], {"alone": None, "tracker": TrackerConfig()})
+    alone = rows["alone"]
+    assert (alone["right"], alone["wrong"], alone["none"]) == (0.25, 0.25, 0.5)
+    assert alone["frames"] == 4 and alone["sequences_half_right"] == 0.0
+    assert alone["width_err_median"] == pytest.approx(1 / 30)
+    # the tracker: the first pose is not confirmed yet, the wrong one (another width) starts
+    # a hypothesis of its own, and the last (score 0.4, over its min_score 0.35) agrees with
+    # the first: that track is reported there
+    tr = rows["tracker"]
+    assert (tr["right"], tr["wrong"], tr["none"]) == (0.25, 0.0, 0.75)
+
+
+def test_bench_track_cli_runs_the_estimator(tmp_path, capsys) -> None:
+    import json
+
+    from ledgepose.bench.track import cli, flight_plan
+
+    plan = flight_plan(7, 5)
+    assert plan == flight_plan(7, 5) and len(plan["t"]) == 5
+    assert plan["altitude_m"][0] > plan["altitude_m"][-1]
+    out = tmp_path / "t.json"
+    assert cli(["--sequences", "1", "--frames", "3", "--workers", "1", "--quiet",
+                "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| estimator alone (its threshold) |" in text and "| tracker (defaults) |" in text
+    rep = json.loads(out.read_text())
+    assert len(rep["data"]) == 1 and len(rep["data"][0]["frames"]) == 3
+    row = rep["rows"]["estimator alone (its threshold)"]
+    assert row["frames"] == 3 and row["right"] + row["wrong"] + row["none"] == pytest.approx(1)
+    with pytest.raises(SystemExit):
+        cli(["--frames", "0"])
