@@ -30,8 +30,8 @@ pose the reported state is the track's prediction (``measured`` False).
 
 Measured on rendered flight sequences (``ledgepose bench track``: 40 sequences of 40
 frames, each one building seen at 4 frames/s while the UAV descends and yaws; the
-settings were chosen on two other sets of 40): frames with a right estimate 60.4 -> 70.9 %,
-wrong 19.3 -> 15.8 %, none 20.2 -> 13.3 % against the estimator alone at its threshold.
+settings were chosen on two other sets of 40): frames with a right estimate 60.4 -> 70.8 %,
+wrong 19.3 -> 15.9 %, none 20.2 -> 13.3 % against the estimator alone at its threshold.
 
 Frames of one scene share an error (its edges, its wall), so the fused sigmas, which treat
 each frame's error as independent, are optimistic: with
@@ -84,6 +84,8 @@ class TrackerConfig:
         sigma_floor_deg, sigma_floor_frac: least orientation sigma (deg) and width sigma
             (fraction of the width) of one pose.
         orientation_accel: spectral density of the orientation's acceleration, deg^2 / s^3.
+        initial_rate_sd_deg_s: sigma of the orientation's rate when a track starts (the
+            UAV's yaw rate), deg / s; a second pose of a track is gated with it.
         width_drift: spectral density of the width's random walk, (fraction of the
             width)^2 / s.
         center_accel: spectral density of the centre's acceleration per axis, m^2 / s^3.
@@ -101,6 +103,7 @@ class TrackerConfig:
     sigma_floor_deg: float = 0.1
     sigma_floor_frac: float = 0.005
     orientation_accel: float = 20.0
+    initial_rate_sd_deg_s: float = 30.0
     width_drift: float = 1e-5
     center_accel: float = 0.05
     center_sigma_frac: float = 0.02
@@ -119,8 +122,8 @@ class TrackerConfig:
         if not (isinstance(self.max_tracks, int) and self.max_tracks >= 1):
             raise ValueError(f"max_tracks must be an integer >= 1, got {self.max_tracks!r}")
         for key in ("gate", "timeout_s", "sigma_scale", "sigma_floor_deg", "sigma_floor_frac",
-                    "orientation_accel", "width_drift", "center_accel", "center_sigma_frac",
-                    "evidence_tau_s", "max_logit"):
+                    "orientation_accel", "initial_rate_sd_deg_s", "width_drift",
+                    "center_accel", "center_sigma_frac", "evidence_tau_s", "max_logit"):
             check_positive(getattr(self, key), key)
         for key, least in (("min_evidence", -math.inf), ("switch_margin", 0.0)):
             v = getattr(self, key)
@@ -291,7 +294,7 @@ class LedgeTracker:
     def _new(t: float, z: tuple[float, float, float, float], c: np.ndarray, s_c: float,
              pose: LedgePose, raw: tuple[float, float], cfg: TrackerConfig) -> _Track:
         th, s_th, w, s_w = z
-        rate_sd = 10.0  # deg / s: a UAV's yaw rate while it approaches
+        rate_sd = cfg.initial_rate_sd_deg_s
         return _Track(t, np.array([th, 0.0]), np.diag([s_th ** 2, rate_sd ** 2]), w, s_w ** 2,
                       np.concatenate([c, np.zeros(3)]),
                       np.diag([s_c ** 2] * 3 + [0.5 ** 2] * 3), t, 1,

@@ -19,3 +19,5 @@ def test_notebook_03_runs_and_tracks_the_sequence(notebook_runner):
     # the targets are not met yet. Orientation, once found, is accurate.
     assert summary["found"] >= 4 and summary["success"] >= 1, summary
     assert summary["median_orientation_err_deg"] < 1.0
+    # the ledge tracker over the same frames (its first frame cannot be confirmed yet)
+    assert summary["tracked_success"] >= summary["success"] - 1, summary

@@ -63,6 +63,15 @@ def test_follows_a_steady_yaw_and_wraps_at_180() -> None:
     assert all(0.0 <= s.orientation_deg < 180.0 for s in states[1:])
 
 
+def test_follows_a_fast_yaw_from_the_second_pose() -> None:
+    t = np.arange(12) / 4.0
+    truth = (20.0 + 50.0 * t) % 180.0  # 12.5 deg a frame
+    states = track_poses(t, [make_pose(th, 0.2) for th in truth])
+    assert all(s is not None and s.measured for s in states[1:])
+    assert max(ang_err(s.orientation_deg, th) for s, th in zip(states[1:], truth[1:],
+                                                               strict=True)) < 0.5
+
+
 def test_rejects_poses_of_another_ledge() -> None:
     n, fps = 32, 4.0
     poses = [make_pose(95.0, 0.12, score=0.7) if k % 4 == 3 else make_pose(40.0, 0.35)
