@@ -14,28 +14,15 @@ from dataclasses import replace
 
 import numpy as np
 
+from ledgepose.bench.track import _judge
+from ledgepose.bench.track import _pose as pose_of
 from ledgepose.track import TrackerConfig, track_poses
-from ledgepose.types import LedgePose
 
 THRESHOLD = 0.5008  # the shipped verifier's
 
 
-def pose_of(d: dict | None) -> LedgePose | None:
-    if d is None:
-        return None
-    d = dict(d)
-    d["box"] = tuple(d["box"])
-    d["edges"] = tuple(tuple(e) for e in d["edges"])
-    d["center_m"] = tuple(d["center_m"])
-    return LedgePose(**d)
-
-
 def judge(orient: float | None, width: float | None, truth: dict) -> str:
-    if orient is None:
-        return "none"
-    d = abs(orient - truth["orientation_deg"]) % 180.0
-    ok = min(d, 180 - d) < 2.0 and abs(width / truth["width_m"] - 1) < 0.10
-    return "right" if ok else "wrong"
+    return _judge(orient, width, truth)[0]
 
 
 def evaluate(seqs: list[dict], cfg: TrackerConfig | None) -> dict[str, float]:
