@@ -33,6 +33,10 @@ frames, each one building seen at 4 frames/s while the UAV descends and yaws; th
 settings were chosen on two other sets of 40): frames with a right estimate 60.4 -> 70.8 %,
 wrong 19.3 -> 15.9 %, none 20.2 -> 13.3 % against the estimator alone at its threshold.
 
+The filters are written here (one and two states; filterpy, a test dependency, checks them
+in the tests): the orientation's innovation must be wrapped on the circle of axes, and the
+gating and the hypotheses are the tracker's own.
+
 Frames of one scene share an error (its edges, its wall), so the fused sigmas, which treat
 each frame's error as independent, are optimistic: with
 :attr:`TrackerConfig.floor_by_frames` (default) the reported sigmas are floored by the

@@ -51,6 +51,45 @@ def test_fuses_noisy_poses_of_one_ledge() -> None:
     assert floored.width_m == pytest.approx(last.width_m)
 
 
+def test_filters_match_filterpy() -> None:
+    """Away from the wrap, with every pose agreeing, the orientation filter is filterpy's
+    constant-velocity Kalman filter and the width filter its one-state random walk."""
+    from filterpy.common import Q_continuous_white_noise
+    from filterpy.kalman import KalmanFilter
+
+    rng = np.random.default_rng(5)
+    cfg = TrackerConfig(floor_by_frames=False)
+    t = np.cumsum(rng.uniform(0.2, 0.3, 25))
+    th = 60.0 + 4.0 * (t - t[0]) + rng.normal(0, 0.2, len(t))
+    w = 0.25 + rng.normal(0, 0.004, len(t))
+    poses = [make_pose(a, b, s_o=0.2, s_w=0.004) for a, b in zip(th, w, strict=True)]
+    states = track_poses(t, poses, cfg)
+    r_o, r_w = (cfg.sigma_scale * 0.2) ** 2, (cfg.sigma_scale * 0.004) ** 2
+    kf = KalmanFilter(dim_x=2, dim_z=1)
+    kf.x = np.array([th[0], 0.0])
+    kf.P = np.diag([r_o, cfg.initial_rate_sd_deg_s ** 2])
+    kf.H, kf.R = np.array([[1.0, 0.0]]), np.array([[r_o]])
+    kw = KalmanFilter(dim_x=1, dim_z=1)
+    kw.x, kw.P, kw.H, kw.R = np.array([w[0]]), np.array([[r_w]]), np.eye(1), np.array([[r_w]])
+    kw.F = np.eye(1)
+    for k in range(1, len(t)):
+        dt = t[k] - t[k - 1]
+        kf.F = np.array([[1.0, dt], [0.0, 1.0]])
+        kf.Q = Q_continuous_white_noise(2, dt, cfg.orientation_accel)
+        kf.predict()
+        kf.update(np.array([th[k]]))
+        kw.Q = np.array([[cfg.width_drift * float(kw.x[0]) ** 2 * dt]])
+        kw.predict()
+        kw.update(np.array([w[k]]))
+        st = states[k]
+        assert st.measured
+        assert st.orientation_deg == pytest.approx(kf.x[0], abs=1e-9)
+        assert st.orientation_rate_deg_s == pytest.approx(kf.x[1], abs=1e-9)
+        assert st.sigma_orientation_deg == pytest.approx(math.sqrt(kf.P[0, 0]), rel=1e-9)
+        assert st.width_m == pytest.approx(kw.x[0], abs=1e-12)
+        assert st.sigma_width_m == pytest.approx(math.sqrt(kw.P[0, 0]), rel=1e-9)
+
+
 def test_follows_a_steady_yaw_and_wraps_at_180() -> None:
     n, fps, rate = 40, 4.0, 6.0
     t = np.arange(n) / fps
