@@ -35,6 +35,7 @@ COMMANDS: dict[tuple[str, str | None], str] = {
     ("bench", "track"): "ledgepose.bench.track:cli",
     ("detect", None): "ledgepose.batch:cli_detect",
     ("batch", None): "ledgepose.batch:cli_batch",
+    ("track", None): "ledgepose.track:cli",
     ("demo", None): "ledgepose.batch:cli_demo",
 }
 

@@ -61,7 +61,7 @@ import numpy as np
 from ledgepose.checks import check_positive, describe
 from ledgepose.types import LedgePose
 
-__all__ = ["TrackerConfig", "TrackedLedge", "LedgeTracker", "track_poses"]
+__all__ = ["TrackerConfig", "TrackedLedge", "LedgeTracker", "track_poses", "track_rows", "cli"]
 
 
 @dataclass(frozen=True)
@@ -164,6 +164,15 @@ class TrackedLedge:
     age_s: float
     hits: int
     pose: LedgePose | None = None
+
+
+def _tracked_dict(st: TrackedLedge) -> dict[str, Any]:
+    """JSON-ready fields of a state (the folded-in pose left out: the batch row holds it)."""
+    return {"t_s": st.t_s, "orientation_deg": st.orientation_deg,
+            "orientation_rate_deg_s": st.orientation_rate_deg_s, "width_m": st.width_m,
+            "center_m": list(st.center_m), "sigma_orientation_deg": st.sigma_orientation_deg,
+            "sigma_width_m": st.sigma_width_m, "measured": st.measured, "age_s": st.age_s,
+            "hits": st.hits}
 
 
 def _logit(p: float, cap: float) -> float:
@@ -376,3 +385,105 @@ def track_poses(times_s: Any, poses: list[LedgePose | None],
         raise ValueError(f"times_s has {len(times)} entries but poses {len(poses)}")
     tr = LedgeTracker(config)
     return [tr.update(float(t), p) for t, p in zip(times, poses, strict=True)]
+
+
+def _pose_from_row(row: dict[str, Any], where: str) -> LedgePose | None:
+    d = row.get("pose")
+    if row.get("error") or d is None:
+        return None
+    try:
+        d = dict(d)
+        d["box"] = tuple(d["box"])
+        d["edges"] = tuple(tuple(e) for e in d["edges"])
+        if d.get("center_m") is not None:
+            d["center_m"] = tuple(d["center_m"])
+        return LedgePose(**d)
+    except (TypeError, KeyError, ValueError) as exc:
+        raise ValueError(f"{where}: 'pose' is not a ledgepose pose ({exc})") from None
+
+
+def track_rows(rows: list[dict[str, Any]], fps: float, config: TrackerConfig | None = None
+               ) -> list[dict[str, Any]]:
+    """``ledgepose batch`` rows (one frame each) in the order of their ``path`` -> one row
+    per frame, ``{"path", "t_s", "track"}`` (``track`` the :class:`TrackedLedge`'s fields or
+    ``None``), frame ``k`` at ``k / fps`` seconds; error rows and rows without a pose are
+    frames without one.
+
+    Raises:
+        ValueError: a row without ``path``, a pose without metric fields (the batch ran
+            without ``--camera`` and an altitude), ``fps`` not > 0.
+    """
+    fps = float(check_positive(fps, "fps"))
+    for i, r in enumerate(rows):
+        if not isinstance(r, dict) or not isinstance(r.get("path"), str):
+            raise ValueError(f"row {i + 1}: not a ledgepose batch row (no 'path')")
+    tr = LedgeTracker(config)
+    out = []
+    for k, row in enumerate(sorted(rows, key=lambda r: r["path"])):
+        pose = _pose_from_row(row, f"row of {row['path']!r}")
+        if pose is not None and (pose.width_m is None or pose.center_m is None):
+            raise ValueError(f"row of {row['path']!r}: the pose has no width_m / center_m; run "
+                             "'ledgepose batch' with --camera and --altitude (or "
+                             "--altitude-file) so that poses are metric")
+        st = tr.update(k / fps, pose)
+        out.append({"path": row["path"], "t_s": k / fps,
+                    "track": None if st is None else _tracked_dict(st)})
+    return out
+
+
+def cli(argv: list[str]) -> int:
+    """``ledgepose track RESULTS.jsonl --fps F --out TRACKED.jsonl``: the tracker over a
+    ``ledgepose batch`` results file (frames in the order of their paths, ``--fps`` apart).
+    Exit status 0, or 2 on a usage error (a missing or unreadable file, rows that are not
+    batch rows, poses without metric fields, an existing ``--out`` without
+    ``--overwrite``)."""
+    import argparse
+    import json
+    import sys
+    from dataclasses import replace
+    from pathlib import Path
+
+    from ledgepose.batch import load_rows
+
+    ap = argparse.ArgumentParser(
+        prog="ledgepose track",
+        description="Fuse the poses of a 'ledgepose batch' results file over time (run the "
+                    "batch with --min-score 0 so that the tracker sees every pose).")
+    ap.add_argument("results", metavar="RESULTS.jsonl", help="'ledgepose batch' output")
+    ap.add_argument("--fps", type=float, required=True,
+                    help="frame rate of the sequence (frames in the order of their paths)")
+    ap.add_argument("--out", required=True, metavar="TRACKED.jsonl",
+                    help="one row per frame: path, t_s, track (null while no track)")
+    ap.add_argument("--min-score", type=float, default=None, metavar="S",
+                    help=f"the tracker's min_score (default {TrackerConfig().min_score})")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    a = ap.parse_args(argv)
+
+    def fail(msg: str) -> int:
+        print(f"ledgepose track: {msg}", file=sys.stderr)
+        return 2
+
+    src, dst = Path(a.results), Path(a.out)
+    if not src.is_file():
+        return fail(f"{src}: no such file")
+    if dst.exists() and not a.overwrite:
+        return fail(f"{dst} exists (use --overwrite to replace it)")
+    try:
+        cfg = TrackerConfig() if a.min_score is None else replace(TrackerConfig(),
+                                                                  min_score=a.min_score)
+        rows = load_rows(src, repair=False)
+        if not rows and src.stat().st_size:
+            return fail(f"{src}: not a JSON Lines file of 'ledgepose batch' rows")
+        out = track_rows(rows, a.fps, cfg)
+    except (ValueError, TypeError) as exc:
+        return fail(str(exc))
+    tmp = dst.with_name(dst.name + ".tmp")
+    with open(tmp, "w") as f:
+        for row in out:
+            f.write(json.dumps(row) + "\n")
+    tmp.replace(dst)
+    n = sum(r["track"] is not None for r in out)
+    m = sum(bool(r["track"] and r["track"]["measured"]) for r in out)
+    print(f"tracked {len(out)} frames: a track in {n}, {m} with a pose folded in; "
+          f"written: {dst}")
+    return 0

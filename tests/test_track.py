@@ -248,3 +248,77 @@ def test_bench_track_cli_runs_the_estimator(tmp_path, capsys) -> None:
     assert row["frames"] == 3 and row["right"] + row["wrong"] + row["none"] == pytest.approx(1)
     with pytest.raises(SystemExit):
         cli(["--frames", "0"])
+
+
+def test_track_command_over_a_batch_folder(tmp_path, capsys) -> None:
+    """A rendered descent written as a folder of frames, 'ledgepose batch' over it with every
+    pose returned, then 'ledgepose track' over the results."""
+    import json
+
+    import cv2
+
+    from ledgepose.bench.track import flight_plan
+    from ledgepose.cli import main
+    from ledgepose.synth.thermal import render_scene
+
+    plan = flight_plan(16, 6)
+    frames = tmp_path / "flight"
+    frames.mkdir()
+    alt_lines = []
+    for k, (a, y) in enumerate(zip(plan["altitude_m"], plan["yaw_deg"], strict=True)):
+        sc = render_scene(16, preset="optris-pi450-o53", negative=False, altitude_m=a,
+                          yaw_deg=y, width_m=plan["width_m"])
+        cv2.imwrite(str(frames / f"f_{k:03d}.png"), sc.frame)
+        alt_lines.append(f"f_{k:03d}.png,{a}")
+    (tmp_path / "alt.csv").write_text("\n".join(alt_lines) + "\n")
+    res, out = tmp_path / "r.jsonl", tmp_path / "t.jsonl"
+    assert main(["batch", str(frames), "--out", str(res), "--camera", "optris-pi450-o53",
+                 "--altitude-file", str(tmp_path / "alt.csv"), "--min-score", "0",
+                 "--quiet"]) == 0
+    assert main(["track", str(res), "--fps", "4", "--out", str(out)]) == 0
+    assert "tracked 6 frames" in capsys.readouterr().out
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [r["path"] for r in rows] == [f"f_{k:03d}.png" for k in range(6)]
+    assert [r["t_s"] for r in rows] == [k / 4 for k in range(6)]
+    tracked = [r["track"] for r in rows if r["track"] is not None]
+    assert tracked, rows
+    assert {"orientation_deg", "width_m", "center_m", "sigma_width_m", "measured"} <= set(
+        tracked[-1])
+    truth = plan["width_m"]
+    assert len(tracked) >= 4 and tracked[-1]["measured"]
+    assert all(abs(t["width_m"] / truth - 1) < 0.1 for t in tracked)
+    # an existing --out is kept unless --overwrite
+    assert main(["track", str(res), "--fps", "4", "--out", str(out)]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert main(["track", str(res), "--fps", "4", "--out", str(out), "--overwrite"]) == 0
+
+
+def test_track_command_bad_input(tmp_path, capsys) -> None:
+    import json
+
+    from ledgepose.cli import main
+    from ledgepose.track import track_rows
+
+    out = str(tmp_path / "t.jsonl")
+    assert main(["track", str(tmp_path / "missing.jsonl"), "--fps", "4", "--out", out]) == 2
+    assert "no such file" in capsys.readouterr().err
+    junk = tmp_path / "junk.jsonl"
+    junk.write_text("not json\n")
+    assert main(["track", str(junk), "--fps", "4", "--out", out]) == 2
+    assert "not a JSON Lines file" in capsys.readouterr().err
+    pixel_only = make_pose(10.0, 0.2)
+    pixel_only = replace(pixel_only, width_m=None, center_m=None).to_dict()
+    rows = tmp_path / "r.jsonl"
+    rows.write_text(json.dumps({"path": "a.png", "error": None, "pose": pixel_only}) + "\n")
+    assert main(["track", str(rows), "--fps", "4", "--out", out]) == 2
+    assert "--camera and --altitude" in capsys.readouterr().err
+    assert main(["track", str(rows), "--fps", "0", "--out", out]) == 2
+    assert "fps" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="row 2: not a ledgepose batch row"):
+        track_rows([{"path": "a.png", "pose": None}, {"pose": None}], 4.0)
+    # error rows and rows without a pose are frames without one
+    ok = track_rows([{"path": "b.png", "error": "could not decode", "pose": None},
+                     {"path": "a.png", "error": None, "pose": make_pose(5.0, 0.3).to_dict()}],
+                    2.0)
+    assert [r["path"] for r in ok] == ["a.png", "b.png"] and [r["t_s"] for r in ok] == [0, 0.5]
+    assert all(r["track"] is None for r in ok)  # one pose does not confirm a track
