@@ -53,7 +53,7 @@ Example:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -103,6 +103,11 @@ class TrackerConfig:
     gate: float = 4.0
     confirm_hits: int = 2
     timeout_s: float = 2.5
+    max_tracks: int = 4
+    evidence_tau_s: float = 6.0
+    min_evidence: float = 1.0
+    switch_margin: float = 1.0
+    max_logit: float = 4.0
     sigma_scale: float = 1.5
     sigma_floor_deg: float = 0.1
     sigma_floor_frac: float = 0.005
@@ -112,11 +117,6 @@ class TrackerConfig:
     center_accel: float = 0.05
     center_sigma_frac: float = 0.02
     floor_by_frames: bool = True
-    max_tracks: int = 4
-    evidence_tau_s: float = 6.0
-    min_evidence: float = 1.0
-    switch_margin: float = 1.0
-    max_logit: float = 4.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.min_score, (int, float)) and 0.0 <= self.min_score <= 1.0):
@@ -208,7 +208,6 @@ class _Track:
     hits: int = 1
     evidence: float = 0.0
     min_sigma: tuple[float, float] = (math.inf, math.inf)
-    poses: list[LedgePose] = field(default_factory=list)
 
     def predict(self, t: float, cfg: TrackerConfig) -> None:
         dt = t - self.t
@@ -256,7 +255,6 @@ class _Track:
         self.hits += 1
         self.min_sigma = (min(self.min_sigma[0], raw_sigmas[0]),
                           min(self.min_sigma[1], raw_sigmas[1]))
-        self.poses.append(pose)
 
 
 class LedgeTracker:
@@ -311,7 +309,7 @@ class LedgeTracker:
         return _Track(t, np.array([th, 0.0]), np.diag([s_th ** 2, rate_sd ** 2]), w, s_w ** 2,
                       np.concatenate([c, np.zeros(3)]),
                       np.diag([s_c ** 2] * 3 + [0.5 ** 2] * 3), t, 1,
-                      _logit(pose.score, cfg.max_logit), raw, [pose])
+                      _logit(pose.score, cfg.max_logit), raw)
 
     def update(self, t_s: float, pose: LedgePose | None) -> TrackedLedge | None:
         """Advance to ``t_s`` and fold in ``pose`` where it agrees with the track.
@@ -337,9 +335,9 @@ class LedgeTracker:
             raise TypeError(f"pose must be a LedgePose or None, got {describe(pose)}")
         cfg = self.config
         self.t = t_s
-        meas = None
-        if pose is not None and pose.score >= cfg.min_score:
-            meas = self._measurement(pose)
+        meas = None if pose is None else self._measurement(pose)  # checks every pose
+        if pose is not None and pose.score < cfg.min_score:
+            meas = None
         for tr in self.tracks:
             tr.predict(t_s, cfg)
         used: _Track | None = None
