@@ -99,13 +99,15 @@ def score_rows(seqs: list[dict[str, Any]], configs: dict[str, Any]) -> dict[str,
     :class:`~ledgepose.track.TrackerConfig`) the shares of frames right / wrong / none, the
     share of sequences right in at least half their frames, the right outputs' median
     orientation and width errors, and the share of the right outputs whose width error lies
-    within their 1-sigma (``sigma_width_m``)."""
+    within their 1-sigma (``sigma_width_m``); for tracker rows also the tracker's median
+    time per update, microseconds (``us_per_update``: wall time of each sequence's
+    :func:`~ledgepose.track.track_poses` over its frames, one thread)."""
     from ledgepose.track import track_poses
 
     out = {}
     for name, cfg in configs.items():
         counts = {"right": 0, "wrong": 0, "none": 0}
-        per_seq, e_o, e_w, cover = [], [], [], []
+        per_seq, e_o, e_w, cover, us = [], [], [], [], []
         for s in seqs:
             poses = [_pose(f["pose"]) for f in s["frames"]]
             if cfg is None:
@@ -114,9 +116,11 @@ def score_rows(seqs: list[dict[str, Any]], configs: dict[str, Any]) -> dict[str,
                         if p is not None and p.score >= thr else (None, None, None)
                         for p in poses]
             else:
+                t0 = time.perf_counter()
+                states = track_poses(s["t"], poses, cfg)
+                us.append(1e6 * (time.perf_counter() - t0) / max(len(poses), 1))
                 outs = [(st.orientation_deg, st.width_m, st.sigma_width_m)
-                        if st is not None else (None, None, None)
-                        for st in track_poses(s["t"], poses, cfg)]
+                        if st is not None else (None, None, None) for st in states]
             right = 0
             for (o, w, sw), f in zip(outs, s["frames"], strict=True):
                 verdict, eo, ew = _judge(o, w, f["truth"])
@@ -133,7 +137,8 @@ def score_rows(seqs: list[dict[str, Any]], configs: dict[str, Any]) -> dict[str,
                      "sequences_half_right": float(np.mean(np.asarray(per_seq) >= 0.5)),
                      "orientation_err_median_deg": float(np.median(e_o)) if e_o else None,
                      "width_err_median": float(np.median(e_w)) if e_w else None,
-                     "width_within_1_sigma": float(np.mean(cover)) if cover else None}
+                     "width_within_1_sigma": float(np.mean(cover)) if cover else None,
+                     "us_per_update": float(np.median(us)) if us else None}
     return out
 
 
@@ -170,13 +175,15 @@ def format_table(rep: dict[str, Any]) -> str:
              f"{rep['fps']:g} frames/s (seed {rep['seed']})", "",
              "| | frames right | wrong | none | sequences right in >= half their frames | "
              "right outputs: orientation err median (deg) / width err median / width within "
-             "1 sigma |", "|---|---|---|---|---|---|"]
+             "1 sigma | tracker us / frame |", "|---|---|---|---|---|---|---|"]
     for name, r in rep["rows"].items():
+        us = "-" if r.get("us_per_update") is None else f"{r['us_per_update']:.0f}"
         eo = "-" if r["orientation_err_median_deg"] is None \
             else f"{r['orientation_err_median_deg']:.3f}"
         lines.append(f"| {name} | {pct(r['right'])} | {pct(r['wrong'])} | {pct(r['none'])} | "
                      f"{pct(r['sequences_half_right'])} | {eo} / {pct(r['width_err_median'])}"
-                     f" / {pct(r['width_within_1_sigma'])} |")
+                     f" / {pct(r['width_within_1_sigma'])} | "
+                     f"{us} |")
     return "\n".join(lines)
 
 
