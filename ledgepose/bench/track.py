@@ -143,13 +143,15 @@ def score_rows(seqs: list[dict[str, Any]], configs: dict[str, Any]) -> dict[str,
 
 
 def run_bench(n_seq: int = 40, frames: int = 40, fps: float = 4.0, seed: int = BENCH_SEED,
-              workers: int = 2, log: Any = None) -> dict[str, Any]:
-    """Render and run ``n_seq`` sequences (``seed + k``) in ``workers`` processes, then
-    score the rows; returns the JSON-ready report (sequences included)."""
+              workers: int = 2, log: Any = None, presets: tuple[str, ...] = PRESETS
+              ) -> dict[str, Any]:
+    """Render and run ``n_seq`` sequences (``seed + k``, the ``presets`` in turn) in
+    ``workers`` processes, then score the rows; returns the JSON-ready report (sequences
+    included)."""
     from ledgepose.track import TrackerConfig
     from ledgepose.workers import spawn_map
 
-    jobs = [(seed + k, frames, fps, PRESETS[k % len(PRESETS)]) for k in range(n_seq)]
+    jobs = [(seed + k, frames, fps, presets[k % len(presets)]) for k in range(n_seq)]
     t0 = time.perf_counter()
     seqs = []
     results = (spawn_map(run_sequence, jobs, workers) if workers > 1
@@ -162,6 +164,7 @@ def run_bench(n_seq: int = 40, frames: int = 40, fps: float = 4.0, seed: int = B
             "tracker (defaults)": TrackerConfig(),
             "tracker over every pose (min_score 0)": TrackerConfig(min_score=0.0)}
     return {"sequences": n_seq, "frames_per_sequence": frames, "fps": fps, "seed": seed,
+            "presets": list(presets),
             "seconds": time.perf_counter() - t0, "rows": score_rows(seqs, rows),
             "data": seqs}
 
@@ -172,7 +175,8 @@ def format_table(rep: dict[str, Any]) -> str:
         return "-" if v is None else f"{100 * v:.1f} %"
 
     lines = [f"{rep['sequences']} sequences x {rep['frames_per_sequence']} frames at "
-             f"{rep['fps']:g} frames/s (seed {rep['seed']})", "",
+             f"{rep['fps']:g} frames/s (seed {rep['seed']}; "
+             f"{', '.join(rep.get('presets', PRESETS))})", "",
              "| | frames right | wrong | none | sequences right in >= half their frames | "
              "right outputs: orientation err median (deg) / width err median / width within "
              "1 sigma | tracker us / frame |", "|---|---|---|---|---|---|---|"]
@@ -195,6 +199,9 @@ def cli(argv: list[str]) -> int:
     ap.add_argument("--fps", type=float, default=4.0, help="frame rate (default 4)")
     ap.add_argument("--seed", type=int, default=BENCH_SEED,
                     help=f"first sequence's render seed (default {BENCH_SEED})")
+    ap.add_argument("--preset", action="append", metavar="NAME",
+                    help="camera preset of the sequences (repeat for several, used in turn; "
+                         "default the three 382x288 Optris lenses)")
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     ap.add_argument("--json", type=Path, default=None, help="write the report here")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -204,8 +211,15 @@ def cli(argv: list[str]) -> int:
             ap.error(f"--{key} must be >= 1, got {getattr(a, key)}")
     if not a.fps > 0:
         ap.error(f"--fps must be > 0, got {a.fps}")
+    from ledgepose.camera import Camera
+
+    presets = tuple(a.preset or PRESETS)
+    for name in presets:
+        if name not in Camera.presets():
+            ap.error(f"--preset {name!r} is not a camera preset ({', '.join(Camera.presets())})")
     rep = run_bench(a.sequences, a.frames, a.fps, a.seed, a.workers,
-                    log=None if a.quiet else (lambda m: print(m, file=sys.stderr)))
+                    log=None if a.quiet else (lambda m: print(m, file=sys.stderr)),
+                    presets=presets)
     print(format_table(rep))
     if a.json:
         a.json.write_text(json.dumps(rep))
