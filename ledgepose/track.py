@@ -153,6 +153,8 @@ class TrackedLedge:
         measured: whether a pose of this frame was folded in (else a prediction).
         age_s: seconds since a pose last agreed with the track.
         hits: poses folded into the track so far.
+        evidence: the track's evidence, the decayed sum of its poses' score log-odds (see
+            the module docstring): higher is surer.
         pose: the frame's pose that was folded in, or ``None``.
     """
 
@@ -166,6 +168,7 @@ class TrackedLedge:
     measured: bool
     age_s: float
     hits: int
+    evidence: float = 0.0
     pose: LedgePose | None = None
 
 
@@ -175,7 +178,7 @@ def _tracked_dict(st: TrackedLedge) -> dict[str, Any]:
             "orientation_rate_deg_s": st.orientation_rate_deg_s, "width_m": st.width_m,
             "center_m": list(st.center_m), "sigma_orientation_deg": st.sigma_orientation_deg,
             "sigma_width_m": st.sigma_width_m, "measured": st.measured, "age_s": st.age_s,
-            "hits": st.hits}
+            "hits": st.hits, "evidence": st.evidence}
 
 
 def _logit(p: float, cap: float) -> float:
@@ -375,7 +378,7 @@ class LedgeTracker:
             s_th, s_w = max(s_th, tr.min_sigma[0]), max(s_w, tr.min_sigma[1])
         return TrackedLedge(tr.t, float(tr.theta[0]) % 180.0, float(tr.theta[1]), float(tr.w),
                             tuple(float(v) for v in tr.c[:3]), s_th, s_w, measured,
-                            tr.t - tr.t_hit, tr.hits, pose)
+                            tr.t - tr.t_hit, tr.hits, tr.evidence, pose)
 
 
 def track_poses(times_s: Any, poses: list[LedgePose | None],

@@ -133,6 +133,9 @@ def test_needs_evidence_before_reporting() -> None:
     # two sure poses do
     sure = track_poses(t[:2], [make_pose(20.0, 0.2, score=0.95)] * 2)
     assert sure[0] is None and sure[1] is not None and sure[1].hits == 2
+    # two log-odds of 0.95, the first decayed over the frame's 0.25 s
+    lo = math.log(0.95 / 0.05)
+    assert sure[1].evidence == pytest.approx(lo * math.exp(-0.25 / 6.0) + lo)
 
 
 def test_switches_to_the_other_ledge_after_the_timeout() -> None:
@@ -282,7 +285,8 @@ def test_track_command_over_a_batch_folder(tmp_path, capsys) -> None:
     assert [r["t_s"] for r in rows] == [k / 4 for k in range(6)]
     tracked = [r["track"] for r in rows if r["track"] is not None]
     assert tracked, rows
-    assert {"orientation_deg", "width_m", "center_m", "sigma_width_m", "measured"} <= set(
+    assert {"orientation_deg", "width_m", "center_m", "sigma_width_m", "measured",
+            "evidence"} <= set(
         tracked[-1])
     truth = plan["width_m"]
     assert len(tracked) >= 4 and tracked[-1]["measured"]
