@@ -97,7 +97,9 @@ class TrackerConfig:
             width)^2 / s.
         center_accel: spectral density of the centre's acceleration per axis, m^2 / s^3.
         center_sigma_frac: measurement sigma of the centre per axis, fraction of its depth
-            ``Z`` (poses carry no centre sigma).
+            ``Z`` (poses carry no centre sigma; a right pose's centre is within a few mm on
+            rendered frames: with 0.02 the filter lagged the moving centre by 4 mm, with
+            0.005 2 mm, against 1 mm per frame; ``docs/experiments/s37``).
         floor_by_frames: report the width and orientation sigmas no smaller than the
             smallest single pose's (see the module docstring).
     """
@@ -118,7 +120,7 @@ class TrackerConfig:
     initial_rate_sd_deg_s: float = 30.0
     width_drift: float = 1e-5
     center_accel: float = 0.05
-    center_sigma_frac: float = 0.02
+    center_sigma_frac: float = 0.005
     floor_by_frames: bool = True
 
     def __post_init__(self) -> None:

@@ -215,7 +215,7 @@ def test_bad_input_is_named() -> None:
 def test_bench_scoring_counts_each_frame() -> None:
     from ledgepose.bench.track import score_rows
 
-    truth = {"orientation_deg": 30.0, "width_m": 0.3}
+    truth = {"orientation_deg": 30.0, "width_m": 0.3, "center_m": [0.1, -0.2, 4.03]}
     right, wrong = make_pose(30.5, 0.31), make_pose(30.0, 0.2)
     seq = {"t": [0.0, 0.25, 0.5, 0.75], "threshold": 0.5,
            "frames": [{"truth": truth, "pose": p.to_dict() if p else None}
@@ -225,6 +225,7 @@ def test_bench_scoring_counts_each_frame() -> None:
     assert (alone["right"], alone["wrong"], alone["none"]) == (0.25, 0.25, 0.5)
     assert alone["frames"] == 4 and alone["sequences_half_right"] == 0.0
     assert alone["width_err_median"] == pytest.approx(1 / 30)
+    assert alone["center_err_median_m"] == pytest.approx(0.03)
     # the tracker: the first pose is not confirmed yet, the wrong one (another width) starts
     # a hypothesis of its own, and the last (score 0.4, over its min_score 0.35) agrees with
     # the first: that track is reported there

@@ -98,7 +98,7 @@ def score_rows(seqs: list[dict[str, Any]], configs: dict[str, Any]) -> dict[str,
     """Per row (``None``: the estimator alone at its threshold; else a
     :class:`~ledgepose.track.TrackerConfig`) the shares of frames right / wrong / none, the
     share of sequences right in at least half their frames, the right outputs' median
-    orientation and width errors, and the share of the right outputs whose width error lies
+    orientation, width and centre errors, and the share of the right outputs whose width error lies
     within their 1-sigma (``sigma_width_m``); for tracker rows also the tracker's median
     time per update, microseconds (``us_per_update``: wall time of each sequence's
     :func:`~ledgepose.track.track_poses` over its frames, one thread)."""
@@ -107,28 +107,29 @@ def score_rows(seqs: list[dict[str, Any]], configs: dict[str, Any]) -> dict[str,
     out = {}
     for name, cfg in configs.items():
         counts = {"right": 0, "wrong": 0, "none": 0}
-        per_seq, e_o, e_w, cover, us = [], [], [], [], []
+        per_seq, e_o, e_w, e_c, cover, us = [], [], [], [], [], []
         for s in seqs:
             poses = [_pose(f["pose"]) for f in s["frames"]]
             if cfg is None:
                 thr = s["threshold"]
-                outs = [(p.orientation_deg, p.width_m, p.sigma_width_m)
-                        if p is not None and p.score >= thr else (None, None, None)
+                outs = [(p.orientation_deg, p.width_m, p.sigma_width_m, p.center_m)
+                        if p is not None and p.score >= thr else (None, None, None, None)
                         for p in poses]
             else:
                 t0 = time.perf_counter()
                 states = track_poses(s["t"], poses, cfg)
                 us.append(1e6 * (time.perf_counter() - t0) / max(len(poses), 1))
-                outs = [(st.orientation_deg, st.width_m, st.sigma_width_m)
-                        if st is not None else (None, None, None) for st in states]
+                outs = [(st.orientation_deg, st.width_m, st.sigma_width_m, st.center_m)
+                        if st is not None else (None, None, None, None) for st in states]
             right = 0
-            for (o, w, sw), f in zip(outs, s["frames"], strict=True):
+            for (o, w, sw, c), f in zip(outs, s["frames"], strict=True):
                 verdict, eo, ew = _judge(o, w, f["truth"])
                 counts[verdict] += 1
                 if verdict == "right":
                     right += 1
                     e_o.append(eo)
                     e_w.append(ew)
+                    e_c.append(float(np.linalg.norm(np.subtract(c, f["truth"]["center_m"]))))
                     if sw:
                         cover.append(abs(w - f["truth"]["width_m"]) <= sw)
             per_seq.append(right / max(len(s["frames"]), 1))
@@ -137,6 +138,7 @@ def score_rows(seqs: list[dict[str, Any]], configs: dict[str, Any]) -> dict[str,
                      "sequences_half_right": float(np.mean(np.asarray(per_seq) >= 0.5)),
                      "orientation_err_median_deg": float(np.median(e_o)) if e_o else None,
                      "width_err_median": float(np.median(e_w)) if e_w else None,
+                     "center_err_median_m": float(np.median(e_c)) if e_c else None,
                      "width_within_1_sigma": float(np.mean(cover)) if cover else None,
                      "us_per_update": float(np.median(us)) if us else None}
     return out
@@ -178,15 +180,17 @@ def format_table(rep: dict[str, Any]) -> str:
              f"{rep['fps']:g} frames/s (seed {rep['seed']}; "
              f"{', '.join(rep.get('presets', PRESETS))})", "",
              "| | frames right | wrong | none | sequences right in >= half their frames | "
-             "right outputs: orientation err median (deg) / width err median / width within "
-             "1 sigma | tracker us / frame |", "|---|---|---|---|---|---|---|"]
+             "right outputs: orientation err median (deg) / width err median / centre err "
+             "median (m) / width within 1 sigma | tracker us / frame |",
+             "|---|---|---|---|---|---|---|"]
     for name, r in rep["rows"].items():
         us = "-" if r.get("us_per_update") is None else f"{r['us_per_update']:.0f}"
+        ce = "-" if r.get("center_err_median_m") is None else f"{r['center_err_median_m']:.3f}"
         eo = "-" if r["orientation_err_median_deg"] is None \
             else f"{r['orientation_err_median_deg']:.3f}"
         lines.append(f"| {name} | {pct(r['right'])} | {pct(r['wrong'])} | {pct(r['none'])} | "
                      f"{pct(r['sequences_half_right'])} | {eo} / {pct(r['width_err_median'])}"
-                     f" / {pct(r['width_within_1_sigma'])} | "
+                     f" / {ce} / {pct(r['width_within_1_sigma'])} | "
                      f"{us} |")
     return "\n".join(lines)
 
