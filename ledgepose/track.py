@@ -398,14 +398,9 @@ def _pose_from_row(row: dict[str, Any], where: str) -> LedgePose | None:
     if row.get("error") or d is None:
         return None
     try:
-        d = dict(d)
-        d["box"] = tuple(d["box"])
-        d["edges"] = tuple(tuple(e) for e in d["edges"])
-        if d.get("center_m") is not None:
-            d["center_m"] = tuple(d["center_m"])
-        return LedgePose(**d)
-    except (TypeError, KeyError, ValueError) as exc:
-        raise ValueError(f"{where}: 'pose' is not a ledgepose pose ({exc})") from None
+        return LedgePose.from_dict(d)
+    except ValueError as exc:
+        raise ValueError(f"{where}: 'pose' is {exc}") from None
 
 
 def track_rows(rows: list[dict[str, Any]], fps: float, config: TrackerConfig | None = None
@@ -480,6 +475,12 @@ def cli(argv: list[str]) -> int:
         rows = load_rows(src, repair=False)
         if not rows and src.stat().st_size:
             return fail(f"{src}: not a JSON Lines file of 'ledgepose batch' rows")
+        lines = sum(1 for line in src.read_bytes().splitlines() if line.strip())
+        if lines > len(rows):  # load_rows keeps the longest valid prefix
+            print(f"ledgepose track: {src}: {lines - len(rows)} line(s) after row "
+                  f"{len(rows)} are torn or not batch rows and were left out (a killed batch "
+                  "leaves a torn last line; 'ledgepose batch --resume' repairs it)",
+                  file=sys.stderr)
         out = track_rows(rows, a.fps, cfg)
     except (ValueError, TypeError) as exc:
         return fail(str(exc))

@@ -100,6 +100,25 @@ class LedgePose:
         """JSON-ready dict (plain floats and lists)."""
         return _plain(asdict(self))
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> LedgePose:
+        """Inverse of :meth:`to_dict` (e.g. a ``ledgepose batch`` row's ``pose``).
+
+        Raises:
+            ValueError: not a dict of a pose's fields (the message names what is wrong).
+        """
+        if not isinstance(d, dict):
+            raise ValueError(f"a pose must be a dict of its fields, got {type(d).__name__}")
+        try:
+            f = dict(d)
+            f["box"] = tuple(float(v) for v in f["box"])
+            f["edges"] = tuple(tuple(float(v) for v in e) for e in f["edges"])
+            if f.get("center_m") is not None:
+                f["center_m"] = tuple(float(v) for v in f["center_m"])
+            return cls(**f)
+        except (TypeError, KeyError, ValueError) as exc:
+            raise ValueError(f"not a ledgepose pose ({type(exc).__name__}: {exc})") from None
+
 
 @dataclass(frozen=True)
 class Landmark:

@@ -296,6 +296,13 @@ def test_track_command_over_a_batch_folder(tmp_path, capsys) -> None:
     assert main(["track", str(res), "--fps", "4", "--out", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
     assert main(["track", str(res), "--fps", "4", "--out", str(out), "--overwrite"]) == 0
+    # a torn last line (a killed batch) is left out, and said
+    with open(res, "a") as f:
+        f.write('{"path": "f_999.png", "err')
+    capsys.readouterr()
+    assert main(["track", str(res), "--fps", "4", "--out", str(out), "--overwrite"]) == 0
+    cap = capsys.readouterr()
+    assert "1 line(s) after row 6 are torn" in cap.err and "tracked 6 frames" in cap.out
 
 
 def test_track_command_bad_input(tmp_path, capsys) -> None:
@@ -327,3 +334,14 @@ def test_track_command_bad_input(tmp_path, capsys) -> None:
                     2.0)
     assert [r["path"] for r in ok] == ["a.png", "b.png"] and [r["t_s"] for r in ok] == [0, 0.5]
     assert all(r["track"] is None for r in ok)  # one pose does not confirm a track
+
+
+def test_pose_dict_round_trip() -> None:
+    p = make_pose(12.5, 0.21, score=0.77)
+    assert LedgePose.from_dict(p.to_dict()) == p
+    pixel = replace(p, width_m=None, center_m=None, yaw_deg=None)
+    assert LedgePose.from_dict(pixel.to_dict()) == pixel
+    with pytest.raises(ValueError, match="not a ledgepose pose"):
+        LedgePose.from_dict({"box": [0, 0, 1, 1]})
+    with pytest.raises(ValueError, match="must be a dict"):
+        LedgePose.from_dict([1, 2, 3])

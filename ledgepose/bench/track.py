@@ -76,13 +76,7 @@ def run_sequence(seed: int, frames: int, fps: float, preset: str) -> dict[str, A
 def _pose(d: dict[str, Any] | None) -> Any:
     from ledgepose.types import LedgePose
 
-    if d is None:
-        return None
-    d = dict(d)
-    d["box"] = tuple(d["box"])
-    d["edges"] = tuple(tuple(e) for e in d["edges"])
-    d["center_m"] = tuple(d["center_m"])
-    return LedgePose(**d)
+    return None if d is None else LedgePose.from_dict(d)
 
 
 def _judge(orient: float | None, width: float | None, truth: dict[str, Any]
