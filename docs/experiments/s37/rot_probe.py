@@ -39,17 +39,25 @@ def turned(frame: np.ndarray, deg: float) -> tuple[np.ndarray, np.ndarray]:
     return out, cv2.invertAffineTransform(m)
 
 
+def near_axis_scenes(seed: int, maxdev: float):
+    """Rendered ledge scenes (seeds ``seed``, ``seed + 1``, ..., the 382x288 lenses in
+    turn) whose ledge lies within ``maxdev`` deg of an image axis, without end."""
+    i = 0
+    while True:
+        sc = render_scene(seed + i, preset=_PRESETS[i % 3], negative=False)
+        i += 1
+        if sc.ledge is not None and axis_dev(sc.ledge.orientation_deg) <= maxdev:
+            yield sc
+
+
 def main() -> None:
     seed, n = int(sys.argv[1]), int(sys.argv[2])
     maxdev = float(sys.argv[3]) if len(sys.argv) > 3 else 10.0
     det = LedgeDetector.from_pretrained(runtime="onnx", threads=1, score_threshold=0.05)
     rows = []
-    i = 0
-    while len(rows) < n:
-        sc = render_scene(seed + i, preset=_PRESETS[i % 3], negative=False)
-        i += 1
-        if sc.ledge is None or axis_dev(sc.ledge.orientation_deg) > maxdev:
-            continue
+    for sc in near_axis_scenes(seed, maxdev):
+        if len(rows) >= n:
+            break
         e = np.asarray(sc.ledge.edges, np.float64)
         mid = 0.5 * (e[0] + e[1])  # centre line (undistorted px; distortion ignored here)
         p, q = mid[:2], mid[2:]

@@ -12,17 +12,14 @@ usage: python zoom_probe.py SEED N [MAXDEV] [ZOOM]   (e.g. 930000 300 10 2)
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from ledgepose.detector import LedgeDetector
-from ledgepose.synth.thermal import render_scene
 
-_PRESETS = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80")
-
-
-def axis_dev(a: float) -> float:
-    return min(a % 90.0, 90.0 - a % 90.0)
+sys.path.insert(0, str(Path(__file__).parent))
+from rot_probe import axis_dev, near_axis_scenes  # noqa: E402
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -57,12 +54,9 @@ def main() -> None:
     zoom = float(sys.argv[4]) if len(sys.argv) > 4 else 2.0
     det = LedgeDetector.from_pretrained(runtime="onnx", threads=1, score_threshold=0.05)
     rows = []
-    i = 0
-    while len(rows) < n:
-        sc = render_scene(seed + i, preset=_PRESETS[i % 3], negative=False)
-        i += 1
-        if sc.ledge is None or axis_dev(sc.ledge.orientation_deg) > maxdev:
-            continue
+    for sc in near_axis_scenes(seed, maxdev):
+        if len(rows) >= n:
+            break
         d = det(sc.frame)
         if not d:
             continue
