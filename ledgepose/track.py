@@ -34,7 +34,8 @@ settings were chosen on two other sets of 40): frames with a right estimate 60.4
 wrong 19.3 -> 15.9 %, none 20.2 -> 13.3 % against the estimator alone at its threshold; on
 20 sequences of the FLIR Boson 640, 47.0 / 7.8 % -> 57.8 / 0.4 % (right / wrong). On the FLIR
 Lepton 3.5 it loses (34.9 / 24.0 % -> 28.1 / 28.6 %): its poses there are mostly near misses
-scored about 0.5, which build no evidence, and a biased width that the fused estimate keeps.
+scored about 0.5, which build no evidence, their widths scattered beyond 10 % (a ledge only
+4-8 px wide), which the fused estimate averages.
 
 The filters are written here (one and two states; filterpy, a test dependency, checks them
 in the tests): the orientation's innovation must be wrapped on the circle of axes, and the
