@@ -65,7 +65,13 @@ import numpy as np
 from ledgepose.checks import check_positive, describe
 from ledgepose.types import LedgePose
 
-__all__ = ["TrackerConfig", "TrackedLedge", "LedgeTracker", "track_poses", "track_rows", "cli"]
+__all__ = ["TrackerConfig", "TrackedLedge", "LedgeTracker", "track_poses", "track_rows",
+           "TRACK_CSV_COLUMNS", "cli"]
+
+#: Columns of ``ledgepose track --csv`` (empty cells where a frame has no track).
+TRACK_CSV_COLUMNS = ("path", "t_s", "orientation_deg", "orientation_rate_deg_s", "width_m",
+                     "center_x_m", "center_y_m", "center_z_m", "sigma_orientation_deg",
+                     "sigma_width_m", "measured", "age_s", "hits", "evidence")
 
 
 @dataclass(frozen=True)
@@ -456,6 +462,7 @@ def cli(argv: list[str]) -> int:
                     help="frame rate of the sequence (frames in the order of their paths)")
     ap.add_argument("--out", required=True, metavar="TRACKED.jsonl",
                     help="one row per frame: path, t_s, track (null while no track)")
+    ap.add_argument("--csv", metavar="F.csv", help="also write the rows as CSV")
     ap.add_argument("--min-score", type=float, default=None, metavar="S",
                     help=f"the tracker's min_score (default {TrackerConfig().min_score})")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing --out")
@@ -490,8 +497,31 @@ def cli(argv: list[str]) -> int:
         for row in out:
             f.write(json.dumps(row) + "\n")
     tmp.replace(dst)
+    if a.csv:
+        _write_track_csv(out, Path(a.csv))
     n = sum(r["track"] is not None for r in out)
     m = sum(bool(r["track"] and r["track"]["measured"]) for r in out)
     print(f"tracked {len(out)} frames: a track in {n}, {m} with a pose folded in; "
-          f"written: {dst}")
+          f"written: {dst}{f', {a.csv}' if a.csv else ''}")
     return 0
+
+
+def _write_track_csv(rows: list[dict[str, Any]], path: Any) -> None:
+    """``track_rows`` output as CSV (:data:`TRACK_CSV_COLUMNS`), via a temporary file."""
+    import csv
+
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(TRACK_CSV_COLUMNS)
+        for r in rows:
+            st = r["track"]
+            if st is None:
+                w.writerow([r["path"], r["t_s"]] + [""] * (len(TRACK_CSV_COLUMNS) - 2))
+                continue
+            cx, cy, cz = st["center_m"]
+            w.writerow([r["path"], r["t_s"], st["orientation_deg"], st["orientation_rate_deg_s"],
+                        st["width_m"], cx, cy, cz, st["sigma_orientation_deg"],
+                        st["sigma_width_m"], int(st["measured"]), st["age_s"], st["hits"],
+                        st["evidence"]])
+    tmp.replace(path)

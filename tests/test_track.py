@@ -295,7 +295,22 @@ def test_track_command_over_a_batch_folder(tmp_path, capsys) -> None:
     # an existing --out is kept unless --overwrite
     assert main(["track", str(res), "--fps", "4", "--out", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
-    assert main(["track", str(res), "--fps", "4", "--out", str(out), "--overwrite"]) == 0
+    csv_path = tmp_path / "t.csv"
+    assert main(["track", str(res), "--fps", "4", "--out", str(out), "--overwrite",
+                 "--csv", str(csv_path)]) == 0
+    import csv
+
+    from ledgepose.track import TRACK_CSV_COLUMNS
+
+    table = list(csv.DictReader(csv_path.open()))
+    assert tuple(table[0]) == TRACK_CSV_COLUMNS and len(table) == 6
+    for row, js in zip(table, rows, strict=True):
+        assert row["path"] == js["path"]
+        if js["track"] is None:
+            assert row["width_m"] == ""
+        else:
+            assert float(row["width_m"]) == pytest.approx(js["track"]["width_m"])
+            assert row["measured"] == str(int(js["track"]["measured"]))
     # a torn last line (a killed batch) is left out, and said
     with open(res, "a") as f:
         f.write('{"path": "f_999.png", "err')
