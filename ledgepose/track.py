@@ -247,9 +247,9 @@ class _Track:
         return math.sqrt(d_t + d_w)
 
     def correct(self, z: tuple[float, float, float, float], center: np.ndarray, s_c: float,
-                pose: LedgePose, raw_sigmas: tuple[float, float], cfg: TrackerConfig) -> None:
+                score: float, raw_sigmas: tuple[float, float], cfg: TrackerConfig) -> None:
         th, s_th, w, s_w = z
-        self.evidence += _logit(pose.score, cfg.max_logit)
+        self.evidence += _logit(score, cfg.max_logit)
         S = float(self.P_theta[0, 0]) + s_th ** 2
         K = self.P_theta[:, 0] / S
         self.theta = self.theta + K * _wrap90(th - self.theta[0])
@@ -318,13 +318,13 @@ class LedgeTracker:
 
     @staticmethod
     def _new(t: float, z: tuple[float, float, float, float], c: np.ndarray, s_c: float,
-             pose: LedgePose, raw: tuple[float, float], cfg: TrackerConfig) -> _Track:
+             score: float, raw: tuple[float, float], cfg: TrackerConfig) -> _Track:
         th, s_th, w, s_w = z
         rate_sd = cfg.initial_rate_sd_deg_s
         return _Track(t, np.array([th, 0.0]), np.diag([s_th ** 2, rate_sd ** 2]), w, s_w ** 2,
                       np.concatenate([c, np.zeros(3)]),
                       np.diag([s_c ** 2] * 3 + [0.5 ** 2] * 3), t, 1,
-                      _logit(pose.score, cfg.max_logit), raw)
+                      _logit(score, cfg.max_logit), raw)
 
     def update(self, t_s: float, pose: LedgePose | None) -> TrackedLedge | None:
         """Advance to ``t_s`` and fold in ``pose`` where it agrees with the track.
@@ -361,9 +361,9 @@ class LedgeTracker:
             dist = [tr.distance(z) for tr in self.tracks]
             if dist and min(dist) <= cfg.gate:
                 used = self.tracks[int(np.argmin(dist))]
-                used.correct(z, c, s_c, pose, raw, cfg)
+                used.correct(z, c, s_c, pose.score, raw, cfg)
             else:  # nothing agrees: this pose starts a new hypothesis
-                self.tracks.append(self._new(t_s, z, c, s_c, pose, raw, cfg))
+                self.tracks.append(self._new(t_s, z, c, s_c, pose.score, raw, cfg))
         self.tracks = [tr for tr in self.tracks if t_s - tr.t_hit <= cfg.timeout_s]
         if len(self.tracks) > cfg.max_tracks:
             self.tracks = sorted(self.tracks, key=lambda tr: -tr.evidence)[:cfg.max_tracks]

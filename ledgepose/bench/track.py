@@ -25,9 +25,11 @@ from typing import Any
 
 import numpy as np
 
+from ledgepose.bench.pipeline import _PRESETS_382, pose_is_right
+
 __all__ = ["flight_plan", "run_sequence", "run_bench", "score_rows", "format_table", "cli"]
 
-PRESETS: tuple[str, ...] = ("optris-pi450-o29", "optris-pi450-o53", "optris-pi450-o80")
+PRESETS: tuple[str, ...] = _PRESETS_382  # the pipeline bench's 382x288 lenses
 BENCH_SEED = 5300000
 
 _EST: dict[str, Any] = {}
@@ -85,7 +87,8 @@ def _judge(orient: float | None, width: float | None, truth: dict[str, Any]
         return "none", float("nan"), float("nan")
     d = abs(orient - truth["orientation_deg"]) % 180.0
     e_o, e_w = min(d, 180.0 - d), abs(width / truth["width_m"] - 1.0)
-    return ("right" if e_o < 2.0 and e_w < 0.10 else "wrong"), e_o, e_w
+    right = pose_is_right(orient, width, truth["orientation_deg"], truth["width_m"])
+    return ("right" if right else "wrong"), e_o, e_w
 
 
 def score_rows(seqs: list[dict[str, Any]], configs: dict[str, Any]) -> dict[str, dict[str, Any]]:
@@ -98,12 +101,12 @@ def score_rows(seqs: list[dict[str, Any]], configs: dict[str, Any]) -> dict[str,
     :func:`~ledgepose.track.track_poses` over its frames, one thread)."""
     from ledgepose.track import track_poses
 
+    seq_poses = [[_pose(f["pose"]) for f in s["frames"]] for s in seqs]  # parsed once
     out = {}
     for name, cfg in configs.items():
         counts = {"right": 0, "wrong": 0, "none": 0}
         per_seq, e_o, e_w, e_c, cover, us = [], [], [], [], [], []
-        for s in seqs:
-            poses = [_pose(f["pose"]) for f in s["frames"]]
+        for s, poses in zip(seqs, seq_poses, strict=True):
             if cfg is None:
                 thr = s["threshold"]
                 outs = [(p.orientation_deg, p.width_m, p.sigma_width_m, p.center_m)
