@@ -31,7 +31,8 @@ pose the reported state is the track's prediction (``measured`` False).
 Measured on rendered flight sequences (``ledgepose bench track``: 40 sequences of 40
 frames, each one building seen at 4 frames/s while the UAV descends and yaws; the
 settings were chosen on two other sets of 40): frames with a right estimate 60.4 -> 70.8 %,
-wrong 19.3 -> 15.9 %, none 20.2 -> 13.3 % against the estimator alone at its threshold; on
+wrong 19.3 -> 15.9 %, none 20.2 -> 13.3 % against the estimator alone at its threshold,
+and over 20 sequences of roofs without a ledge frames given a ledge 1.1 -> 0.6 %; on
 20 sequences of the FLIR Boson 640, 47.0 / 7.8 % -> 57.8 / 0.4 % (right / wrong). On the FLIR
 Lepton 3.5 it loses (34.9 / 24.0 % -> 28.1 / 28.6 %): its poses there are mostly near misses
 scored about 0.5, which build no evidence, their widths scattered beyond 10 % (a ledge only

@@ -231,6 +231,30 @@ def test_bench_scoring_counts_each_frame() -> None:
     # the first: that track is reported there
     tr = rows["tracker"]
     assert (tr["right"], tr["wrong"], tr["none"]) == (0.25, 0.0, 0.75)
+    assert alone["false_on_empty"] is None and alone["empty_frames"] == 0
+
+
+def test_bench_scoring_counts_outputs_on_empty_sequences() -> None:
+    """An empty sequence's frames count only towards false_on_empty, not right/wrong/none."""
+    from ledgepose.bench.track import score_rows
+
+    truth = {"orientation_deg": 30.0, "width_m": 0.3, "center_m": [0.1, -0.2, 4.03]}
+    right = make_pose(30.5, 0.31)
+    ledge = {"t": [0.0, 0.25], "threshold": 0.5,
+             "frames": [{"truth": truth, "pose": right.to_dict()}] * 2}
+    ghost = make_pose(80.0, 0.2)
+    empty = {"t": [0.0, 0.25, 0.5, 0.75], "threshold": 0.5, "negative": True,
+             "frames": [{"truth": None, "pose": p.to_dict() if p else None}
+                        for p in (ghost, None, replace(ghost, score=0.3), ghost)]}
+    rows = score_rows([ledge, empty], {"alone": None, "tracker": TrackerConfig()})
+    alone = rows["alone"]
+    assert alone["frames"] == 2 and alone["right"] == 1.0
+    assert alone["empty_frames"] == 4 and alone["false_on_empty"] == 0.5
+    # the tracker confirms the ghost at its second pose over min_score (the 0.3 one is not)
+    tr = rows["tracker"]
+    assert tr["empty_frames"] == 4 and tr["false_on_empty"] == 0.25
+    only = score_rows([empty], {"alone": None})["alone"]
+    assert only["frames"] == 0 and only["sequences_half_right"] is None
 
 
 def test_bench_track_cli_runs_the_estimator(tmp_path, capsys) -> None:
@@ -243,15 +267,19 @@ def test_bench_track_cli_runs_the_estimator(tmp_path, capsys) -> None:
     assert plan["altitude_m"][0] > plan["altitude_m"][-1]
     out = tmp_path / "t.json"
     assert cli(["--sequences", "1", "--frames", "3", "--workers", "1", "--quiet",
-                "--json", str(out)]) == 0
+                "--negatives", "0", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "| estimator alone (its threshold) |" in text and "| tracker (defaults) |" in text
     rep = json.loads(out.read_text())
     assert len(rep["data"]) == 1 and len(rep["data"][0]["frames"]) == 3
     row = rep["rows"]["estimator alone (its threshold)"]
     assert row["frames"] == 3 and row["right"] + row["wrong"] + row["none"] == pytest.approx(1)
+    assert rep["negatives"] == 0 and row["false_on_empty"] is None
     with pytest.raises(SystemExit):
         cli(["--frames", "0"])
+    with pytest.raises(SystemExit):
+        cli(["--negatives", "-1"])
+    assert "--negatives must be >= 0, got -1" in capsys.readouterr().err
 
 
 def test_track_command_over_a_batch_folder(tmp_path, capsys) -> None:
