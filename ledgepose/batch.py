@@ -30,7 +30,7 @@ import multiprocessing as mp
 import os
 import sys
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -44,8 +44,9 @@ from ledgepose.pipeline import MAX_RETRY_GROWTH
 from ledgepose.types import RUNTIMES
 
 __all__ = [
-    "cli_detect", "cli_batch", "cli_demo", "list_frames", "read_altitude_file", "resolve_camera",
-    "load_rows", "RowWriter", "process_file", "default_estimator", "CSV_COLUMNS", "sample_dir",
+    "cli_detect", "cli_batch", "cli_demo", "list_frames", "read_altitude_file", "read_times_file",
+    "value_for", "resolve_camera", "load_rows", "RowWriter", "process_file", "default_estimator",
+    "CSV_COLUMNS", "sample_dir",
 ]
 
 DEFAULT_FACTORY = "ledgepose.batch:default_estimator"
@@ -80,6 +81,39 @@ def list_frames(root: str | Path, exclude: Iterable[str | Path] = ()) -> list[st
     return sorted(out)
 
 
+def _read_name_table(path: str | Path, what: str, field: str,
+                     check: Callable[[float], str | None]) -> dict[str, float]:
+    """``file name, value`` rows of a CSV (a header row allowed, ``#`` comments and blank
+    lines skipped) -> ``{name: value}``; ``check`` returns why a value is bad, or None.
+    Errors name the file, the line and ``what`` was wrong."""
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"{what} file not found: {path}")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"{what} file {path} could not be read: {exc}") from None
+    out: dict[str, float] = {}
+    for lineno, row in enumerate(csv.reader(io.StringIO(text)), 1):
+        if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
+            continue
+        if len(row) < 2:
+            raise UsageError(f"{what} file {path} line {lineno}: expected 'file,{field}'")
+        name, value = row[0].strip(), row[1].strip()
+        try:
+            v = float(value)
+        except ValueError:
+            if lineno == 1:  # header
+                continue
+            raise UsageError(f"{what} file {path} line {lineno}: {what} {value!r} "
+                             "is not a number") from None
+        why = check(v)
+        if why:
+            raise UsageError(f"{what} file {path} line {lineno}: {what} {why}, got {v}")
+        out[name.replace("\\", "/")] = v
+    return out
+
+
 def read_altitude_file(path: str | Path) -> dict[str, float]:
     """Altitudes from a CSV of ``file name, altitude_m`` rows (a header row is allowed).
 
@@ -88,35 +122,27 @@ def read_altitude_file(path: str | Path) -> dict[str, float]:
     Raises:
         UsageError: missing or unreadable file, a row without two fields, a bad altitude.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise UsageError(f"altitude file not found: {path}")
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"altitude file {path} could not be read: {exc}") from None
-    out: dict[str, float] = {}
-    for lineno, row in enumerate(csv.reader(io.StringIO(text)), 1):
-        if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
-            continue
-        if len(row) < 2:
-            raise UsageError(f"altitude file {path} line {lineno}: expected 'file,altitude_m'")
-        name, value = row[0].strip(), row[1].strip()
-        try:
-            alt = float(value)
-        except ValueError:
-            if lineno == 1:  # header
-                continue
-            raise UsageError(f"altitude file {path} line {lineno}: altitude {value!r} "
-                             "is not a number") from None
-        if not (math.isfinite(alt) and alt > 0):
-            raise UsageError(f"altitude file {path} line {lineno}: altitude must be > 0, "
-                             f"got {alt}")
-        out[name.replace("\\", "/")] = alt
-    return out
+    return _read_name_table(path, "altitude", "altitude_m",
+                            lambda v: None if math.isfinite(v) and v > 0 else "must be > 0")
 
 
-def _altitude_for(rel: str, table: dict[str, float]) -> float | None:
+def read_times_file(path: str | Path) -> dict[str, float]:
+    """Frame times from a CSV of ``file name, t_s`` rows (seconds on any clock: a flight
+    log's timestamps or offsets from the first frame; a header row is allowed), for
+    ``ledgepose track --times``. Names as in :func:`read_altitude_file`.
+
+    Raises:
+        UsageError: missing or unreadable file, a row without two fields, a time that is
+            not a finite number.
+    """
+    return _read_name_table(path, "time", "t_s",
+                            lambda v: None if math.isfinite(v) else "must be finite")
+
+
+def value_for(rel: str, table: dict[str, float]) -> float | None:
+    """The value of the frame at path ``rel`` (relative to the batch folder) in a table of
+    :func:`read_altitude_file` / :func:`read_times_file`: by its path, else by its bare
+    file name; ``None`` when neither is listed."""
     if rel in table:
         return table[rel]
     return table.get(rel.rsplit("/", 1)[-1])
@@ -467,7 +493,7 @@ def run_batch(root: str | Path, out: str | Path, *, csv_path: str | Path | None 
     files = [f for f in list_frames(root, exclude) if f not in done]
     summary.skipped = len(done_rows)
     table = altitude_table or {}
-    items = [(f, _altitude_for(f, table) if table else altitude_m) for f in files]
+    items = [(f, value_for(f, table) if table else altitude_m) for f in files]
     summary.no_altitude = sum(a is None for _, a in items) if table else 0
     threads = max(1, (os.cpu_count() or 2) // max(1, workers))
     job = _Job(str(root), camera, None if overlays is None else str(overlays), factory,

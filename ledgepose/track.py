@@ -411,56 +411,94 @@ def _pose_from_row(row: dict[str, Any], where: str) -> LedgePose | None:
         raise ValueError(f"{where}: 'pose' is {exc}") from None
 
 
-def track_rows(rows: list[dict[str, Any]], fps: float, config: TrackerConfig | None = None
+def track_rows(rows: list[dict[str, Any]], fps: float | None = None,
+               config: TrackerConfig | None = None, *, times: dict[str, float] | None = None
                ) -> list[dict[str, Any]]:
-    """``ledgepose batch`` rows (one frame each) in the order of their ``path`` -> one row
-    per frame, ``{"path", "t_s", "track"}`` (``track`` the :class:`TrackedLedge`'s fields or
-    ``None``), frame ``k`` at ``k / fps`` seconds; error rows and rows without a pose are
-    frames without one.
+    """``ledgepose batch`` rows (one frame each) -> one row per frame, ``{"path", "t_s",
+    "track"}`` (``track`` the :class:`TrackedLedge`'s fields or ``None``), in time order.
+    Error rows and rows without a pose are frames without one.
+
+    Args:
+        rows: the batch's rows.
+        fps: frames evenly spaced: in the order of their ``path``, frame ``k`` at ``k / fps``
+            seconds.
+        config: :class:`TrackerConfig` (default the shipped settings).
+        times: instead of ``fps``, each frame's time in seconds (a flight log's, with its
+            gaps and dropped frames), keyed by the row's ``path`` or its bare file name
+            (:func:`ledgepose.batch.read_times_file`); frames in time order, ties by path.
 
     Raises:
         ValueError: a row without ``path``, a pose without metric fields (the batch ran
-            without ``--camera`` and an altitude), ``fps`` not > 0.
+            without ``--camera`` and an altitude), ``fps`` not > 0, neither or both of
+            ``fps`` and ``times``, frames that ``times`` does not list (named), a time that
+            is not finite.
     """
-    fps = float(check_positive(fps, "fps"))
+    if (fps is None) == (times is None):
+        raise ValueError("give exactly one of fps (frames evenly spaced) and times (each "
+                         "frame's time)")
     for i, r in enumerate(rows):
         if not isinstance(r, dict) or not isinstance(r.get("path"), str):
             raise ValueError(f"row {i + 1}: not a ledgepose batch row (no 'path')")
+    ordered = sorted(rows, key=lambda r: r["path"])
+    if times is None:
+        fps = float(check_positive(fps, "fps"))
+        stamps = [k / fps for k in range(len(ordered))]
+    else:
+        from ledgepose.batch import value_for
+
+        found = [value_for(r["path"], times) for r in ordered]
+        missing = [r["path"] for r, t in zip(ordered, found, strict=True) if t is None]
+        if missing:
+            more = f" and {len(missing) - 5} more" if len(missing) > 5 else ""
+            raise ValueError(f"{len(missing)} frame(s) have no time in the times table: "
+                             f"{', '.join(missing[:5])}{more}")
+        bad = [(r["path"], t) for r, t in zip(ordered, found, strict=True)
+               if not math.isfinite(float(t))]
+        if bad:
+            raise ValueError(f"the time of {bad[0][0]!r} must be finite, got {bad[0][1]}")
+        order = sorted(range(len(ordered)), key=lambda k: (float(found[k]), ordered[k]["path"]))
+        ordered = [ordered[k] for k in order]
+        stamps = [float(found[k]) for k in order]
     tr = LedgeTracker(config)
     out = []
-    for k, row in enumerate(sorted(rows, key=lambda r: r["path"])):
+    for row, t_s in zip(ordered, stamps, strict=True):
         pose = _pose_from_row(row, f"row of {row['path']!r}")
         if pose is not None and (pose.width_m is None or pose.center_m is None):
             raise ValueError(f"row of {row['path']!r}: the pose has no width_m / center_m; run "
                              "'ledgepose batch' with --camera and --altitude (or "
                              "--altitude-file) so that poses are metric")
-        st = tr.update(k / fps, pose)
-        out.append({"path": row["path"], "t_s": k / fps,
+        st = tr.update(t_s, pose)
+        out.append({"path": row["path"], "t_s": t_s,
                     "track": None if st is None else _tracked_dict(st)})
     return out
 
 
 def cli(argv: list[str]) -> int:
-    """``ledgepose track RESULTS.jsonl --fps F --out TRACKED.jsonl``: the tracker over a
-    ``ledgepose batch`` results file (frames in the order of their paths, ``--fps`` apart).
-    Exit status 0, or 2 on a usage error (a missing or unreadable file, rows that are not
-    batch rows, poses without metric fields, an existing ``--out`` without
-    ``--overwrite``)."""
+    """``ledgepose track RESULTS.jsonl (--fps F | --times T.csv) --out TRACKED.jsonl``: the
+    tracker over a ``ledgepose batch`` results file (frames in the order of their paths,
+    ``--fps`` apart, or at the times of a ``file name, t_s`` CSV). Exit status 0, or 2 on a
+    usage error (a missing or unreadable file, rows that are not batch rows, poses without
+    metric fields, frames without a time, an existing ``--out`` without ``--overwrite``)."""
     import argparse
     import json
     import sys
     from dataclasses import replace
     from pathlib import Path
 
-    from ledgepose.batch import load_rows
+    from ledgepose.batch import UsageError, load_rows, read_times_file
 
     ap = argparse.ArgumentParser(
         prog="ledgepose track",
         description="Fuse the poses of a 'ledgepose batch' results file over time (run the "
                     "batch with --min-score 0 so that the tracker sees every pose).")
     ap.add_argument("results", metavar="RESULTS.jsonl", help="'ledgepose batch' output")
-    ap.add_argument("--fps", type=float, required=True,
-                    help="frame rate of the sequence (frames in the order of their paths)")
+    when = ap.add_mutually_exclusive_group(required=True)
+    when.add_argument("--fps", type=float,
+                      help="frame rate of the sequence (frames in the order of their paths)")
+    when.add_argument("--times", metavar="T.csv",
+                      help="each frame's time: CSV rows 'file name, t_s' in seconds (a "
+                           "header allowed; names as in 'ledgepose batch --altitude-file'); "
+                           "for frames not evenly spaced")
     ap.add_argument("--out", required=True, metavar="TRACKED.jsonl",
                     help="one row per frame: path, t_s, track (null while no track)")
     ap.add_argument("--csv", metavar="F.csv", help="also write the rows as CSV")
@@ -490,8 +528,9 @@ def cli(argv: list[str]) -> int:
                   f"{len(rows)} are torn or not batch rows and were left out (a killed batch "
                   "leaves a torn last line; 'ledgepose batch --resume' repairs it)",
                   file=sys.stderr)
-        out = track_rows(rows, a.fps, cfg)
-    except (ValueError, TypeError) as exc:
+        times = read_times_file(a.times) if a.times else None
+        out = track_rows(rows, a.fps, cfg, times=times)
+    except (ValueError, TypeError, UsageError) as exc:
         return fail(str(exc))
     tmp = dst.with_name(dst.name + ".tmp")
     with open(tmp, "w") as f:

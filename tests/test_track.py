@@ -339,6 +339,37 @@ def test_track_command_over_a_batch_folder(tmp_path, capsys) -> None:
         else:
             assert float(row["width_m"]) == pytest.approx(js["track"]["width_m"])
             assert row["measured"] == str(int(js["track"]["measured"]))
+    # frames at a flight log's times (a header, out of order in the file, a dropped frame's
+    # gap): rows in time order with those times
+    t0 = 1734567890.0
+    stamps = [0.0, 0.25, 0.5, 1.0, 1.25, 1.5]  # the frame after 0.5 s was dropped
+    times_csv = tmp_path / "times.csv"
+    times_csv.write_text("file,t_s\n" + "".join(
+        f"f_{k:03d}.png,{t0 + stamps[k]}\n"
+        for k in reversed(range(6))))
+    assert main(["track", str(res), "--times", str(times_csv), "--out", str(out),
+                 "--overwrite"]) == 0
+    timed = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [r["path"] for r in timed] == [f"f_{k:03d}.png" for k in range(6)]
+    assert [r["t_s"] - t0 for r in timed] == pytest.approx(stamps)
+    assert [r["track"] is None for r in timed] == [r["track"] is None for r in rows]
+    # a frame the times file does not list is named; --fps and --times exclude each other
+    times_csv.write_text("f_000.png,0\nf_001.png,0.25\n")
+    capsys.readouterr()
+    assert main(["track", str(res), "--times", str(times_csv), "--out", str(out),
+                 "--overwrite"]) == 2
+    assert "4 frame(s) have no time in the times table: f_002.png, f_003.png" in \
+        capsys.readouterr().err
+    assert main(["track", str(res), "--fps", "4", "--times", str(times_csv), "--out",
+                 str(out)]) == 2
+    assert "not allowed with argument" in capsys.readouterr().err
+    times_csv.write_text("f_000.png,0\nf_001.png,soon\n")
+    assert main(["track", str(res), "--times", str(times_csv), "--out", str(out),
+                 "--overwrite"]) == 2
+    assert "line 2: time 'soon' is not a number" in capsys.readouterr().err
+    assert main(["track", str(res), "--times", str(tmp_path / "none.csv"), "--out",
+                 str(out), "--overwrite"]) == 2
+    assert "time file not found" in capsys.readouterr().err
     # a torn last line (a killed batch) is left out, and said
     with open(res, "a") as f:
         f.write('{"path": "f_999.png", "err')
@@ -377,6 +408,18 @@ def test_track_command_bad_input(tmp_path, capsys) -> None:
                     2.0)
     assert [r["path"] for r in ok] == ["a.png", "b.png"] and [r["t_s"] for r in ok] == [0, 0.5]
     assert all(r["track"] is None for r in ok)  # one pose does not confirm a track
+    with pytest.raises(ValueError, match="exactly one of fps"):
+        track_rows([], 4.0, times={})
+    with pytest.raises(ValueError, match="exactly one of fps"):
+        track_rows([])
+    with pytest.raises(ValueError, match="time of 'a.png' must be finite"):
+        track_rows([{"path": "a.png", "pose": None}], times={"a.png": math.nan})
+    # a name is a path relative to the batch folder or a bare file name; ties go by path
+    timed = track_rows([{"path": "sub/b.png", "pose": None}, {"path": "a.png", "pose": None},
+                        {"path": "sub/c.png", "pose": None}],
+                       times={"b.png": 1.0, "a.png": 2.5, "sub/c.png": 1.0, "c.png": 9.0})
+    assert [(r["path"], r["t_s"]) for r in timed] == [("sub/b.png", 1.0), ("sub/c.png", 1.0),
+                                                      ("a.png", 2.5)]
 
 
 def test_pose_dict_round_trip() -> None:
