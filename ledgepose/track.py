@@ -67,7 +67,7 @@ from ledgepose.checks import check_positive, describe
 from ledgepose.types import LedgePose
 
 __all__ = ["TrackerConfig", "TrackedLedge", "LedgeTracker", "track_poses", "track_rows",
-           "TRACK_CSV_COLUMNS", "cli"]
+           "plot_track", "TRACK_CSV_COLUMNS", "cli"]
 
 #: Columns of ``ledgepose track --csv`` (empty cells where a frame has no track).
 TRACK_CSV_COLUMNS = ("path", "t_s", "orientation_deg", "orientation_rate_deg_s", "width_m",
@@ -473,6 +473,99 @@ def track_rows(rows: list[dict[str, Any]], fps: float | None = None,
     return out
 
 
+def _near(angle: float, ref: float) -> float:
+    """``angle`` (deg, an axis: mod 180) moved by a multiple of 180 to lie nearest ``ref``."""
+    return ref + _wrap90(angle - ref)
+
+
+def plot_track(times_s: Any, poses: list[LedgePose | None], states: list[Any], path: Any,
+               *, min_score: float | None = None, title: str | None = None) -> Any:
+    """A picture of a tracked flight, written as a PNG: the orientation and the width over
+    time, each frame's pose (dot, colour its score; grey under the tracker's ``min_score``,
+    which it ignores) and the reported track (line where a pose was folded in, dotted where
+    predicted; the width with its 1-sigma band).
+
+    Args:
+        times_s: ``(N,)`` frame times, seconds.
+        poses: ``N`` poses (or ``None``) the tracker was fed.
+        states: ``N`` tracker outputs: :class:`TrackedLedge`, its dict (``track_rows``'
+            ``track``), or ``None``.
+        path: the PNG to write.
+        min_score: the tracker's ``min_score`` (default :class:`TrackerConfig`'s).
+        title: the figure's title.
+
+    Returns:
+        the written path (:class:`pathlib.Path`).
+
+    Raises:
+        ValueError: ``times_s``, ``poses`` and ``states`` of different lengths, or empty.
+    """
+    from pathlib import Path
+
+    from matplotlib.figure import Figure  # no pyplot: leaves the caller's backend alone
+
+    t = np.asarray(times_s, np.float64).ravel()
+    if not (len(t) == len(poses) == len(states)) or len(t) == 0:
+        raise ValueError(f"times_s, poses and states must have one entry per frame, got "
+                         f"{len(t)}, {len(poses)} and {len(states)}")
+    floor = TrackerConfig().min_score if min_score is None else float(min_score)
+
+    def field(st: Any, key: str) -> Any:
+        return None if st is None else (st.get(key) if isinstance(st, dict)
+                                         else getattr(st, key))
+
+    # the track's orientation unwrapped, and each pose's put nearest to it (or to the last
+    # value seen) so that an axis crossing 0 / 180 deg does not jump across the plot
+    th_tr = np.full(len(t), np.nan)
+    th_pose = np.full(len(t), np.nan)
+    ref = None
+    for k, (p, st) in enumerate(zip(poses, states, strict=True)):
+        o = field(st, "orientation_deg")
+        if o is not None:
+            ref = float(o) if ref is None else _near(float(o), ref)
+            th_tr[k] = ref
+        if p is not None:
+            ref = float(p.orientation_deg) if ref is None else ref
+            th_pose[k] = _near(float(p.orientation_deg), ref)
+    w_tr = np.array([np.nan if field(st, "width_m") is None else field(st, "width_m")
+                     for st in states], np.float64)
+    s_w = np.array([np.nan if field(st, "sigma_width_m") is None else field(st, "sigma_width_m")
+                    for st in states], np.float64)
+    measured = np.array([bool(field(st, "measured")) for st in states])
+    has = np.array([p is not None and p.width_m is not None for p in poses])
+    score = np.array([p.score if p is not None else np.nan for p in poses], np.float64)
+    w_pose = np.array([p.width_m if p is not None and p.width_m is not None else np.nan
+                       for p in poses], np.float64)
+    used = has & (score >= floor)
+
+    fig = Figure(figsize=(9, 6))
+    axes = fig.subplots(2, 1, sharex=True)
+    sc = None
+    for ax, y_tr, y_pose, label in ((axes[0], th_tr, th_pose, "orientation (deg, unwrapped)"),
+                                    (axes[1], w_tr, w_pose, "width (m)")):
+        ax.scatter(t[has & ~used], y_pose[has & ~used], s=14, color="0.7",
+                   label=f"pose under min_score {floor:g} (ignored)")
+        sc = ax.scatter(t[used], y_pose[used], c=score[used], cmap="viridis", vmin=0, vmax=1,
+                        s=22, label="pose (colour: score)")
+        ax.plot(t, y_tr, ":", color="tab:orange", lw=1.5)
+        ax.plot(t, np.where(measured, y_tr, np.nan), "-", color="tab:orange", lw=2.5,
+                label="track (dotted: predicted)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[1].fill_between(t, w_tr - s_w, w_tr + s_w, color="tab:orange", alpha=0.2, lw=0,
+                         label="track 1-sigma")
+    axes[1].set_xlabel("time (s)")
+    axes[0].legend(loc="best", fontsize=8)
+    n_tr = int(np.isfinite(w_tr).sum())
+    fig.suptitle(title or f"{len(t)} frames: a pose in {int(has.sum())}, a track in {n_tr}",
+                 fontsize=10)
+    if sc is not None:
+        fig.colorbar(sc, ax=axes, shrink=0.8, label="pose score")
+    out = Path(path)
+    fig.savefig(out, dpi=90, bbox_inches="tight")
+    return out
+
+
 def cli(argv: list[str]) -> int:
     """``ledgepose track RESULTS.jsonl (--fps F | --times T.csv) --out TRACKED.jsonl``: the
     tracker over a ``ledgepose batch`` results file (frames in the order of their paths,
@@ -502,6 +595,8 @@ def cli(argv: list[str]) -> int:
     ap.add_argument("--out", required=True, metavar="TRACKED.jsonl",
                     help="one row per frame: path, t_s, track (null while no track)")
     ap.add_argument("--csv", metavar="F.csv", help="also write the rows as CSV")
+    ap.add_argument("--plot", metavar="F.png",
+                    help="also draw the orientation and width over time (poses and track)")
     ap.add_argument("--min-score", type=float, default=None, metavar="S",
                     help=f"the tracker's min_score (default {TrackerConfig().min_score})")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing --out")
@@ -539,10 +634,15 @@ def cli(argv: list[str]) -> int:
     tmp.replace(dst)
     if a.csv:
         _write_track_csv(out, Path(a.csv))
+    if a.plot:
+        by_path = {r["path"]: r for r in rows}
+        poses = [_pose_from_row(by_path[r["path"]], r["path"]) for r in out]
+        plot_track([r["t_s"] for r in out], poses, [r["track"] for r in out], a.plot,
+                   min_score=cfg.min_score, title=f"{src.name}: {len(out)} frames")
     n = sum(r["track"] is not None for r in out)
     m = sum(bool(r["track"] and r["track"]["measured"]) for r in out)
     print(f"tracked {len(out)} frames: a track in {n}, {m} with a pose folded in; "
-          f"written: {dst}{f', {a.csv}' if a.csv else ''}")
+          f"written: {dst}{f', {a.csv}' if a.csv else ''}{f', {a.plot}' if a.plot else ''}")
     return 0
 
 

@@ -323,9 +323,12 @@ def test_track_command_over_a_batch_folder(tmp_path, capsys) -> None:
     # an existing --out is kept unless --overwrite
     assert main(["track", str(res), "--fps", "4", "--out", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
-    csv_path = tmp_path / "t.csv"
+    csv_path, png = tmp_path / "t.csv", tmp_path / "t.png"
     assert main(["track", str(res), "--fps", "4", "--out", str(out), "--overwrite",
-                 "--csv", str(csv_path)]) == 0
+                 "--csv", str(csv_path), "--plot", str(png)]) == 0
+    picture = cv2.imread(str(png))
+    assert picture is not None and picture.shape[0] > 300 and picture.shape[1] > 500
+    assert picture.std() > 10  # drawn, not blank
     import csv
 
     from ledgepose.track import TRACK_CSV_COLUMNS
@@ -408,6 +411,10 @@ def test_track_command_bad_input(tmp_path, capsys) -> None:
                     2.0)
     assert [r["path"] for r in ok] == ["a.png", "b.png"] and [r["t_s"] for r in ok] == [0, 0.5]
     assert all(r["track"] is None for r in ok)  # one pose does not confirm a track
+    from ledgepose.track import plot_track
+
+    with pytest.raises(ValueError, match="one entry per frame, got 2, 1 and 1"):
+        plot_track([0.0, 1.0], [None], [None], tmp_path / "p.png")
     with pytest.raises(ValueError, match="exactly one of fps"):
         track_rows([], 4.0, times={})
     with pytest.raises(ValueError, match="exactly one of fps"):
