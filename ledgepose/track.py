@@ -481,9 +481,9 @@ def _near(angle: float, ref: float) -> float:
 def plot_track(times_s: Any, poses: list[LedgePose | None], states: list[Any], path: Any,
                *, min_score: float | None = None, title: str | None = None) -> Any:
     """A picture of a tracked flight, written as a PNG: the orientation and the width over
-    time, each frame's pose (dot, colour its score; grey under the tracker's ``min_score``,
-    which it ignores) and the reported track (line where a pose was folded in, dotted where
-    predicted; the width with its 1-sigma band).
+    time (since the first frame), each frame's pose (dot, colour its score; grey under the
+    tracker's ``min_score``, which it ignores) and the reported track (line where a pose was
+    folded in, dotted where predicted; the width with its 1-sigma band).
 
     Args:
         times_s: ``(N,)`` frame times, seconds.
@@ -509,6 +509,7 @@ def plot_track(times_s: Any, poses: list[LedgePose | None], states: list[Any], p
         raise ValueError(f"times_s, poses and states must have one entry per frame, got "
                          f"{len(t)}, {len(poses)} and {len(states)}")
     floor = TrackerConfig().min_score if min_score is None else float(min_score)
+    t = t - t[0]  # a flight log's clock (epoch seconds) would crowd the axis
 
     def field(st: Any, key: str) -> Any:
         return None if st is None else (st.get(key) if isinstance(st, dict)
@@ -554,7 +555,7 @@ def plot_track(times_s: Any, poses: list[LedgePose | None], states: list[Any], p
         ax.grid(alpha=0.3)
     axes[1].fill_between(t, w_tr - s_w, w_tr + s_w, color="tab:orange", alpha=0.2, lw=0,
                          label="track 1-sigma")
-    axes[1].set_xlabel("time (s)")
+    axes[1].set_xlabel("time since the first frame (s)")
     axes[0].legend(loc="best", fontsize=8)
     n_tr = int(np.isfinite(w_tr).sum())
     fig.suptitle(title or f"{len(t)} frames: a pose in {int(has.sum())}, a track in {n_tr}",
