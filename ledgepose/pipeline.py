@@ -130,8 +130,12 @@ class PipelineConfig:
             ledge 9 -> 10 of 300; on the pipeline bench (``ledgepose bench pipeline``, one
             process) 45.7 -> 49.7 % success, 4 -> 5 % false poses, but 17.0 -> 12.7
             frames/s and p99 127 -> 231 ms: one more geometry pass on every frame it
-            retries (about half). Off by default for the latency; 0.3 for more poses
-            (``--retry-growth`` on ``ledgepose detect``, ``batch`` and ``demo``).
+            retries (about half). Re-measured with the thirty-eighth session's estimator
+            (``docs/experiments/s38/alts.py``, ``LP_RETRY``; 300 + 300 frames, one process):
+            seed 800000 63.3 -> 64.7 % success, wrong poses 13.0 -> 13.7 %, false 2.3 % both,
+            34.7 -> 23.7 frames/s and p99 69 -> 117 ms; seed 950000 62.3 -> 64.0 %, wrong
+            13.3 -> 14.7 %, false 1.7 -> 2.0 %. Off by default for the latency; 0.3 for
+            more poses (``--retry-growth`` on ``ledgepose detect``, ``batch`` and ``demo``).
         pair_alternatives: when the pose verifier can score (a camera and an altitude), the
             pair search's best this many candidates of a box are measured
             (``GeometryConfig.alternatives``) and the one the verifier rates highest is the
