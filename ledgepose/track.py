@@ -612,6 +612,9 @@ def cli(argv: list[str]) -> int:
         return fail(f"{src}: no such file")
     if dst.exists() and not a.overwrite:
         return fail(f"{dst} exists (use --overwrite to replace it)")
+    for flag, value in (("--out", a.out), ("--csv", a.csv), ("--plot", a.plot)):
+        if value and not Path(value).resolve().parent.is_dir():
+            return fail(f"{flag} {value}: its folder does not exist")
     try:
         cfg = TrackerConfig() if a.min_score is None else replace(TrackerConfig(),
                                                                   min_score=a.min_score)
@@ -635,7 +638,9 @@ def cli(argv: list[str]) -> int:
     tmp.replace(dst)
     if a.csv:
         _write_track_csv(out, Path(a.csv))
-    if a.plot:
+    if a.plot and not out:
+        print(f"ledgepose track: {src}: no frames, no plot written", file=sys.stderr)
+    elif a.plot:
         by_path = {r["path"]: r for r in rows}
         poses = [_pose_from_row(by_path[r["path"]], r["path"]) for r in out]
         plot_track([r["t_s"] for r in out], poses, [r["track"] for r in out], a.plot,
@@ -643,7 +648,8 @@ def cli(argv: list[str]) -> int:
     n = sum(r["track"] is not None for r in out)
     m = sum(bool(r["track"] and r["track"]["measured"]) for r in out)
     print(f"tracked {len(out)} frames: a track in {n}, {m} with a pose folded in; "
-          f"written: {dst}{f', {a.csv}' if a.csv else ''}{f', {a.plot}' if a.plot else ''}")
+          f"written: {dst}{f', {a.csv}' if a.csv else ''}"
+          f"{f', {a.plot}' if a.plot and out else ''}")
     return 0
 
 

@@ -403,6 +403,15 @@ def test_track_command_bad_input(tmp_path, capsys) -> None:
     assert "--camera and --altitude" in capsys.readouterr().err
     assert main(["track", str(rows), "--fps", "0", "--out", out]) == 2
     assert "fps" in capsys.readouterr().err
+    assert main(["track", str(rows), "--fps", "4", "--out", out, "--plot",
+                 str(tmp_path / "no" / "p.png")]) == 2
+    assert "--plot" in capsys.readouterr().err and not (tmp_path / "t.jsonl").exists()
+    empty = tmp_path / "empty.jsonl"
+    empty.write_text("")
+    assert main(["track", str(empty), "--fps", "4", "--out", out, "--plot",
+                 str(tmp_path / "p.png")]) == 0
+    assert "no frames, no plot written" in capsys.readouterr().err
+    assert not (tmp_path / "p.png").exists()
     with pytest.raises(ValueError, match="row 2: not a ledgepose batch row"):
         track_rows([{"path": "a.png", "pose": None}, {"pose": None}], 4.0)
     # error rows and rows without a pose are frames without one
