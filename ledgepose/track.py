@@ -365,6 +365,17 @@ class LedgeTracker:
                 used.correct(z, c, s_c, pose.score, raw, cfg)
             else:  # nothing agrees: this pose starts a new hypothesis
                 self.tracks.append(self._new(t_s, z, c, s_c, pose.score, raw, cfg))
+        self._prune_and_report(t_s)
+        if self.reported is None:
+            return None
+        measured = used is self.reported and used is not None
+        return self._state(self.reported, measured, pose if measured else None)
+
+    def _prune_and_report(self, t_s: float) -> None:
+        """Drop the tracks unseen for longer than the timeout (and the weakest beyond
+        ``max_tracks``), then choose the reported track: the best-supported confirmed one,
+        which replaces the current only by ``switch_margin`` more evidence."""
+        cfg = self.config
         self.tracks = [tr for tr in self.tracks if t_s - tr.t_hit <= cfg.timeout_s]
         if len(self.tracks) > cfg.max_tracks:
             self.tracks = sorted(self.tracks, key=lambda tr: -tr.evidence)[:cfg.max_tracks]
@@ -376,10 +387,6 @@ class LedgeTracker:
             best = max(ok, key=lambda tr: tr.evidence)
             if self.reported is None or best.evidence > self.reported.evidence + cfg.switch_margin:
                 self.reported = best
-        if self.reported is None:
-            return None
-        measured = used is self.reported and used is not None
-        return self._state(self.reported, measured, pose if measured else None)
 
     def _state(self, tr: _Track, measured: bool, pose: LedgePose | None) -> TrackedLedge:
         s_th = math.sqrt(max(float(tr.P_theta[0, 0]), 0.0))

@@ -65,17 +65,7 @@ class MultiTracker(LedgeTracker):
             if self.spawn == "top" and p is not top:
                 continue
             self.tracks.append(self._new(t_s, z, c, s_c, p.score, raw, cfg))
-        self.tracks = [tr for tr in self.tracks if t_s - tr.t_hit <= cfg.timeout_s]
-        if len(self.tracks) > cfg.max_tracks:
-            self.tracks = sorted(self.tracks, key=lambda tr: -tr.evidence)[:cfg.max_tracks]
-        ok = [tr for tr in self.tracks
-              if tr.hits >= cfg.confirm_hits and tr.evidence >= cfg.min_evidence]
-        if self.reported is not None and self.reported not in ok:
-            self.reported = None
-        if ok:
-            best = max(ok, key=lambda tr: tr.evidence)
-            if self.reported is None or best.evidence > self.reported.evidence + cfg.switch_margin:
-                self.reported = best
+        self._prune_and_report(t_s)
         if self.reported is None:
             return None
         return self._state(self.reported, False, None)
