@@ -535,10 +535,12 @@ def plot_track(times_s: Any, poses: list[LedgePose | None], states: list[Any], p
         if p is not None:
             ref = float(p.orientation_deg) if ref is None else ref
             th_pose[k] = _near(float(p.orientation_deg), ref)
-    w_tr = np.array([np.nan if field(st, "width_m") is None else field(st, "width_m")
-                     for st in states], np.float64)
-    s_w = np.array([np.nan if field(st, "sigma_width_m") is None else field(st, "sigma_width_m")
-                    for st in states], np.float64)
+    def series(key: str) -> np.ndarray:
+        """The states' ``key`` as floats, NaN where there is no track."""
+        return np.array([np.nan if (v := field(st, key)) is None else v for st in states],
+                        np.float64)
+
+    w_tr, s_w = series("width_m"), series("sigma_width_m")
     measured = np.array([bool(field(st, "measured")) for st in states])
     has = np.array([p is not None and p.width_m is not None for p in poses])
     score = np.array([p.score if p is not None else np.nan for p in poses], np.float64)
